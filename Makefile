@@ -1,0 +1,34 @@
+# Two commands on a fresh Debian 12 / Python 3.11 machine: `make demo` and `make test`.
+# Each creates .venv (with everything in requirements*.txt) when it is missing or stale.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+PYTEST_ARGS ?=
+
+.PHONY: all demo test bench venv clean
+all: test
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt requirements-test.txt setup.py package.xml
+	@$(PYTHON) -c 'import ensurepip, venv' 2>/dev/null || { \
+	  echo "python3-venv is missing; installing it with apt-get"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3-venv; }
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements.txt -r requirements-test.txt
+	$(PY) -m pip install -q --no-deps -e .
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/dmp-oa demo
+
+test: $(STAMP)
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+bench: $(STAMP)
+	@for b in bench/bench_*.py; do echo "# $$b"; $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf build install log out .pytest_cache

@@ -1,0 +1,74 @@
+"""The ament_python layout: what `colcon build` + `ros2 run` rely on."""
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from importlib.metadata import distribution
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = "dmp_obstacle_avoidance"
+COLCON = Path(sys.executable).parent / "colcon"
+
+
+def console_scripts():
+    eps = distribution(PACKAGE).entry_points
+    return sorted(ep.name for ep in eps if ep.group == "console_scripts")
+
+
+def test_package_xml_declares_runtime_dependencies():
+    root = ET.parse(ROOT / "package.xml").getroot()
+    assert root.get("format") == "3"
+    assert root.findtext("name") == PACKAGE
+    deps = {e.text for e in root.findall("exec_depend")}
+    for dep in ("rclpy", "geometry_msgs", "nav_msgs", "sensor_msgs", "trajectory_msgs",
+                "visualization_msgs", "std_msgs", "std_srvs", "diagnostic_msgs",
+                "python3-numpy", "python3-scipy"):
+        assert dep in deps, dep
+    assert root.find("export/build_type").text == "ament_python"
+
+
+def test_setup_cfg_puts_scripts_where_ros2_run_looks():
+    text = (ROOT / "setup.cfg").read_text()
+    assert "script_dir=$base/lib/dmp_obstacle_avoidance" in text
+    assert "install_scripts=$base/lib/dmp_obstacle_avoidance" in text
+    assert (ROOT / "resource" / PACKAGE).is_file()
+
+
+@pytest.mark.skipif(not COLCON.exists(), reason="colcon is a test extra of the venv")
+def test_colcon_build_installs_executables_and_share(tmp_path):
+    src = tmp_path / "src" / PACKAGE
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT,
+                           capture_output=True, text=True, check=True).stdout.split()
+    for rel in files:
+        if (ROOT / rel).is_file():
+            (src / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / rel, src / rel)
+    env = {k: v for k, v in os.environ.items() if k not in ("AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH")}
+    result = subprocess.run([str(COLCON), "build", "--event-handlers", "console_direct-"],
+                            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    prefix = tmp_path / "install" / PACKAGE
+    scripts = console_scripts()
+    assert {"dmp-oa"} <= set(scripts)
+    for name in scripts:
+        exe = prefix / "lib" / PACKAGE / name
+        assert exe.is_file() and os.access(exe, os.X_OK), name
+    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
+    # exactly the look-up ros2 run / launch use, in a fresh interpreter
+    probe = ("from ament_index_python.packages import get_package_share_directory as g;"
+             "import pathlib; p = pathlib.Path(g('dmp_obstacle_avoidance'));"
+             "print(p); assert (p / 'config').is_dir(), p; assert (p / 'package.xml').is_file()")
+    env["AMENT_PREFIX_PATH"] = f"{prefix}{os.pathsep}{sys.prefix}"
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert Path(out.stdout.strip()) == prefix / "share" / PACKAGE
+    # the installed share copy is what the package itself then resolves
+    out = subprocess.run([sys.executable, "-c",
+                          "from dmp_obstacle_avoidance.paths import share_dir; print(share_dir())"],
+                         env={**env, "PYTHONPATH": str(next((prefix / "lib").glob("python3*/site-packages")))},
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
