@@ -1,0 +1,126 @@
+"""The PyBullet world: the iiwa under torque control and obstacle bodies."""
+from __future__ import annotations
+
+from typing import Dict, Hashable
+
+import numpy as np
+import pybullet as pb
+import pybullet_data
+
+from ..obstacles import Box, Cylinder, Ellipsoid, Obstacle, Sphere
+from .robot_model import END_EFFECTOR, iiwa_urdf_path
+
+
+class PyBulletArm:
+    """PyBullet in DIRECT mode with the fixed-base ``kuka_iiwa/model.urdf``.
+
+    Velocity motors are disabled (VELOCITY_CONTROL, force 0) and joint and link
+    damping zeroed (checked), so the commanded torque is the only actuation;
+    TORQUE_CONTROL lasts one ``stepSimulation``, so ``step`` re-sends it.
+    """
+
+    def __init__(self, q_init, time_step: float = 0.001, gravity: float = -9.81):
+        self.client = pb.connect(pb.DIRECT)
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.client)
+        pb.setGravity(0, 0, gravity, physicsClientId=self.client)
+        pb.setTimeStep(time_step, physicsClientId=self.client)
+        self.time_step = time_step
+        self.robot = pb.loadURDF(iiwa_urdf_path(), useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE,
+                                 physicsClientId=self.client)
+        self.n_joints = pb.getNumJoints(self.robot, physicsClientId=self.client)
+        self.joint_names = [pb.getJointInfo(self.robot, j, physicsClientId=self.client)[1].decode()
+                            for j in range(self.n_joints)]
+        self.link_names = [pb.getJointInfo(self.robot, j, physicsClientId=self.client)[12].decode()
+                           for j in range(self.n_joints)]
+        self.ee_link = self.link_names.index(END_EFFECTOR)
+        self.joints = list(range(self.n_joints))
+        for j in [-1] + self.joints:
+            pb.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
+                              physicsClientId=self.client)
+        # Neither getDynamicsInfo (fields 8-9 are contact damping / stiffness)
+        # nor getJointInfo (the URDF value) reports the damping changeDynamics
+        # set; ArmSimulator.verify_dynamics checks its effect instead.
+        pb.setJointMotorControlArray(self.robot, self.joints, pb.VELOCITY_CONTROL,
+                                     forces=[0.0] * self.n_joints, physicsClientId=self.client)
+        self.reset(q_init)
+        self.bodies: Dict[Hashable, tuple] = {}  # key -> (body id, obstacle)
+
+    def close(self):
+        if pb.isConnected(self.client):
+            pb.disconnect(self.client)
+
+    # ---------------------------------------------------------------- arm
+    def reset(self, q, qd=None):
+        qd = np.zeros(self.n_joints) if qd is None else qd
+        for j in self.joints:
+            pb.resetJointState(self.robot, j, float(q[j]), float(qd[j]), physicsClientId=self.client)
+
+    def joint_state(self):
+        states = pb.getJointStates(self.robot, self.joints, physicsClientId=self.client)
+        q = np.array([s[0] for s in states])
+        qd = np.array([s[1] for s in states])
+        return q, qd
+
+    def step(self, torque):
+        pb.setJointMotorControlArray(self.robot, self.joints, pb.TORQUE_CONTROL,
+                                     forces=np.asarray(torque, float).tolist(), physicsClientId=self.client)
+        pb.stepSimulation(physicsClientId=self.client)
+
+    def ee_pose(self):
+        """World position and (x, y, z, w) orientation of the end-effector link frame."""
+        state = pb.getLinkState(self.robot, self.ee_link, computeForwardKinematics=True,
+                                physicsClientId=self.client)
+        return np.array(state[4]), np.array(state[5])  # URDF link frame, not the COM frame
+
+    # ---------------------------------------------------------- obstacles
+    def _collision_shape(self, ob: Obstacle) -> int:
+        c = self.client
+        if isinstance(ob, Sphere):
+            return pb.createCollisionShape(pb.GEOM_SPHERE, radius=ob.radius, physicsClientId=c)
+        if isinstance(ob, Ellipsoid):
+            # convex hull of the scaled unit sphere (PyBullet has no ellipsoid primitive)
+            from ..obstacles import fibonacci_directions
+            vertices = fibonacci_directions(200) * ob.semi_axes
+            return pb.createCollisionShape(pb.GEOM_MESH, vertices=vertices.tolist(), physicsClientId=c)
+        if isinstance(ob, Cylinder):
+            return pb.createCollisionShape(pb.GEOM_CYLINDER, radius=ob.radius, height=ob.height,
+                                           physicsClientId=c)
+        if isinstance(ob, Box):
+            return pb.createCollisionShape(pb.GEOM_BOX, halfExtents=ob.half.tolist(), physicsClientId=c)
+        raise ValueError(f"unsupported obstacle {ob!r}")
+
+    def set_obstacles(self, obstacles: Dict[Hashable, Obstacle]):
+        """Make the world hold exactly these obstacles: new ones are created,
+        moved ones re-posed, resized ones rebuilt, missing ones removed."""
+        c = self.client
+        for key in list(self.bodies):
+            if key not in obstacles:
+                pb.removeBody(self.bodies.pop(key)[0], physicsClientId=c)
+        for key, ob in obstacles.items():
+            current = self.bodies.get(key)
+            if current is not None and current[1] is ob:
+                continue
+            if current is not None and type(current[1]) is type(ob) and current[1]._params().keys() == ob._params().keys() \
+                    and all(np.array_equal(np.asarray(v), np.asarray(ob._params()[k]))
+                            for k, v in current[1]._params().items()):
+                pb.resetBasePositionAndOrientation(current[0], ob.center.tolist(), ob.orientation.tolist(),
+                                                   physicsClientId=c)
+                self.bodies[key] = (current[0], ob)
+                continue
+            if current is not None:
+                pb.removeBody(current[0], physicsClientId=c)
+            body = pb.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=self._collision_shape(ob),
+                                      basePosition=ob.center.tolist(), baseOrientation=ob.orientation.tolist(),
+                                      physicsClientId=c)
+            self.bodies[key] = (body, ob)
+
+    def clearance(self, max_distance: float = 2.0):
+        """Minimum distance between any arm link and any obstacle (negative =
+        penetration; ``inf`` without obstacles) and the number of contact points."""
+        best = np.inf
+        contacts = 0
+        for body, _ in self.bodies.values():
+            for point in pb.getClosestPoints(self.robot, body, max_distance, physicsClientId=self.client):
+                best = min(best, point[8])
+            contacts += len(pb.getContactPoints(self.robot, body, physicsClientId=self.client))
+        return best, contacts

@@ -1,0 +1,146 @@
+"""The arm simulator core (no ROS): pinocchio vs PyBullet, tracking, holding, clearance."""
+import os
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from conftest import minimum_jerk
+from dmp_obstacle_avoidance.obstacles import Box, Sphere
+from dmp_obstacle_avoidance.sim.robot_model import ArmModel, iiwa_urdf_path
+from dmp_obstacle_avoidance.sim.simulator import ArmSimulator
+
+
+@pytest.fixture(scope="module")
+def sim():
+    simulator = ArmSimulator()
+    yield simulator
+    simulator.close()
+
+
+def random_configurations(arm, n, seed=0):
+    rng = np.random.default_rng(seed)
+    return [rng.uniform(arm.lower * 0.9, arm.upper * 0.9) for _ in range(n)]
+
+
+def test_pinocchio_matches_pybullet(sim):
+    arm, world = sim.arm, sim.world
+    body, client, link = world.robot, world.client, world.ee_link
+    rng = np.random.default_rng(1)
+    try:
+        _compare_models(arm, world, body, client, link, rng)
+    finally:
+        world.reset(sim.ik.q_ref)
+
+
+def _compare_models(arm, world, body, client, link, rng):
+    for q in random_configurations(arm, 10):
+        qd, qdd = rng.normal(size=7), rng.normal(size=7)
+        world.reset(q)
+        position, orientation = world.ee_pose()
+        placement = ArmModel.forward(arm, q)
+        assert np.allclose(placement.translation, position, atol=1e-6)
+        # measured here: this PyBullet takes localPosition in the URDF link
+        # frame (its docs say the COM frame); [0, 0, 0] is the link-7 origin
+        jac_lin, _ = pb.calculateJacobian(body, link, [0.0, 0.0, 0.0], q.tolist(), [0.0] * 7,
+                                          [0.0] * 7, physicsClientId=client)
+        assert np.allclose(arm.jacobian(q)[:3], np.array(jac_lin), atol=1e-6)
+        tau_pb = pb.calculateInverseDynamics(body, q.tolist(), qd.tolist(), qdd.tolist(), physicsClientId=client)
+        assert np.allclose(arm.inverse_dynamics(q, qd, qdd), tau_pb, atol=1e-6)
+        M = arm.mass_matrix(q)
+        assert np.allclose(M, M.T) and np.allclose(M, pb.calculateMassMatrix(body, q.tolist(), physicsClientId=client),
+                                                   atol=1e-6)
+
+
+def test_dynamics_self_check_detects_damping():
+    simulator = ArmSimulator()
+    try:
+        assert simulator.dynamics_error < 1e-4
+        for j in simulator.world.joints:  # put the URDF damping back: the check must fail
+            pb.changeDynamics(simulator.world.robot, j, jointDamping=0.5, physicsClientId=simulator.world.client)
+        with pytest.raises(RuntimeError, match="dynamics differ"):
+            simulator.verify_dynamics()
+    finally:
+        simulator.close()
+
+
+def test_tracks_minimum_jerk_path_and_holds():
+    simulator = ArmSimulator()
+    try:
+        start = simulator.state().ee_position
+        goal = start + np.array([0.0, 0.4, 0.0])
+        t = np.arange(0, 1.5 + 1e-9, 0.001)
+        path = minimum_jerk(t, start, goal, 1.5)
+        velocity = np.gradient(path, 0.001, axis=0)
+        errors = []
+        for p, v in zip(path, velocity):
+            assert simulator.command(p, v, stamp=simulator.t) is None
+            simulator.step()
+            state = simulator.state()
+            errors.append(np.linalg.norm(state.ee_position - p))
+            arm = simulator.arm
+            assert np.all(state.q >= arm.lower) and np.all(state.q <= arm.upper)
+        errors = np.array(errors)
+        assert np.sqrt(np.mean(errors ** 2)) < 0.003
+        assert errors.max() < 0.008
+        # no further setpoints: after the command timeout it holds
+        for _ in range(150):
+            simulator.step()
+        held = simulator.state().ee_position
+        for _ in range(2000):
+            simulator.step()
+        assert simulator.state().holding
+        assert np.linalg.norm(simulator.state().ee_position - held) < 0.001
+    finally:
+        simulator.close()
+
+
+def test_refuses_bad_setpoints_and_keeps_the_last_good_one(sim):
+    sim.world.reset(sim.ik.q_ref)
+    good = sim.state().ee_position
+    assert sim.command(good, np.zeros(3), stamp=sim.t) is None
+    assert "not finite" in sim.command([np.nan, 0, 0.5])
+    assert "not finite" in sim.command(good, [0, np.inf, 0])
+    assert "out of reach" in sim.command([3.0, 0.0, 0.5])
+    assert "floor" in sim.command([0.5, 0.0, -0.2])
+    assert np.array_equal(sim._command[0], good)
+    for _ in range(50):
+        sim.step()
+    assert np.linalg.norm(sim.state().ee_position - good) < 1e-3
+
+
+def read_binary_stl(path):
+    data = open(path, "rb").read()
+    count = int(np.frombuffer(data[80:84], np.uint32)[0])
+    records = np.frombuffer(data[84:84 + 50 * count], dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]))
+    return records["v"].reshape(-1, 3).astype(float)
+
+
+def test_clearance_equals_analytic_distance():
+    simulator = ArmSimulator()
+    try:
+        # The flange face of link 7 is its mesh's top plane (z max in the link frame):
+        # a sphere on the flange axis, beyond the face, is (gap - r) away from it.
+        vertices = read_binary_stl(os.path.join(os.path.dirname(iiwa_urdf_path()), "meshes", "link_7.stl"))
+        face = vertices[:, 2].max()
+        placement = simulator.arm.forward(simulator.state().q)
+        axis = placement.rotation[:, 2]
+        for gap, radius in ((0.05, 0.02), (0.12, 0.05)):
+            centre = placement.translation + (face + gap + radius) * axis
+            simulator.set_obstacles({("s", 0): Sphere(centre, radius)})
+            clearance, contacts = simulator.clearance()
+            assert clearance == pytest.approx(gap, abs=0.001)
+            assert contacts == 0
+        # moved into the flange: negative clearance (penetration) and contacts
+        centre = placement.translation + (face + 0.015) * axis
+        simulator.set_obstacles({("s", 0): Sphere(centre, 0.02)})
+        simulator.step()
+        clearance, contacts = simulator.clearance()
+        assert clearance < 0 and contacts > 0
+        # obstacles are replaced, moved and removed by key
+        simulator.set_obstacles({("b", 1): Box([0.5, 0.5, 0.3], [0.1, 0.1, 0.1])})
+        assert list(simulator.world.bodies) == [("b", 1)]
+        simulator.set_obstacles({})
+        assert simulator.clearance()[0] == np.inf
+    finally:
+        simulator.close()
