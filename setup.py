@@ -27,6 +27,7 @@ def data_tree(folder):
 
 CONSOLE_SCRIPTS = [
     "dmp-oa = dmp_obstacle_avoidance.cli:main",
+    "iiwa_sim = dmp_obstacle_avoidance.ros.iiwa_sim_node:main",
 ]
 
 setup(

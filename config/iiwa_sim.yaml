@@ -1,0 +1,20 @@
+# iiwa_sim parameters (ros2 run dmp_obstacle_avoidance iiwa_sim --ros-args --params-file config/iiwa_sim.yaml)
+iiwa_sim:
+  ros__parameters:
+    physics_rate_hz: 1000.0
+    publish_rate_hz: 1000.0
+    clearance_rate_hz: 100.0
+    realtime_factor: 1.0
+    publish_clock: false        # true with realtime_factor != 1 and use_sim_time on the other nodes
+    command_timeout: 0.1        # s, like MoveIt Servo: hold when setpoints stop
+    obstacle_timeout: 0.0       # s, 0 = obstacles stay until deleted
+    kp: 400.0                   # computed torque, 1/s^2
+    kd: 40.0                    # 1/s
+    ik_position_gain: 50.0
+    ik_posture_gain: 2.0
+    ik_damping: 0.001
+    q_init: [0.0, 0.5, 0.0, -1.4, 0.0, 1.2, 0.0]
+    orientation: [0.0, 1.0, 0.0, 0.0]   # flange pointing down (x, y, z, w)
+    tool_offset: [0.0, 0.0, 0.0]
+    reach: 0.95
+    frame_id: world

@@ -1,0 +1,80 @@
+"""The set of obstacles a node currently believes in, keyed by marker ns + id.
+
+ADD/MODIFY replace an entry; DELETE removes one; DELETEALL clears a namespace
+or everything. An entry with a ``lifetime`` is dropped when not refreshed in
+time; with ``timeout > 0`` every entry is (for streaming sensors). Velocities
+can be estimated from successive poses when the source gives none.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Hashable, List, Optional
+
+import numpy as np
+
+from .obstacles import Obstacle
+
+
+@dataclass
+class _Entry:
+    obstacle: Obstacle
+    seen: float
+    lifetime: float
+
+
+class ObstacleRegistry:
+    def __init__(self, timeout: float = 0.0, estimate_velocity: bool = False,
+                 velocity_smoothing: float = 0.5, max_speed: float = 5.0):
+        self.timeout = float(timeout)
+        self.estimate_velocity = bool(estimate_velocity)
+        self.velocity_smoothing = float(velocity_smoothing)
+        self.max_speed = float(max_speed)
+        self._entries: Dict[Hashable, _Entry] = {}
+        self.version = 0  # bumped on every change, so users can cache derived data
+
+    def __len__(self):
+        return len(self._entries)
+
+    def upsert(self, key: Hashable, obstacle: Obstacle, now: float, lifetime: float = 0.0):
+        previous = self._entries.get(key)
+        if (self.estimate_velocity and previous is not None and not np.any(obstacle.velocity)
+                and now > previous.seen):
+            raw = (obstacle.center - previous.obstacle.center) / (now - previous.seen)
+            speed = np.linalg.norm(raw)
+            if speed > self.max_speed:  # a jump, not a motion: do not believe it
+                raw = np.zeros(3)
+            a = self.velocity_smoothing
+            obstacle = obstacle.moved(velocity=a * previous.obstacle.velocity + (1 - a) * raw)
+        self._entries[key] = _Entry(obstacle, now, float(lifetime))
+        self.version += 1
+
+    def delete(self, key: Hashable) -> bool:
+        if self._entries.pop(key, None) is not None:
+            self.version += 1
+            return True
+        return False
+
+    def clear(self, namespace: Optional[str] = None):
+        """DELETEALL: everything, or the keys ``(namespace, id)`` of one namespace."""
+        keys = [k for k in self._entries if namespace is None or (isinstance(k, tuple) and k[0] == namespace)]
+        for key in keys:
+            del self._entries[key]
+        if keys:
+            self.version += 1
+
+    def prune(self, now: float) -> bool:
+        """Drop expired entries; True if any went."""
+        expired = [k for k, e in self._entries.items()
+                   if (e.lifetime > 0 and now - e.seen > e.lifetime)
+                   or (self.timeout > 0 and now - e.seen > self.timeout)]
+        for key in expired:
+            del self._entries[key]
+        if expired:
+            self.version += 1
+        return bool(expired)
+
+    def as_dict(self) -> Dict[Hashable, Obstacle]:
+        return {k: e.obstacle for k, e in self._entries.items()}
+
+    def obstacles(self) -> List[Obstacle]:
+        return [e.obstacle for e in self._entries.values()]

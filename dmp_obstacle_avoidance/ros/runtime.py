@@ -1,0 +1,51 @@
+"""Running a node: executor choice, gc.freeze, clean exit on Ctrl-C / SIGTERM,
+configuration errors as a one-line reason and exit code 2."""
+from __future__ import annotations
+
+import gc
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from .params import ConfigError
+
+
+def run_node(factory, name: str, args=None, executor_kind: str = "single") -> int:
+    """Create the node with ``factory()`` and spin it until shutdown."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        kind = getattr(node, "executor_kind", executor_kind)
+        if kind == "events":
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        gc.freeze()  # DESIGN.md section 6: removes the 7-8 ms collector stalls at 1 kHz
+        if kind == "events":
+            # EventsExecutor.spin() hangs after the first timer event in these wheels
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            executor.spin()
+    except ConfigError as exc:
+        print(f"{name}: configuration error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a callback that ran while SIGTERM shut the context down: a normal stop
+    finally:
+        if node is not None:
+            closer = getattr(node, "close", None)
+            if closer is not None:
+                closer()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0

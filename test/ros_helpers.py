@@ -1,0 +1,51 @@
+"""Start real nodes as separate processes and talk to them over DDS, on a
+domain of the test's own, localhost only."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+
+
+def unique_domain() -> int:
+    return 20 + (os.getpid() * 7 + int(time.time())) % 150
+
+
+def ros_env(domain: int) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_LOCALHOST_ONLY="1", PYTHONUNBUFFERED="1")
+    return env
+
+
+@contextmanager
+def node_process(args, domain: int, log_path: Path):
+    """Run ``args`` (an executable of this venv and its arguments); stop it on exit."""
+    exe = str(BIN / args[0])
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen([exe, *args[1:]], env=ros_env(domain), stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        try:
+            yield proc
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGINT)
+                try:
+                    proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+
+
+def spin_until(executor, predicate, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+        if predicate():
+            return True
+    return predicate()

@@ -1,0 +1,111 @@
+"""iiwa_sim as a separate process, driven over DDS."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from visualization_msgs.msg import Marker, MarkerArray
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from ros_helpers import ROOT, node_process, ros_env, spin_until, unique_domain
+
+CONFIG = str(ROOT / "config" / "iiwa_sim.yaml")
+
+
+@pytest.fixture
+def ros(tmp_path):
+    domain = unique_domain()
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("sim_test_observer", context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield domain, node, executor, tmp_path
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def test_streams_state_follows_setpoints_and_holds_when_client_dies(ros):
+    domain, node, executor, tmp = ros
+    odoms, joints, clearances = [], [], []
+    node.create_subscription(Odometry, "ee_state", lambda m: odoms.append((time.monotonic(), m)), 50)
+    node.create_subscription(JointState, "joint_states", lambda m: joints.append(m), 50)
+    node.create_subscription(Float64, "clearance", lambda m: clearances.append(m.data), 50)
+    with node_process(["iiwa_sim", "--ros-args", "--params-file", CONFIG], domain, tmp / "sim.log"):
+        assert spin_until(executor, lambda: len(odoms) > 100, 30), (tmp / "sim.log").read_text()
+        start = np.array([odoms[-1][1].pose.pose.position.x, odoms[-1][1].pose.pose.position.y,
+                          odoms[-1][1].pose.pose.position.z])
+        assert joints[-1].name[0] == "lbr_iiwa_joint_1" and len(joints[-1].position) == 7
+        assert odoms[-1][1].header.frame_id == "world" and odoms[-1][1].child_frame_id == "lbr_iiwa_link_7"
+        client = subprocess.Popen([sys.executable, str(ROOT / "test" / "setpoint_client.py"),
+                                   *map(str, start), "0.15"], env=ros_env(domain),
+                                  stdout=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            assert client.stdout.readline().strip() == "streaming"
+            spin_until(executor, lambda: False, 1.5)
+            moved = odoms[-1][1].pose.pose.position.y - start[1]
+            assert 0.12 < moved < 0.3  # about 0.15 m/s for 1.5 s
+            speed = odoms[-1][1].twist.twist.linear.y
+            assert speed == pytest.approx(0.15, abs=0.03)
+        finally:
+            os.killpg(client.pid, signal.SIGKILL)
+            client.wait()
+        killed = time.monotonic()
+        spin_until(executor, lambda: False, 1.2)
+        after = [(t - killed, m) for t, m in odoms if t > killed]
+        late = [m for t, m in after if t > 0.25]
+        ys = np.array([m.pose.pose.position.y for m in late])
+        # command timeout 0.1 s: the arm stopped and holds still
+        assert np.ptp(ys) < 0.001
+        assert max(abs(m.twist.twist.linear.y) for m in late) < 0.01
+        travelled = ys[0] - after[0][1].pose.pose.position.y
+        assert travelled < 0.15 * 0.1 + 0.02  # at most the timeout's worth of motion plus braking
+        assert all(np.isfinite(c) or c == float("inf") for c in clearances)
+
+
+def test_obstacle_marker_sets_clearance(ros):
+    domain, node, executor, tmp = ros
+    clearances, odoms = [], []
+    node.create_subscription(Float64, "clearance", lambda m: clearances.append(m.data), 50)
+    node.create_subscription(Odometry, "ee_state", lambda m: odoms.append(m), 10)
+    pub = node.create_publisher(MarkerArray, "obstacles", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    with node_process(["iiwa_sim", "--ros-args", "--params-file", CONFIG], domain, tmp / "sim.log"):
+        assert spin_until(executor, lambda: len(odoms) > 10 and pub.get_subscription_count() > 0, 30)
+        assert clearances and clearances[-1] == float("inf")
+        ee = odoms[-1].pose.pose.position
+        marker = Marker()
+        marker.header.frame_id = "world"
+        marker.ns, marker.id, marker.type, marker.action = "test", 1, Marker.SPHERE, Marker.ADD
+        marker.pose.position.x, marker.pose.position.y, marker.pose.position.z = ee.x, ee.y + 0.3, ee.z
+        marker.pose.orientation.w = 1.0
+        marker.scale.x = marker.scale.y = marker.scale.z = 0.1
+        bad = Marker()
+        bad.header.frame_id = "world"
+        bad.ns, bad.id, bad.type, bad.action = "test", 2, Marker.SPHERE, Marker.ADD
+        bad.scale.x = float("nan")
+        pub.publish(MarkerArray(markers=[marker, bad]))
+        assert spin_until(executor, lambda: clearances and np.isfinite(clearances[-1]), 5)
+        assert 0.1 < clearances[-1] < 0.3
+        delete = Marker()
+        delete.action = Marker.DELETEALL
+        pub.publish(MarkerArray(markers=[delete]))
+        assert spin_until(executor, lambda: clearances[-1] == float("inf"), 5)
+    log = (tmp / "sim.log").read_text()
+    assert "obstacle refused" in log and "not finite" in log
+
+
+def test_bad_parameters_exit_with_reason(tmp_path):
+    result = subprocess.run([os.path.join(os.path.dirname(sys.executable), "iiwa_sim"),
+                             "--ros-args", "-p", "kp:=-5.0"], env=ros_env(unique_domain()),
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "configuration error" in result.stderr and "kp" in result.stderr
+    assert "Traceback" not in result.stderr

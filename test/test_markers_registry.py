@@ -1,0 +1,73 @@
+"""Marker <-> obstacle conversion and the obstacle registry."""
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Duration
+from visualization_msgs.msg import Marker, MarkerArray
+
+from dmp_obstacle_avoidance.obstacle_registry import ObstacleRegistry
+from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
+from dmp_obstacle_avoidance.ros.markers import apply_marker_array, marker_to_obstacle, obstacle_to_marker
+
+
+def marker(kind, scale, ns="scene", mid=0, frame="world", action=Marker.ADD, lifetime=0.0, x=0.5):
+    m = Marker()
+    m.header.frame_id = frame
+    m.ns, m.id, m.type, m.action = ns, mid, kind, action
+    m.pose.position.x = x
+    m.scale.x, m.scale.y, m.scale.z = scale
+    m.lifetime = Duration(sec=int(lifetime), nanosec=int((lifetime % 1) * 1e9))
+    return m  # orientation left all-zero: taken as identity, as RViz does
+
+
+def test_marker_types_map_to_shapes_and_back():
+    assert isinstance(marker_to_obstacle(marker(Marker.SPHERE, (0.2, 0.2, 0.2))), Sphere)
+    ell = marker_to_obstacle(marker(Marker.SPHERE, (0.2, 0.4, 0.1)))
+    assert isinstance(ell, Ellipsoid) and np.allclose(ell.semi_axes, [0.1, 0.2, 0.05])
+    cyl = marker_to_obstacle(marker(Marker.CYLINDER, (0.2, 0.2, 0.5)))
+    assert isinstance(cyl, Cylinder) and cyl.radius == pytest.approx(0.1) and cyl.height == pytest.approx(0.5)
+    box = marker_to_obstacle(marker(Marker.CUBE, (0.1, 0.2, 0.3)))
+    assert isinstance(box, Box) and np.allclose(box.size, [0.1, 0.2, 0.3])
+    for ob in (ell, cyl, box):
+        again = marker_to_obstacle(obstacle_to_marker(ob, "n", 1))
+        assert type(again) is type(ob) and np.allclose(again.center, ob.center)
+
+
+@pytest.mark.parametrize("bad, reason", [
+    (marker(Marker.SPHERE, (0.0, 0.1, 0.1)), "scale must be > 0"),
+    (marker(Marker.SPHERE, (-0.1, 0.1, 0.1)), "scale must be > 0"),
+    (marker(Marker.SPHERE, (float("nan"), 0.1, 0.1)), "not finite"),
+    (marker(Marker.ARROW, (0.1, 0.1, 0.1)), "not SPHERE"),
+    (marker(Marker.CUBE, (0.1, 0.1, 0.1), frame="base"), "frame"),
+])
+def test_bad_markers_are_refused_with_reason(bad, reason):
+    with pytest.raises(ValueError, match=reason):
+        marker_to_obstacle(bad)
+
+
+def test_registry_actions_lifetime_and_timeout():
+    reg = ObstacleRegistry()
+    msg = MarkerArray(markers=[marker(Marker.SPHERE, (0.1,) * 3, mid=1),
+                               marker(Marker.CUBE, (0.1,) * 3, mid=2, lifetime=0.5),
+                               marker(Marker.CUBE, (0.1,) * 3, ns="other", mid=1),
+                               marker(Marker.SPHERE, (0.0,) * 3, mid=3)])
+    problems = apply_marker_array(reg, msg, now=0.0)
+    assert len(problems) == 1 and len(reg) == 3  # the bad one is skipped, the rest kept
+    assert reg.prune(0.4) is False and reg.prune(0.6) is True
+    assert set(reg.as_dict()) == {("scene", 1), ("other", 1)}
+    apply_marker_array(reg, MarkerArray(markers=[marker(Marker.SPHERE, (0.1,) * 3, ns="other",
+                                                        action=Marker.DELETEALL)]), now=1.0)
+    assert set(reg.as_dict()) == {("scene", 1)}
+    apply_marker_array(reg, MarkerArray(markers=[marker(Marker.SPHERE, (0.1,) * 3, mid=1, action=Marker.DELETE)]), 1.0)
+    assert len(reg) == 0
+    streaming = ObstacleRegistry(timeout=0.2)
+    streaming.upsert("a", Sphere([0, 0, 0], 0.1), now=0.0)
+    assert streaming.prune(0.1) is False and streaming.prune(0.3) is True
+
+
+def test_registry_estimates_velocity_and_ignores_jumps():
+    reg = ObstacleRegistry(estimate_velocity=True, velocity_smoothing=0.0, max_speed=2.0)
+    reg.upsert("a", Sphere([0.0, 0, 0], 0.1), now=0.0)
+    reg.upsert("a", Sphere([0.1, 0, 0], 0.1), now=0.1)
+    assert np.allclose(reg.obstacles()[0].velocity, [1.0, 0, 0])
+    reg.upsert("a", Sphere([5.0, 0, 0], 0.1), now=0.2)  # teleport: not a velocity
+    assert np.allclose(reg.obstacles()[0].velocity, 0)
