@@ -28,6 +28,7 @@ def data_tree(folder):
 CONSOLE_SCRIPTS = [
     "dmp-oa = dmp_obstacle_avoidance.cli:main",
     "iiwa_sim = dmp_obstacle_avoidance.ros.iiwa_sim_node:main",
+    "dmp_controller = dmp_obstacle_avoidance.ros.dmp_controller_node:main",
 ]
 
 setup(

@@ -188,6 +188,21 @@ class DMP:
         self.fitted = False
         self._psi = np.empty(self.n_basis)  # scratch buffer for step()
 
+    @classmethod
+    def minimum_jerk(cls, duration: float = 1.0, n_dims: int = 3, **kwargs) -> "DMP":
+        """A DMP whose shape is the minimum-jerk straight reach (Flash & Hogan
+        1985) for *any* start and goal: learnt with amplitude scaling from a
+        reach that moves every dimension by one unit."""
+        kwargs.setdefault("amplitude_scaling", True)
+        dmp = cls(n_dims=n_dims, **kwargs)
+        t = np.linspace(0.0, duration, max(200, int(duration * 1000)))
+        s = t / duration
+        shape = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+        sd = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / duration
+        sdd = (60 * s - 180 * s ** 2 + 120 * s ** 3) / duration ** 2
+        ones = np.ones(n_dims)
+        return dmp.fit(t, np.outer(shape, ones), np.outer(sd, ones), np.outer(sdd, ones))
+
     # ------------------------------------------------------------------ basis
     def basis(self, x: np.ndarray) -> np.ndarray:
         """Normalised, phase-weighted kernel activations ``psi_i x / sum psi`` (T, n_basis)."""

@@ -13,7 +13,11 @@ from .params import ConfigError
 
 def run_node(factory, name: str, args=None, executor_kind: str = "single") -> int:
     """Create the node with ``factory()`` and spin it until shutdown."""
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # e.g. a malformed --params-file: rcl refuses it here
+        print(f"{name}: configuration error: {exc}".strip(), file=sys.stderr)
+        return 2
     node = None
     try:
         node = factory()
@@ -31,7 +35,7 @@ def run_node(factory, name: str, args=None, executor_kind: str = "single") -> in
                 executor.spin_once(timeout_sec=0.1)
         else:
             executor.spin()
-    except ConfigError as exc:
+    except (ConfigError, ValueError) as exc:  # ValueError: a model file or config the core refused
         print(f"{name}: configuration error: {exc}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):

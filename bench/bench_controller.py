@@ -1,0 +1,81 @@
+"""ReactiveController.tick with the 615-regressor model (1 / 3 / 10 obstacles),
+and the dmp_controller node's 1 kHz loop period statistics (JSON lines)."""
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from _common import emit, stats, time_call
+
+from dmp_obstacle_avoidance.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety
+from dmp_obstacle_avoidance.features import FeatureBasis
+from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def core():
+    basis = FeatureBasis.default()
+    weights = np.random.default_rng(0).normal(scale=1e-3, size=(3, basis.n_regressors))
+    model = CouplingModel(basis, weights, safety=CouplingSafety(max_norm=100.0, project_orthogonal=True))
+    kinds = [lambda c: Sphere(c, 0.05), lambda c: Box(c, [0.1, 0.1, 0.1]),
+             lambda c: Cylinder(c, 0.04, 0.3), lambda c: Ellipsoid(c, [0.08, 0.05, 0.06])]
+    for n in (0, 1, 3, 10):
+        c = ReactiveController(coupling=model, config=ControllerConfig(movement_duration=1000.0))
+        c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
+        for i in range(n):
+            c.upsert_obstacle(i, kinds[i % 4](np.array([0.3 + 0.05 * i, 0.4, 0.8])), 0.0)
+        c.set_goal([0.5, 0.3, 0.5], 0.0)
+        clock = {"t": 0.0}
+
+        def tick():
+            clock["t"] += 0.001
+            sp = c.tick(clock["t"], 0.001)
+            c.update_measurement(sp.position, sp.velocity, clock["t"])
+
+        emit("controller_tick", obstacles=n, n_regressors=basis.n_regressors, **stats(time_call(tick, 3000)))
+
+
+def node(seconds=5.0, executor="single"):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from nav_msgs.msg import Odometry
+    domain = 150 + os.getpid() % 80
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    exe = os.path.join(os.path.dirname(sys.executable), "dmp_controller")
+    proc = subprocess.Popen([exe, "--ros-args", "--params-file", str(ROOT / "config" / "controller.yaml"),
+                             "-p", f"executor:={executor}"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    n = rclpy.create_node("bench_controller", context=context)
+    statuses = []
+    n.create_subscription(DiagnosticStatus, "status", statuses.append, 10)
+    pub = n.create_publisher(Odometry, "ee_state", 10)
+    msg = Odometry()
+    msg.header.frame_id = "world"
+    msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = 0.5, -0.3, 0.5
+    n.create_timer(0.002, lambda: pub.publish(msg))
+    ex = rclpy.executors.SingleThreadedExecutor(context=context)
+    ex.add_node(n)
+    end = time.monotonic() + seconds + 3.0
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.01)
+    proc.terminate()
+    proc.wait()
+    values = {kv.key: kv.value for kv in statuses[-1].values}
+    emit("controller_node_loop", executor=executor, rate_hz=float(values["rate_hz"]),
+         achieved_rate_hz=float(values["achieved_rate_hz"]),
+         period_median_ms=float(values["period_median_ms"]), period_p99_ms=float(values["period_p99_ms"]),
+         missed_ticks=int(values["missed_ticks"]), overruns=int(values["overruns"]), ticks=int(values["ticks"]))
+    ex.shutdown()
+    rclpy.shutdown(context=context)
+
+
+if __name__ == "__main__":
+    core()
+    node(executor="single")
+    node(executor="events")

@@ -1,0 +1,25 @@
+# dmp_controller parameters (ros2 run dmp_obstacle_avoidance dmp_controller --ros-args --params-file config/controller.yaml)
+dmp_controller:
+  ros__parameters:
+    rate_hz: 1000.0
+    executor: single            # single | events
+    model_file: ""              # learnt coupling model (.npz); empty = hand-tuned (or the default model, below)
+    use_learnt_model: false
+    movement_duration: 2.0      # s, tau of a new movement
+    default_goal: [0.5, 0.3, 0.5]
+    gamma: [4000.0, 4000.0, 40.0]   # hand-tuned eq. 5.1b
+    k: 2.0
+    beta: 6.366197723675814     # 20/pi
+    coupling_max: 100.0
+    project_orthogonal: true
+    feature_source: dmp         # dmp | measured
+    phase_stop_gain: 0.0
+    max_velocity: 1.0
+    max_acceleration: 10.0
+    workspace_min: [-0.9, -0.9, 0.05]
+    workspace_max: [0.9, 0.9, 1.2]
+    ee_timeout: 0.03            # s: stale ee_state -> decelerate and hold
+    obstacle_timeout: 0.0
+    status_rate_hz: 10.0
+    markers_rate_hz: 5.0
+    frame_id: world

@@ -1,0 +1,300 @@
+"""``dmp_controller``: the reactive DMP controller as a ROS 2 node (DESIGN.md section 4).
+
+In: ``obstacles`` (MarkerArray, reliable), ``ee_state`` (Odometry, best effort,
+depth 1), ``goal`` (PoseStamped). Out: ``setpoint`` (MultiDOFJointTrajectory,
+one point), ``status`` (DiagnosticStatus, ~10 Hz), ``~/markers`` (planned path
+and coupling vector). Services ``~/start``, ``~/stop``, ``~/reset``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseStamped, Transform, Twist
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..controller import ControllerConfig, ReactiveController
+from ..coupling import CouplingModel, CouplingSafety
+from ..model_files import load_model
+from .markers import apply_marker_array
+from .params import Param, declare_all
+from .runtime import run_node
+
+SPEC = {
+    "rate_hz": Param(1000.0, "control rate", (10.0, 2000.0)),
+    "executor": Param("single", "single | events", choices=("single", "events")),
+    "model_file": Param("", "learnt coupling model (.npz); empty = the default model, else hand-tuned"),
+    "use_learnt_model": Param(False, "use the default learnt model when model_file is empty"),
+    "movement_duration": Param(2.0, "tau of a new movement (s)", (0.1, 60.0)),
+    "default_goal": Param([0.5, 0.3, 0.5], "goal of ~/start (m, world)", (-2.0, 2.0), length=3),
+    "gamma": Param([4000.0, 4000.0, 40.0], "hand-tuned gamma_1..3 (eq. 5.1b)", (0.0, 1e6), length=3),
+    "k": Param(2.0, "hand-tuned distance decay k (1/m)", (0.0, 100.0)),
+    "beta": Param(20.0 / np.pi, "hand-tuned angular decay beta", (0.0, 100.0)),
+    "coupling_max": Param(100.0, "clamp on |C_t|; 0 = none", (0.0, 1e6)),
+    "project_orthogonal": Param(True, "project C_t orthogonal to ydot (ch. 6 convergence)"),
+    "feature_source": Param("dmp", "dmp | measured", choices=("dmp", "measured")),
+    "phase_stop_gain": Param(0.0, "phase stopping alpha (eq. 3.2); 0 = off", (0.0, 1e6)),
+    "max_velocity": Param(1.0, "setpoint speed limit (m/s)", (0.01, 10.0)),
+    "max_acceleration": Param(10.0, "setpoint acceleration limit (m/s^2)", (0.1, 200.0)),
+    "workspace_min": Param([-0.9, -0.9, 0.05], "workspace box lower corner (m)", (-5.0, 5.0), length=3),
+    "workspace_max": Param([0.9, 0.9, 1.2], "workspace box upper corner (m)", (-5.0, 5.0), length=3),
+    "ee_timeout": Param(0.03, "stop and hold when ee_state is older (s)", (0.001, 10.0)),
+    "obstacle_timeout": Param(0.0, "drop obstacles not refreshed within this (s); 0 = keep", (0.0, 3600.0)),
+    "status_rate_hz": Param(10.0, "status rate", (0.1, 100.0)),
+    "markers_rate_hz": Param(5.0, "~/markers rate", (0.0, 100.0)),
+    "frame_id": Param("world", "frame of every message", read_only=True),
+}
+
+LIVE = {"max_velocity", "max_acceleration", "ee_timeout", "phase_stop_gain", "movement_duration",
+        "default_goal", "workspace_min", "workspace_max", "feature_source"}
+
+
+def _extra_check(values):
+    if any(lo >= hi for lo, hi in zip(values["workspace_min"], values["workspace_max"])):
+        return "workspace_min must be below workspace_max on every axis"
+    return None
+
+
+def _config_from(values) -> ControllerConfig:
+    return ControllerConfig(movement_duration=values["movement_duration"],
+                            default_goal=list(values["default_goal"]), max_velocity=values["max_velocity"],
+                            max_acceleration=values["max_acceleration"],
+                            workspace_min=list(values["workspace_min"]), workspace_max=list(values["workspace_max"]),
+                            ee_timeout=values["ee_timeout"], obstacle_timeout=values["obstacle_timeout"],
+                            feature_source=values["feature_source"], phase_stop_gain=values["phase_stop_gain"])
+
+
+class DmpControllerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("dmp_controller", **kwargs)
+        self.values = declare_all(self, SPEC, _extra_check)
+        v = self.values
+        self.executor_kind = v["executor"]
+        self.frame_id = v["frame_id"]
+        safety = CouplingSafety(max_norm=v["coupling_max"], project_orthogonal=v["project_orthogonal"])
+        dmp, coupling, source = load_model(v["model_file"], v["use_learnt_model"], safety)
+        if coupling is None:
+            coupling = CouplingModel.hand_tuned(gamma=tuple(v["gamma"]), k=v["k"], beta=v["beta"], safety=safety)
+            source = f"hand-tuned gamma={list(v['gamma'])}"
+        self.controller = ReactiveController(dmp=dmp, coupling=coupling, config=_config_from(v))
+        self.add_on_set_parameters_callback(self._on_change)
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+        best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+        self.create_subscription(MarkerArray, "obstacles", self._on_obstacles, reliable)
+        self.create_subscription(Odometry, "ee_state", self._on_ee_state, best_effort)
+        self.create_subscription(PoseStamped, "goal", self._on_goal, reliable)
+        self.pub_setpoint = self.create_publisher(MultiDOFJointTrajectory, "setpoint", reliable)
+        self.pub_status = self.create_publisher(DiagnosticStatus, "status", 10)
+        self.pub_markers = self.create_publisher(MarkerArray, "~/markers", 10)
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.create_service(Trigger, "~/stop", self._on_stop)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+
+        # Messages built once and refilled each tick: no allocation of ROS messages on the hot path.
+        self._msg = MultiDOFJointTrajectory()
+        self._msg.header.frame_id = self.frame_id
+        self._point = MultiDOFJointTrajectoryPoint()
+        self._tf, self._vel, self._acc = Transform(), Twist(), Twist()
+        self._tf.rotation.w = 1.0
+        self._point.transforms, self._point.velocities, self._point.accelerations = [self._tf], [self._vel], [self._acc]
+        self._msg.points = [self._point]
+
+        self.period = 1.0 / v["rate_hz"]
+        self._periods = np.zeros(4096)
+        self._n_periods = 0
+        self.ticks = 0
+        self.missed = 0
+        self.overruns = 0
+        self.refused = {}
+        self._last_tick = None
+        self._window_start = time.monotonic()
+        self._window_ticks = 0
+        self.achieved_rate = 0.0
+        self._next_status = 0.0
+        self._next_markers = 0.0
+        self.create_timer(self.period, self._on_timer)
+        self.get_logger().info(f"dmp_controller ready: {v['rate_hz']:.0f} Hz, coupling {source}, "
+                               f"executor {self.executor_kind}")
+
+    # ------------------------------------------------------------ helpers
+    def _now(self) -> float:
+        return time.monotonic()
+
+    def _refuse(self, what: str, reason: str):
+        self.refused[what] = self.refused.get(what, 0) + 1
+        self.get_logger().warn(f"{what} refused: {reason}", throttle_duration_sec=1.0)
+
+    def _on_change(self, params):
+        changed = {p.name: p.value for p in params if p.name in LIVE}
+        if changed:
+            values = {**self.values, **changed}
+            try:
+                config = _config_from(values).validate()
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.values = values
+            self.controller.config = config  # takes effect on the next tick
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------- inputs
+    def _frame_ok(self, header, what) -> bool:
+        if header.frame_id not in (self.frame_id, "/" + self.frame_id):
+            self._refuse(what, f"frame {header.frame_id!r} is not {self.frame_id!r} (no TF here)")
+            return False
+        return True
+
+    def _on_ee_state(self, msg: Odometry):
+        if not self._frame_ok(msg.header, "ee_state"):
+            return
+        p, v = msg.pose.pose.position, msg.twist.twist.linear
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if self._last_stamp is not None and stamp < self._last_stamp:
+            return self._refuse("ee_state", "stamp older than the previous one (out of order)")
+        reason = self.controller.update_measurement([p.x, p.y, p.z], [v.x, v.y, v.z], self._now())
+        if reason:
+            return self._refuse("ee_state", reason)
+        self._last_stamp = stamp
+
+    _last_stamp = None
+
+    def _on_goal(self, msg: PoseStamped):
+        if not self._frame_ok(msg.header, "goal"):
+            return
+        p = msg.pose.position
+        reason = self.controller.set_goal([p.x, p.y, p.z], self._now())
+        if reason:
+            self._refuse("goal", reason)
+
+    def _on_obstacles(self, msg: MarkerArray):
+        problems = apply_marker_array(self.controller.registry, msg, self._now(), self.frame_id)
+        if problems:
+            self._refuse("obstacle", f"{problems[0]} ({len(problems)} in this message)")
+
+    def _on_start(self, request, response):
+        reason = self.controller.start(self._now())
+        response.success = reason is None
+        response.message = reason or f"moving to {list(self.values['default_goal'])}"
+        return response
+
+    def _on_stop(self, request, response):
+        self.controller.stop()
+        response.success, response.message = True, "stopping"
+        return response
+
+    def _on_reset(self, request, response):
+        self.controller.reset()
+        response.success, response.message = True, "reset: holding"
+        return response
+
+    # --------------------------------------------------------------- loop
+    def _on_timer(self):
+        start = self._now()
+        dt = self.period if self._last_tick is None else start - self._last_tick
+        if self._last_tick is not None:
+            self._periods[self._n_periods % len(self._periods)] = dt
+            self._n_periods += 1
+            if dt > 1.5 * self.period:
+                self.missed += int(dt / self.period + 0.5) - 1
+        self._last_tick = start
+        sp = self.controller.tick(start, dt)
+        if sp is not None:
+            self._publish(sp)
+        self.ticks += 1
+        self._window_ticks += 1
+        if start >= self._next_status:
+            self._next_status = start + 1.0 / self.values["status_rate_hz"]
+            self._publish_status(sp, start)
+        if self.values["markers_rate_hz"] > 0 and sp is not None and start >= self._next_markers:
+            self._next_markers = start + 1.0 / self.values["markers_rate_hz"]
+            self._publish_markers(sp)
+        if self._now() - start > self.period:
+            self.overruns += 1
+
+    def _publish(self, sp):
+        self._msg.header.stamp = self.get_clock().now().to_msg()
+        t, v, a = self._tf.translation, self._vel.linear, self._acc.linear
+        t.x, t.y, t.z = float(sp.position[0]), float(sp.position[1]), float(sp.position[2])
+        v.x, v.y, v.z = float(sp.velocity[0]), float(sp.velocity[1]), float(sp.velocity[2])
+        a.x, a.y, a.z = float(sp.acceleration[0]), float(sp.acceleration[1]), float(sp.acceleration[2])
+        self.pub_setpoint.publish(self._msg)
+
+    def _publish_status(self, sp, now):
+        elapsed = now - self._window_start
+        if elapsed > 0:
+            self.achieved_rate = self._window_ticks / elapsed
+        self._window_start, self._window_ticks = now, 0
+        c = self.controller
+        n = min(self._n_periods, len(self._periods))
+        periods = self._periods[:n] * 1e3 if n else np.zeros(1)
+        status = DiagnosticStatus()
+        status.name = "dmp_controller"
+        status.hardware_id = "dmp_controller"
+        stale = c.reason == "end-effector state is stale"
+        status.level = DiagnosticStatus.WARN if (stale or c.mode == "waiting") else DiagnosticStatus.OK
+        status.message = f"{c.mode}: {c.reason}"
+        values = {
+            "mode": c.mode, "reason": c.reason, "stale_ee_state": str(stale).lower(),
+            "phase": f"{sp.phase:.4f}" if sp is not None else "nan",
+            "active_obstacles": str(len(c.obstacles())),
+            "coupling_norm": f"{float(np.linalg.norm(c.last_coupling)):.6g}",
+            "limits_hit": ",".join(f"{k}={v}" for k, v in sorted(c.limit_counts.items())),
+            "last_limits": ",".join(sp.limits) if sp is not None else "",
+            "rate_hz": f"{self.values['rate_hz']:.1f}", "achieved_rate_hz": f"{self.achieved_rate:.1f}",
+            "period_median_ms": f"{float(np.median(periods)):.4f}",
+            "period_p99_ms": f"{float(np.percentile(periods, 99)):.4f}",
+            "missed_ticks": str(self.missed), "overruns": str(self.overruns), "ticks": str(self.ticks),
+            "refused": ",".join(f"{k}={v}" for k, v in sorted(self.refused.items())),
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        self.pub_status.publish(status)
+
+    def _publish_markers(self, sp):
+        c = self.controller
+        stamp = self.get_clock().now().to_msg()
+        path = Marker()
+        path.header.frame_id, path.header.stamp = self.frame_id, stamp
+        path.ns, path.id, path.type, path.action = "planned_path", 0, Marker.LINE_STRIP, Marker.ADD
+        path.scale.x = 0.005
+        path.color.g, path.color.a = 0.8, 1.0
+        path.pose.orientation.w = 1.0
+        if c.state is not None:
+            path.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in self._preview(c)]
+        arrow = Marker()
+        arrow.header.frame_id, arrow.header.stamp = self.frame_id, stamp
+        arrow.ns, arrow.id, arrow.type, arrow.action = "coupling", 0, Marker.ARROW, Marker.ADD
+        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.01, 0.02, 0.02
+        arrow.color.r, arrow.color.a = 1.0, 1.0
+        arrow.pose.orientation.w = 1.0
+        tip = sp.position + 0.002 * sp.coupling
+        arrow.points = [Point(x=float(sp.position[0]), y=float(sp.position[1]), z=float(sp.position[2])),
+                        Point(x=float(tip[0]), y=float(tip[1]), z=float(tip[2]))]
+        self.pub_markers.publish(MarkerArray(markers=[path, arrow]))
+
+    @staticmethod
+    def _preview(c, points: int = 40):
+        """The rest of the nominal movement (no coupling), for RViz."""
+        state = c.state.copy()
+        remaining = max(state.tau * 1.2 - state.t, 0.0)
+        dt = max(remaining / points, 1e-3)
+        out = [state.y.copy()]
+        for _ in range(points):
+            c.dmp.step(state, dt)
+            out.append(state.y.copy())
+        return out
+
+
+def main(args=None):
+    return run_node(DmpControllerNode, "dmp_controller", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,141 @@
+"""ReactiveController core (no ROS): modes, movements, limits, stale state."""
+import numpy as np
+import pytest
+
+from dmp_obstacle_avoidance.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.obstacles import Box, Sphere, min_signed_distance
+
+START = np.array([0.5, -0.3, 0.5])
+GOAL = np.array([0.5, 0.3, 0.5])
+
+
+def run(controller, seconds, t0=0.0, dt=0.001, ideal_arm=True, on_tick=None):
+    """Tick at dt; an ideal arm reports the setpoint as the measured state."""
+    out = []
+    for i in range(int(round(seconds / dt))):
+        now = t0 + (i + 1) * dt
+        sp = controller.tick(now, dt)
+        if ideal_arm and sp is not None:
+            controller.update_measurement(sp.position, sp.velocity, now)
+        if on_tick:
+            on_tick(now, sp)
+        out.append(sp)
+    return out
+
+
+def fresh(**config):
+    c = ReactiveController(config=ControllerConfig(**config))
+    assert c.tick(0.0, 0.001) is None  # nothing before the first end-effector state
+    c.update_measurement(START, None, 0.0)
+    return c
+
+
+def test_holds_before_goal_then_reaches_goal_and_holds():
+    c = fresh()
+    sps = run(c, 0.2)
+    assert all(np.array_equal(sp.position, START) and not sp.velocity.any() for sp in sps)
+    assert c.mode == "holding"
+    assert c.set_goal(GOAL, 0.2) is None
+    sps = run(c, 5.0, t0=0.2)
+    assert c.mode == "holding" and c.reason == "goal reached"
+    assert np.linalg.norm(sps[-1].position - GOAL) < 0.003
+    speeds = np.array([np.linalg.norm(sp.velocity) for sp in sps])
+    assert speeds.max() > 0.3 and speeds[-1] == 0.0
+
+
+def test_avoids_sphere_on_path_and_converges():
+    c = fresh()
+    sphere = Sphere([0.5, 0.0, 0.5], 0.08)
+    c.upsert_obstacle(("scene", 0), sphere, 0.0)
+    c.set_goal(GOAL, 0.0)
+    ys = np.array([sp.position for sp in run(c, 6.0)])
+    assert min_signed_distance([sphere], ys).min() > 0.02
+    assert np.linalg.norm(ys[-1] - GOAL) < 0.003
+    nominal = fresh()
+    nominal.set_goal(GOAL, 0.0)
+    ys0 = np.array([sp.position for sp in run(nominal, 6.0)])
+    assert min_signed_distance([sphere], ys0).min() < 0  # the test can fail
+
+
+def test_retarget_while_moving_is_smooth():
+    c = fresh()
+    c.set_goal(GOAL, 0.0)
+    sps = run(c, 0.8)
+    new_goal = np.array([0.3, 0.3, 0.7])
+    c.set_goal(new_goal, 0.8)
+    sps += run(c, 6.0, t0=0.8)
+    acc = np.array([sp.acceleration for sp in sps])
+    assert np.abs(np.diff(acc, axis=0))[700:].max() < 0.2  # no acceleration step at the new goal
+    assert np.linalg.norm(sps[-1].position - new_goal) < 0.003
+
+
+def test_stop_decelerates_within_the_limit_then_holds():
+    c = fresh(max_acceleration=5.0)
+    c.set_goal(GOAL, 0.0)
+    run(c, 0.9)
+    c.stop()
+    sps = run(c, 0.5, t0=0.9)
+    assert c.mode == "holding"
+    assert max(np.linalg.norm(sp.acceleration) for sp in sps) <= 5.0 + 1e-9
+    assert np.linalg.norm(sps[-1].velocity) == 0.0
+    held = sps[-1].position
+    assert np.allclose(run(c, 0.2, t0=1.4)[-1].position, held)
+
+
+def test_stale_measurement_holds_within_100_ms_and_resumes():
+    c = fresh()
+    c.set_goal(GOAL, 0.0)
+    run(c, 0.8)
+    # the measurement stops arriving at t = 0.8
+    sps = run(c, 0.3, t0=0.8, ideal_arm=False)
+    stopped = [sp for i, sp in enumerate(sps) if i >= 99]
+    assert all(np.linalg.norm(sp.velocity) == 0.0 for sp in stopped)
+    assert c.reason == "end-effector state is stale"
+    c.update_measurement(sps[-1].position, np.zeros(3), 1.1)
+    sps = run(c, 5.0, t0=1.1)
+    assert np.linalg.norm(sps[-1].position - GOAL) < 0.003  # resumed and arrived
+
+
+def test_limits_act_and_are_reported():
+    c = fresh(max_velocity=0.2, workspace_max=[0.9, 0.1, 1.2])
+    c.set_goal([0.5, 0.1, 0.5], 0.0)
+    sps = run(c, 0.01)
+    c.config.workspace_max = [0.9, 0.05, 1.2]  # tighter than the goal: the box clips
+    sps += run(c, 6.0, t0=0.01)
+    assert max(np.linalg.norm(sp.velocity) for sp in sps) <= 0.2 + 1e-12
+    assert any("velocity" in sp.limits for sp in sps)
+    assert all(sp.position[1] <= 0.05 + 1e-12 for sp in sps)
+    assert c.limit_counts["workspace"] > 0 and c.limit_counts["velocity"] > 0
+
+
+def test_refuses_bad_inputs_and_output_stays_finite():
+    c = fresh()
+    assert "not finite" in c.update_measurement([np.nan, 0, 0], None, 1.0)
+    assert "out of order" in c.update_measurement(START, None, -1.0)
+    assert "not finite" in c.set_goal([np.inf, 0, 0], 0.0)
+    assert "workspace" in c.set_goal([5.0, 0, 0], 0.0)
+    # degenerate obstacles: the arm on an obstacle's centre, inside a box
+    c.upsert_obstacle("s", Sphere(START, 0.05), 0.0)
+    c.upsert_obstacle("b", Box(START + [0, 0.1, 0], [0.3, 0.05, 0.3]), 0.0)
+    c.set_goal(GOAL, 0.0)
+    for sp in run(c, 4.0, dt=0.001) + run(c, 0.5, t0=4.0, dt=0.05):
+        assert np.all(np.isfinite(sp.position)) and np.all(np.isfinite(sp.velocity))
+        assert np.linalg.norm(sp.acceleration) <= c.config.max_acceleration + 1e-9
+
+
+def test_reset_and_start():
+    c = fresh(default_goal=[0.4, 0.2, 0.6])
+    c.start(0.0)
+    run(c, 0.5)
+    c.reset()
+    assert c.mode == "holding" and c.goal is None
+    c.start(0.5)
+    sps = run(c, 5.0, t0=0.5)
+    assert np.linalg.norm(sps[-1].position - [0.4, 0.2, 0.6]) < 0.003
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="workspace"):
+        ControllerConfig(workspace_min=[0, 0, 0], workspace_max=[1, -1, 1]).validate()
+    with pytest.raises(ValueError, match="feature_source"):
+        ControllerConfig(feature_source="camera").validate()

@@ -1,0 +1,274 @@
+"""dmp_controller as a separate process, driven over DDS by a test client."""
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ros_helpers import ROOT, node_process, ros_env, spin_until, unique_domain
+
+CONFIG = str(ROOT / "config" / "controller.yaml")
+START = np.array([0.5, -0.3, 0.5])
+GOAL = np.array([0.5, 0.3, 0.5])
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class Client:
+    """The test's side: a static (or stopped) ee_state feed, setpoint and status recorders."""
+
+    def __init__(self, domain):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("controller_test", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.setpoints, self.statuses = [], []
+        self.node.create_subscription(MultiDOFJointTrajectory, "setpoint",
+                                      lambda m: self.setpoints.append((time.monotonic(), m)), RELIABLE)
+        self.node.create_subscription(DiagnosticStatus, "status", lambda m: self.statuses.append(m), 10)
+        self.pub_ee = self.node.create_publisher(Odometry, "ee_state", 10)
+        self.pub_goal = self.node.create_publisher(PoseStamped, "goal", RELIABLE)
+        self.pub_obstacles = self.node.create_publisher(MarkerArray, "obstacles", RELIABLE)
+        self.ee_position = START.copy()
+        self.feeding = True
+        self.ee_stamp_offset = 0.0
+        self.node.create_timer(0.002, self._feed)
+
+    def _feed(self):
+        if not self.feeding:
+            return
+        msg = Odometry()
+        msg.header.frame_id = "world"
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = map(float, self.ee_position)
+        self.pub_ee.publish(msg)
+
+    def spin(self, seconds):
+        spin_until(self.executor, lambda: False, seconds)
+
+    def wait(self, predicate, timeout=20.0):
+        return spin_until(self.executor, predicate, timeout)
+
+    def goal(self, goal, frame="world"):
+        msg = PoseStamped()
+        msg.header.frame_id = frame
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, goal)
+        self.pub_goal.publish(msg)
+
+    def status_value(self, key, status=None):
+        status = status or self.statuses[-1]
+        return {kv.key: kv.value for kv in status.values}[key]
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def client():
+    domain = unique_domain()
+    c = Client(domain)
+    c.domain = domain
+    yield c
+    c.close()
+
+
+def position(msg):
+    t = msg.points[0].transforms[0].translation
+    return np.array([t.x, t.y, t.z])
+
+
+def velocity(msg):
+    v = msg.points[0].velocities[0].linear
+    return np.array([v.x, v.y, v.z])
+
+
+def acceleration(msg):
+    a = msg.points[0].accelerations[0].linear
+    return np.array([a.x, a.y, a.z])
+
+
+def sphere_marker(centre, radius, mid=0, ns="scene", action=Marker.ADD):
+    m = Marker()
+    m.header.frame_id = "world"
+    m.ns, m.id, m.type, m.action = ns, mid, Marker.SPHERE, action
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = map(float, centre)
+    m.pose.orientation.w = 1.0
+    m.scale.x = m.scale.y = m.scale.z = 2 * radius
+    return m
+
+
+@pytest.mark.parametrize("rate", [500.0, 1000.0])
+def test_publishes_at_configured_rate(client, tmp_path, rate):
+    args = ["dmp_controller", "--ros-args", "--params-file", CONFIG, "-p", f"rate_hz:={rate}"]
+    with node_process(args, client.domain, tmp_path / "ctrl.log"):
+        assert client.wait(lambda: len(client.setpoints) > 50), (tmp_path / "ctrl.log").read_text()
+        client.setpoints.clear()
+        client.spin(5.0)
+        received = len(client.setpoints)
+        assert received >= 0.9 * rate * 5.0, f"{received} setpoints in 5 s at {rate} Hz"
+        achieved = float(client.status_value("achieved_rate_hz"))
+        assert achieved >= 0.9 * rate
+        assert float(client.status_value("rate_hz")) == rate
+
+
+def test_follows_dmp_reacts_to_obstacle_and_delete_restores(client, tmp_path):
+    with node_process(["dmp_controller", "--ros-args", "--params-file", CONFIG], client.domain, tmp_path / "c.log"):
+        assert client.wait(lambda: len(client.setpoints) > 20 and client.pub_goal.get_subscription_count() > 0)
+        # before any goal: holding the measured position
+        assert np.allclose(position(client.setpoints[-1][1]), START, atol=1e-9)
+        client.goal(GOAL)
+        assert client.wait(lambda: position(client.setpoints[-1][1])[1] > START[1] + 0.1)
+        ys = np.array([position(m)[1] for _, m in client.setpoints])
+        # monotonically towards the goal (the min-jerk primitive starts with a 4 um
+        # backward transient: its forcing-term fit is 1.2 % off at phase 1)
+        assert np.all(np.diff(ys) >= -1e-5)
+        # an obstacle just ahead: the acceleration changes within 2 ticks of its arrival
+        ahead = position(client.setpoints[-1][1]) + np.array([0.0, 0.06, 0.01])
+        n_before = len(client.setpoints)
+        sent = time.monotonic()
+        client.pub_obstacles.publish(MarkerArray(markers=[sphere_marker(ahead, 0.03)]))
+        client.spin(0.1)
+        accel = np.array([acceleration(m) for _, m in client.setpoints[n_before - 3:]])
+        stamps = [t for t, _ in client.setpoints[n_before - 3:]]
+        jumps = np.linalg.norm(np.diff(accel, axis=0), axis=1)
+        nominal = jumps[:2].max()
+        first = next(i for i, j in enumerate(jumps) if j > max(20 * nominal, 0.5))
+        after_arrival = sum(1 for t in stamps[1:first + 1] if t > sent)
+        assert after_arrival <= 3  # 2 ticks, plus one for DDS delivery between publish and tick
+        assert client.wait(lambda: float(client.status_value("coupling_norm")) > 0, 2.0)
+        assert client.status_value("active_obstacles") == "1"
+        client.pub_obstacles.publish(MarkerArray(markers=[sphere_marker(ahead, 0.03, action=Marker.DELETE)]))
+        assert client.wait(lambda: client.status_value("active_obstacles") == "0"
+                           and float(client.status_value("coupling_norm")) == 0.0, 2.0)
+        # and it still arrives at the goal, then holds
+        assert client.wait(lambda: np.linalg.norm(position(client.setpoints[-1][1]) - GOAL) < 0.003, 10.0)
+        assert client.wait(lambda: client.status_value("mode") == "holding", 5.0)
+
+
+def test_fuzzed_inputs_never_crash_or_break_limits(client, tmp_path):
+    with node_process(["dmp_controller", "--ros-args", "--params-file", CONFIG], client.domain,
+                      tmp_path / "c.log") as proc:
+        assert client.wait(lambda: len(client.setpoints) > 20 and client.pub_obstacles.get_subscription_count() > 0)
+        client.goal(GOAL)
+        rng = np.random.default_rng(5)
+        nasty = [float("nan"), float("inf"), -float("inf"), 0.0, -1.0, 1e300]
+        for round_ in range(20):
+            markers = []
+            for i in range(10):
+                m = sphere_marker(rng.normal(0.5, 0.2, 3), abs(rng.normal(0.05, 0.02)), mid=i)
+                m.type = int(rng.choice([Marker.SPHERE, Marker.CUBE, Marker.CYLINDER, Marker.ARROW, 99]))
+                if rng.random() < 0.5:
+                    setattr(m.pose.position, "xyz"[rng.integers(3)], float(rng.choice(nasty)))
+                if rng.random() < 0.3:
+                    m.scale.y = float(rng.choice(nasty))
+                if rng.random() < 0.2:
+                    m.pose.orientation.x, m.pose.orientation.w = 3.0, 3.0
+                if rng.random() < 0.2:
+                    m.header.frame_id = "base_link"
+                markers.append(m)
+            client.pub_obstacles.publish(MarkerArray(markers=markers))
+            client.pub_obstacles.publish(MarkerArray())  # empty
+            client.goal([float("nan"), 0.0, 0.5])
+            client.goal([5.0, 5.0, 5.0])
+            client.goal(GOAL, frame="map")
+            client.ee_position = START + rng.normal(0, 0.01, 3)
+            if round_ % 5 == 0:
+                client.ee_position = np.array([float("nan"), 0.0, 0.0])
+            client.spin(0.05)
+            client.ee_position = START.copy()
+        crowd = [sphere_marker([0.2 + 0.003 * i, 0.5, 0.9], 0.01, mid=1000 + i) for i in range(200)]
+        client.pub_obstacles.publish(MarkerArray(markers=crowd))
+        # out-of-order stamps: an ee_state from the past
+        old = Odometry()
+        old.header.frame_id = "world"
+        old.pose.pose.position.x = 0.1
+        client.pub_ee.publish(old)
+        client.spin(1.5)
+        assert proc.poll() is None, "controller died"
+        assert len(client.setpoints) > 1000
+        for _, m in client.setpoints:
+            p, v, a = position(m), velocity(m), acceleration(m)
+            assert np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and np.all(np.isfinite(a))
+            assert np.linalg.norm(v) <= 1.0 + 1e-9 and np.linalg.norm(a) <= 10.0 + 1e-9
+            assert np.all(p >= [-0.9, -0.9, 0.05]) and np.all(p <= [0.9, 0.9, 1.2])
+        assert int(client.status_value("active_obstacles")) >= 200
+    log = (tmp_path / "c.log").read_text()
+    assert "refused" in log and "Traceback" not in log
+
+
+def call(client, srv_type, name, request, timeout=10.0):
+    cli = client.node.create_client(srv_type, name)
+    assert cli.wait_for_service(timeout_sec=timeout), name
+    future = cli.call_async(request)
+    assert client.wait(future.done, timeout)
+    return future.result()
+
+
+def test_parameters_services_and_stale_state(client, tmp_path):
+    args = ["dmp_controller", "--ros-args", "--params-file", CONFIG, "-p", "movement_duration:=1.5"]
+    with node_process(args, client.domain, tmp_path / "c.log"):
+        assert client.wait(lambda: len(client.setpoints) > 20)
+        got = call(client, GetParameters, "/dmp_controller/get_parameters",
+                   GetParameters.Request(names=["movement_duration", "max_acceleration", "gamma"]))
+        assert got.values[0].double_value == 1.5
+        assert got.values[1].double_value == 10.0
+        assert list(got.values[2].double_array_value) == [4000.0, 4000.0, 40.0]
+        bad = call(client, SetParameters, "/dmp_controller/set_parameters",
+                   SetParameters.Request(parameters=[Parameter("max_velocity", value=-2.0).to_parameter_msg()]))
+        assert not bad.results[0].successful and "max_velocity" in bad.results[0].reason
+        bad = call(client, SetParameters, "/dmp_controller/set_parameters",
+                   SetParameters.Request(parameters=[Parameter("workspace_min", value=[1.0, 1.0, 1.0]).to_parameter_msg()]))
+        assert not bad.results[0].successful and "workspace" in bad.results[0].reason
+        ok = call(client, SetParameters, "/dmp_controller/set_parameters",
+                  SetParameters.Request(parameters=[Parameter("max_velocity", value=0.2).to_parameter_msg()]))
+        assert ok.results[0].successful
+        started = call(client, Trigger, "/dmp_controller/start", Trigger.Request())
+        assert started.success
+        client.spin(0.8)
+        speeds = [np.linalg.norm(velocity(m)) for _, m in client.setpoints[-300:]]
+        assert 0.19 < max(speeds) <= 0.2 + 1e-9  # the new limit acted on the next ticks
+        # the ee_state publisher stops: hold within 100 ms, and say so
+        client.feeding = False
+        stopped = time.monotonic()
+        client.spin(0.4)
+        late = [m for t, m in client.setpoints if t > stopped + 0.1]
+        assert late and all(np.linalg.norm(velocity(m)) == 0.0 for m in late)
+        assert client.status_value("stale_ee_state") == "true"
+        assert client.statuses[-1].level == DiagnosticStatus.WARN
+        # the feed returns: the movement resumes towards the default goal
+        client.feeding = True
+        assert client.wait(lambda: np.linalg.norm(velocity(client.setpoints[-1][1])) > 0.05, 3.0)
+        assert call(client, Trigger, "/dmp_controller/stop", Trigger.Request()).success
+        assert client.wait(lambda: client.status_value("mode") == "holding", 3.0)
+        assert call(client, Trigger, "/dmp_controller/reset", Trigger.Request()).success
+
+
+def test_bad_configuration_exits_with_reason(tmp_path):
+    import subprocess
+    import sys
+    import os
+    exe = os.path.join(os.path.dirname(sys.executable), "dmp_controller")
+    bad_yaml = tmp_path / "bad.yaml"
+    bad_yaml.write_text("dmp_controller:\n  ros__parameters:\n    rate_hz: [1, 2\n")
+    cases = [(["--ros-args", "--params-file", str(bad_yaml)], "params file"),
+             (["--ros-args", "-p", "rate_hz:=5000.0"], "rate_hz"),
+             (["--ros-args", "-p", "rate_hz:=500"], "rate_hz"),  # an integer for a double
+             (["--ros-args", "-p", "executor:=threads"], "executor"),
+             (["--ros-args", "-p", "model_file:=/nonexistent.npz"], "no such model file")]
+    for args, reason in cases:
+        result = subprocess.run([exe, *args], env=ros_env(unique_domain()), capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2, (args, result.stderr)
+        assert "configuration error" in result.stderr and reason in result.stderr, result.stderr
+        assert "Traceback" not in result.stderr
