@@ -1,9 +1,12 @@
 """The ``dmp-oa`` command line.
 
-``dmp-oa demo`` learns a DMP from the bundled demonstration, unrolls it
-without and with an obstacle on its path (hand-tuned coupling of eq. 5.1b and
-the Pastor term for comparison), prints the outcome and writes plots to
-``out/demo/offline``.
+* ``demo``: learn a DMP from the bundled demonstration, unroll it without and
+  with an obstacle on its path (hand-tuned eq. 5.1b coupling and the Pastor
+  term for comparison), print the outcome, write plots to ``out/demo/offline``.
+* ``generate-demos``: a human-like demonstration set (fig. 7.3 set-up).
+* ``learn``: baseline DMP + coupling model from a demonstration set -> ``.npz``.
+* ``evaluate``: the Table 7.1 analogue, fit and unrolling plots, per-trial metrics.
+* ``rollout``: unroll a model through a scene YAML offline -> ``t,x,y,z`` CSV.
 """
 from __future__ import annotations
 
@@ -90,6 +93,80 @@ def cmd_demo(args) -> int:
     return 1 if failed else 0
 
 
+def _progress(message: str):
+    print(f"  {message}", flush=True)
+
+
+def cmd_generate_demos(args) -> int:
+    from .demo_generator import SHAPES, generate_demo_set
+    from .demonstrations import load_demo_set
+    shapes = args.shapes or list(SHAPES)
+    folder = generate_demo_set(args.out, seed=args.seed, n_subjects=args.subjects, shapes=shapes,
+                               repetitions=args.repetitions, mixed_modes=args.mixed_modes)
+    demo_set = load_demo_set(folder)
+    print(f"Wrote {len(demo_set.trials)} trials ({len(demo_set.baseline())} baseline, "
+          f"{len(demo_set.with_obstacles())} with obstacles: {', '.join(shapes)}) to {folder}")
+    return 0
+
+
+def _select(demo_set, shapes):
+    from .demonstrations import DemoSet
+    if not shapes:
+        return demo_set
+    kept = [tr for tr in demo_set.with_obstacles() if tr.obstacles[0].kind in shapes]
+    return DemoSet(demo_set.baseline() + kept, demo_set.root)
+
+
+def cmd_learn(args) -> int:
+    import time
+    from .coupling_learning import learn_coupling
+    from .demonstrations import load_demo_set
+    from .features import FeatureBasis
+    from .model_files import save_model
+    demo_set = _select(load_demo_set(args.demos), args.shapes)
+    if args.held_out_every > 0:  # the trials `dmp-oa evaluate` scores are kept out of training
+        demo_set, held = demo_set.split(args.held_out_every)
+        print(f"Holding out {len(held.trials)} obstacle trials (every {args.held_out_every}th) for evaluation")
+    basis = FeatureBasis.from_config(args.basis) if args.basis else FeatureBasis.default()
+    start = time.perf_counter()
+    print(f"Learning ({args.method}, {args.structure}, {args.corrective} corrective iterations) "
+          f"from {args.demos}:")
+    dmp, model, reports, _ = learn_coupling(demo_set, basis, method=args.method, structure=args.structure,
+                                            corrective_iterations=args.corrective, progress=_progress)
+    path = save_model(args.out, dmp, model, {"demos": str(args.demos), "shapes": args.shapes or "all",
+                                             "held_out_every": args.held_out_every})
+    print(f"{'axis':<5} {'w_min':>10} {'w_max':>10} {'MSE':>9} {'active':>7}")
+    for axis, r in zip("xyz", reports):
+        print(f"{axis:<5} {r.w_min:>10.3g} {r.w_max:>10.3g} {r.mse:>9.3g} {r.active:>7d}")
+    print(f"Wrote {path} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from .evaluation import write_report
+    report = write_report(args.model, args.demos, args.out, shapes=args.shapes, progress=_progress)
+    print(f"Wrote {report}")
+    return 0
+
+
+def cmd_rollout(args) -> int:
+    from .demonstrations import write_trial_csv
+    from .model_files import load_model_file
+    from .obstacles import min_signed_distance
+    from .scene import load_scene, unroll_scene
+    dmp, model = load_model_file(args.model)
+    scene = load_scene(args.scene)
+    traj = unroll_scene(dmp, model, scene, dt=args.dt)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_trial_csv(out, traj.t, traj.y)
+    clearance = min(float(min_signed_distance(scene.obstacles_at(t), y[None])[0])
+                    for t, y in zip(traj.t, traj.y)) if scene.obstacles else float("inf")
+    print(f"Unrolled {scene.name}: {len(traj.t)} samples, goal error "
+          f"{1000 * np.linalg.norm(traj.y[-1] - scene.goal):.2f} mm, min clearance {1000 * clearance:.1f} mm -> {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dmp-oa", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -98,6 +175,41 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--radius", type=float, default=0.06, help="sphere radius in metres")
     demo.add_argument("--out", default="out/demo/offline", help="output folder")
     demo.set_defaults(func=cmd_demo)
+
+    gen = sub.add_parser("generate-demos", help="write a human-like demonstration set")
+    gen.add_argument("--out", required=True)
+    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("--subjects", type=int, default=4)
+    gen.add_argument("--shapes", nargs="+", choices=["sphere", "cylinder", "ellipsoid", "box"])
+    gen.add_argument("--repetitions", type=int, default=2)
+    gen.add_argument("--mixed-modes", action="store_true", help="subjects differ in going over/around ellipsoids")
+    gen.set_defaults(func=cmd_generate_demos)
+
+    learn = sub.add_parser("learn", help="learn a coupling model from a demonstration set")
+    learn.add_argument("demos")
+    learn.add_argument("--out", required=True)
+    learn.add_argument("--method", choices=["ridge", "ard", "bounded"], default="ridge")
+    learn.add_argument("--structure", choices=["per_axis", "shared"], default="per_axis")
+    learn.add_argument("--corrective", type=int, default=2, help="corrective (DAgger) iterations")
+    learn.add_argument("--basis", help="feature basis YAML")
+    learn.add_argument("--shapes", nargs="+", help="learn from trials with these obstacle shapes only")
+    learn.add_argument("--held-out-every", type=int, default=5,
+                       help="keep every n-th obstacle trial out of training (0: train on all)")
+    learn.set_defaults(func=cmd_learn)
+
+    ev = sub.add_parser("evaluate", help="report: Table 7.1 analogue, fits, unrolled trials")
+    ev.add_argument("model")
+    ev.add_argument("demos")
+    ev.add_argument("--out", required=True)
+    ev.add_argument("--shapes", nargs="+")
+    ev.set_defaults(func=cmd_evaluate)
+
+    roll = sub.add_parser("rollout", help="unroll a model through a scene offline")
+    roll.add_argument("model")
+    roll.add_argument("--scene", required=True)
+    roll.add_argument("--out", required=True)
+    roll.add_argument("--dt", type=float, default=0.001)
+    roll.set_defaults(func=cmd_rollout)
     return parser
 
 

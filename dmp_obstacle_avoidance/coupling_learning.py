@@ -40,6 +40,11 @@ from .learning import GramStats, fit_ard, fit_bounded, fit_ridge
 from .obstacles import min_signed_distance
 
 METHODS = ("ridge", "ard", "bounded")
+#: ``per_axis``: each output axis regresses on all three components of every
+#: feature (thesis 5.2, 615 weights by default). ``shared``: one gamma per vector
+#: feature for all axes, the form of eq. 5.1b (205 weights): rotation-equivariant,
+#: so what is learnt on one path and direction carries over to the others.
+STRUCTURES = ("per_axis", "shared")
 
 
 def baseline_dmp(demo_set: DemoSet, n_basis: int = 50) -> DMP:
@@ -82,7 +87,7 @@ class TrainingData:
         return self.X / self.scale
 
 
-def training_data(dmp: DMP, basis: FeatureBasis, trials: List[Trial]) -> TrainingData:
+def training_data(dmp: DMP, basis: FeatureBasis, trials: List[Trial], structure: str = "per_axis") -> TrainingData:
     rows, outs, targets = [], [], []
     for trial in trials:
         tt = coupling_targets(dmp, trial)
@@ -94,6 +99,8 @@ def training_data(dmp: DMP, basis: FeatureBasis, trials: List[Trial]) -> Trainin
         raise ValueError("no obstacle trials to learn from")
     X = np.vstack(rows)
     scale = np.sqrt(np.mean(X * X, axis=0))
+    if structure == "shared":  # one scale per vector feature keeps the model equivariant
+        scale = np.repeat(np.sqrt(np.mean(scale.reshape(-1, 3) ** 2, axis=1)), 3)
     scale = np.where(scale > 1e-12, scale, 1.0)
     return TrainingData(X, np.vstack(outs), scale, targets)
 
@@ -118,6 +125,15 @@ class NormalEquations:
     def axis(self, a: int) -> GramStats:
         return GramStats(self.gram, self.xt[:, a], float(self.tt[a]), self.n, float(self.t_sum[a]))
 
+    def shared(self) -> GramStats:
+        """The stacked three-axis problem of one gamma per vector feature:
+        regressor index 3 j + a holds component a of feature j."""
+        m = self.gram.shape[0] // 3
+        g = self.gram.reshape(m, 3, m, 3)
+        gram = np.einsum("iaja->ij", g)
+        xt = np.einsum("iaa->i", self.xt.reshape(m, 3, 3))
+        return GramStats(gram, xt, float(self.tt.sum()), 3 * self.n, float(self.t_sum.sum()))
+
 
 @dataclass
 class AxisReport:
@@ -127,12 +143,36 @@ class AxisReport:
     active: int
 
 
+def _fit_one(stats: GramStats, method: str, lam: float, callback, ard_options) -> np.ndarray:
+    if method == "ridge":
+        return fit_ridge(None, None, lam=lam, stats=stats)
+    if method == "ard":
+        return fit_ard(stats=stats, progress=callback, **ard_options).weights
+    return fit_bounded(stats=stats, lam=lam, progress=callback, **ard_options).weights
+
+
 def fit_weights(equations: NormalEquations, method: str = "bounded", ridge_lam: float = 0.006,
-                progress: Optional[Callable[[str], None]] = None, **ard_options):
-    """Per-axis weights (3, M) on the scaled regressors, and a Table 7.1 row per axis."""
+                progress: Optional[Callable[[str], None]] = None, structure: str = "per_axis", **ard_options):
+    """Weights (3, M) on the scaled regressors, and a Table 7.1 row per axis."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if structure not in STRUCTURES:
+        raise ValueError(f"structure must be one of {STRUCTURES}, got {structure!r}")
     lam = ridge_lam * equations.n
+    if structure == "shared":
+        callback = None if progress is None else (
+            lambda it, n, ch: progress(f"shared: ARD iteration {it}, {n} active, change {ch:.3g}"))
+        gamma = _fit_one(equations.shared(), method, 3 * lam, callback, ard_options)
+        weights = np.zeros((3, equations.gram.shape[0]))
+        for a in range(3):
+            weights[a, a::3] = gamma
+        reports = []
+        for a in range(3):
+            stats = equations.axis(a)
+            w = weights[a]
+            reports.append(AxisReport(float(gamma.min()), float(gamma.max()), float(stats.residual(w) / stats.n),
+                                      int(np.count_nonzero(gamma))))
+        return weights, reports
     weights = np.zeros((3, equations.gram.shape[0]))
     reports = []
     for axis in range(3):
@@ -140,12 +180,7 @@ def fit_weights(equations: NormalEquations, method: str = "bounded", ridge_lam: 
         callback = None
         if progress is not None:
             callback = lambda it, n, ch, a=axis: progress(f"axis {'xyz'[a]}: ARD iteration {it}, {n} active, change {ch:.3g}")
-        if method == "ridge":
-            w = fit_ridge(None, None, lam=lam, stats=stats)
-        elif method == "ard":
-            w = fit_ard(stats=stats, progress=callback, **ard_options).weights
-        else:
-            w = fit_bounded(stats=stats, lam=lam, progress=callback, **ard_options).weights
+        w = _fit_one(stats, method, lam, callback, ard_options)
         weights[axis] = w
         residual = stats.residual(w) / stats.n
         reports.append(AxisReport(float(w.min()), float(w.max()), float(residual), int(np.count_nonzero(w))))
@@ -167,7 +202,7 @@ def corrective_samples(dmp: DMP, model: CouplingModel, tt: TrialTargets, gain: f
 def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, method: str = "ridge",
                    safety: Optional[CouplingSafety] = None, corrective_iterations: int = 2,
                    corrective_gain: float = 100.0, progress: Optional[Callable[[str], None]] = None,
-                   **fit_options):
+                   structure: str = "per_axis", **fit_options):
     """Baseline DMP + coupling model from a demonstration set.
 
     ``safety`` defaults to the clamp plus the orthogonal projection: unrolled
@@ -177,7 +212,8 @@ def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, meth
     safety = safety or CouplingSafety(max_norm=200.0, project_orthogonal=True)
     say = progress or (lambda message: None)
     dmp = baseline_dmp(demo_set)
-    data = training_data(dmp, basis, demo_set.with_obstacles())
+    data = training_data(dmp, basis, demo_set.with_obstacles(), structure)
+    fit_options["structure"] = structure
     equations = NormalEquations(basis.n_regressors)
     equations.add(data.scaled(), data.T)
     say(f"{len(data.targets)} obstacle trials, {len(data.T)} samples, {basis.n_regressors} regressors")
@@ -196,7 +232,7 @@ def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, meth
             added += len(C)
         say(f"corrective iteration {iteration + 1}/{corrective_iterations}: {added} unrolled states added")
         weights, reports = fit_weights(equations, method, progress=progress, **fit_options)
-    metadata = {"method": method, "n_samples": int(equations.n), "n_trials": len(data.targets),
+    metadata = {"method": method, "structure": structure, "n_samples": int(equations.n), "n_trials": len(data.targets),
                 "corrective_iterations": int(corrective_iterations),
                 "training_mse": [r.mse for r in reports], "active": [r.active for r in reports],
                 "w_min": [r.w_min for r in reports], "w_max": [r.w_max for r in reports],

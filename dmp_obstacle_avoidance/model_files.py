@@ -31,14 +31,17 @@ def save_model(path, dmp: DMP, model: CouplingModel, metadata: Optional[dict] = 
     path.parent.mkdir(parents=True, exist_ok=True)
     dmp_data = {f"dmp.{k}": np.asarray(v) for k, v in dmp.to_dict().items()}
     meta = {**model.metadata, **(metadata or {})}
+    from dataclasses import asdict
     np.savez(path, format=np.asarray(FORMAT), version=np.asarray(VERSION),
              weights=model.weights, feature_scale=model.feature_scale,
+             safety=np.asarray(json.dumps(asdict(model.safety))),
              basis=np.asarray(json.dumps(model.basis.to_dict())),
              metadata=np.asarray(json.dumps(meta, default=float)), **dmp_data)
     return path
 
 
 def load_model_file(path, safety: Optional[CouplingSafety] = None) -> Tuple[DMP, CouplingModel]:
+    """``(dmp, coupling model)``; ``safety`` overrides the filter stored with the model."""
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(f"{path}: no such model file")
@@ -55,10 +58,12 @@ def load_model_file(path, safety: Optional[CouplingSafety] = None) -> Tuple[DMP,
         basis = FeatureBasis.from_config(json.loads(str(arrays["basis"])))
         metadata = json.loads(str(arrays["metadata"]))
         dmp = DMP.from_dict({k[4:]: v for k, v in arrays.items() if k.startswith("dmp.")})
+        if safety is None and "safety" in arrays:
+            safety = CouplingSafety(**json.loads(str(arrays["safety"])))
         model = CouplingModel(basis, arrays["weights"], arrays["feature_scale"], safety=safety, metadata=metadata)
     except KeyError as exc:
         raise ModelFileError(f"{path}: model file is missing {exc}") from None
-    except (ValueError, json.JSONDecodeError) as exc:
+    except (ValueError, TypeError, json.JSONDecodeError) as exc:
         if isinstance(exc, ModelFileError):
             raise
         raise ModelFileError(f"{path}: {exc}") from None

@@ -67,3 +67,20 @@ def test_no_divergence_on_random_unseen_scenes(learnt):
         assert np.all(np.isfinite(traj.y))
         assert np.abs(traj.y - goal).max() < 1.0
         assert np.linalg.norm(traj.y[-1] - goal) < 0.01
+
+
+def test_shared_structure_is_rotation_equivariant(sphere_set):
+    from scipy.spatial.transform import Rotation
+    train, _ = sphere_set
+    dmp, model, _, _ = learn_coupling(train, method="ridge", corrective_iterations=0, structure="shared")
+    W = model.weights
+    assert np.all(W[0, 1::3] == 0) and np.all(W[0, 2::3] == 0)
+    assert np.array_equal(W[0, 0::3], W[1, 1::3]) and np.array_equal(W[0, 0::3], W[2, 2::3])
+    # rotating the whole scene rotates the coupling term (no obstacle near the goal: no goal weighting)
+    R = Rotation.from_euler("xyz", [0.4, -0.2, 1.0])
+    y, yd, centre = np.array([0.1, 0.0, 0.0]), np.array([1.0, 0.2, 0.0]), np.array([0.3, 0.05, 0.02])
+    c = model.raw(y, yd, [Sphere(centre, 0.06)])
+    # (the sphere turns with the scene: its surface points are its local axis ends)
+    c_rot = model.raw(R.apply(y), R.apply(yd), [Sphere(R.apply(centre), 0.06, orientation=R.as_quat())])
+    assert np.linalg.norm(c) > 0.1
+    assert np.allclose(c_rot, R.apply(c), atol=1e-9 * np.linalg.norm(c) + 1e-9)

@@ -59,3 +59,14 @@ def test_bad_files_raise_clear_errors(saved, tmp_path):
     np.savez(pickled, **{**data, "metadata": np.array([{"a": 1}], dtype=object)})
     with pytest.raises(ModelFileError):
         load_model_file(pickled)  # allow_pickle=False refuses object arrays
+
+
+def test_safety_filter_is_stored_with_the_model(tmp_path):
+    basis = FeatureBasis.from_config({"k": [1], "beta": [1.0], "n_surface_points": 0})
+    model = CouplingModel(basis, np.ones((3, basis.n_regressors)),
+                          safety=CouplingSafety(max_norm=7.0, project_orthogonal=True))
+    path = save_model(tmp_path / "s.npz", DMP.minimum_jerk(1.0), model)
+    _, loaded = load_model_file(path)
+    assert loaded.safety.max_norm == 7.0 and loaded.safety.project_orthogonal
+    _, overridden = load_model_file(path, CouplingSafety())
+    assert not overridden.safety.project_orthogonal
