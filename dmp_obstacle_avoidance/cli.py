@@ -7,6 +7,7 @@
 * ``learn``: baseline DMP + coupling model from a demonstration set -> ``.npz``.
 * ``evaluate``: the Table 7.1 analogue, fit and unrolling plots, per-trial metrics.
 * ``rollout``: unroll a model through a scene YAML offline -> ``t,x,y,z`` CSV.
+* ``import-bag``: append a rosbag2 recording of a demonstration to a set.
 """
 from __future__ import annotations
 
@@ -167,6 +168,15 @@ def cmd_rollout(args) -> int:
     return 0
 
 
+def cmd_import_bag(args) -> int:
+    from .rosbag_import import import_bag
+    trial = import_bag(args.bag, args.demos, args.hand_topic, args.obstacles_topic, args.subject, args.path,
+                       args.direction)
+    print(f"Imported {trial.file}: {len(trial.t)} samples over {trial.duration:.2f} s, {trial.kind}, "
+          f"{len(trial.obstacles)} obstacles -> {args.demos}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dmp-oa", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -203,6 +213,16 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", required=True)
     ev.add_argument("--shapes", nargs="+")
     ev.set_defaults(func=cmd_evaluate)
+
+    bag = sub.add_parser("import-bag", help="append a rosbag2 recording (sqlite3 or MCAP) to a demonstration set")
+    bag.add_argument("bag")
+    bag.add_argument("--demos", required=True)
+    bag.add_argument("--hand-topic", default="/hand")
+    bag.add_argument("--obstacles-topic", default="/obstacles")
+    bag.add_argument("--subject", default="")
+    bag.add_argument("--path", type=int, default=0)
+    bag.add_argument("--direction", default="forward", choices=["forward", "backward"])
+    bag.set_defaults(func=cmd_import_bag)
 
     roll = sub.add_parser("rollout", help="unroll a model through a scene offline")
     roll.add_argument("model")
