@@ -133,7 +133,8 @@ def cmd_learn(args) -> int:
     print(f"Learning ({args.method}, {args.structure}, {args.corrective} corrective iterations) "
           f"from {args.demos}:")
     dmp, model, reports, _ = learn_coupling(demo_set, basis, method=args.method, structure=args.structure,
-                                            corrective_iterations=args.corrective, progress=_progress)
+                                            corrective_iterations=args.corrective, prior=args.prior,
+                                            progress=_progress)
     path = save_model(args.out, dmp, model, {"demos": str(args.demos), "shapes": args.shapes or "all",
                                              "held_out_every": args.held_out_every})
     print(f"{'axis':<5} {'w_min':>10} {'w_max':>10} {'MSE':>9} {'active':>7}")
@@ -202,6 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--structure", choices=["per_axis", "shared"], default="per_axis")
     learn.add_argument("--corrective", type=int, default=2, help="corrective (DAgger) iterations")
     learn.add_argument("--basis", help="feature basis YAML")
+    learn.add_argument("--prior", choices=["none", "hand_tuned"], default="none",
+                       help="ridge shrinks towards this model (hand_tuned: eq. 5.1b, gamma 1000, 1000, 10)")
     learn.add_argument("--shapes", nargs="+", help="learn from trials with these obstacle shapes only")
     learn.add_argument("--held-out-every", type=int, default=5,
                        help="keep every n-th obstacle trial out of training (0: train on all)")

@@ -143,8 +143,32 @@ class AxisReport:
     active: int
 
 
-def _fit_one(stats: GramStats, method: str, lam: float, callback, ard_options) -> np.ndarray:
+def hand_tuned_prior(basis: FeatureBasis, gamma=(1000.0, 1000.0, 10.0), k: float = 2.0,
+                     beta: float = 20.0 / np.pi) -> np.ndarray:
+    """The hand-tuned eq. 5.1b model as raw weights (3, M) of ``basis``
+    (``None`` when the basis lacks its features)."""
+    try:
+        rows = [basis.grid_index(0, k, beta), basis.grid_index(1, k, beta), basis.phi3_index(k)]
+    except ValueError:
+        return None
+    weights = np.zeros((3, basis.n_regressors))
+    for g, j in zip(gamma, rows):
+        for a in range(3):
+            weights[a, 3 * j + a] = g
+    return weights
+
+
+def _shifted(stats: GramStats, w0: np.ndarray) -> GramStats:
+    """The problem in ``w - w0``: ridge on it shrinks towards ``w0``, not zero."""
+    xt = stats.xt - stats.gram @ w0
+    tt = stats.tt - 2.0 * float(w0 @ stats.xt) + float(w0 @ stats.gram @ w0)
+    return GramStats(stats.gram, xt, max(tt, 0.0), stats.n, stats.t_sum)
+
+
+def _fit_one(stats: GramStats, method: str, lam: float, callback, ard_options, prior=None) -> np.ndarray:
     if method == "ridge":
+        if prior is not None:
+            return prior + fit_ridge(None, None, lam=lam, stats=_shifted(stats, prior))
         return fit_ridge(None, None, lam=lam, stats=stats)
     if method == "ard":
         return fit_ard(stats=stats, progress=callback, **ard_options).weights
@@ -152,7 +176,8 @@ def _fit_one(stats: GramStats, method: str, lam: float, callback, ard_options) -
 
 
 def fit_weights(equations: NormalEquations, method: str = "bounded", ridge_lam: float = 0.006,
-                progress: Optional[Callable[[str], None]] = None, structure: str = "per_axis", **ard_options):
+                progress: Optional[Callable[[str], None]] = None, structure: str = "per_axis",
+                prior: Optional[np.ndarray] = None, **ard_options):
     """Weights (3, M) on the scaled regressors, and a Table 7.1 row per axis."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -162,7 +187,8 @@ def fit_weights(equations: NormalEquations, method: str = "bounded", ridge_lam: 
     if structure == "shared":
         callback = None if progress is None else (
             lambda it, n, ch: progress(f"shared: ARD iteration {it}, {n} active, change {ch:.3g}"))
-        gamma = _fit_one(equations.shared(), method, 3 * lam, callback, ard_options)
+        shared_prior = None if prior is None else prior[0, 0::3]
+        gamma = _fit_one(equations.shared(), method, 3 * lam, callback, ard_options, shared_prior)
         weights = np.zeros((3, equations.gram.shape[0]))
         for a in range(3):
             weights[a, a::3] = gamma
@@ -180,7 +206,7 @@ def fit_weights(equations: NormalEquations, method: str = "bounded", ridge_lam: 
         callback = None
         if progress is not None:
             callback = lambda it, n, ch, a=axis: progress(f"axis {'xyz'[a]}: ARD iteration {it}, {n} active, change {ch:.3g}")
-        w = _fit_one(stats, method, lam, callback, ard_options)
+        w = _fit_one(stats, method, lam, callback, ard_options, None if prior is None else prior[axis])
         weights[axis] = w
         residual = stats.residual(w) / stats.n
         reports.append(AxisReport(float(w.min()), float(w.max()), float(residual), int(np.count_nonzero(w))))
@@ -202,7 +228,7 @@ def corrective_samples(dmp: DMP, model: CouplingModel, tt: TrialTargets, gain: f
 def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, method: str = "ridge",
                    safety: Optional[CouplingSafety] = None, corrective_iterations: int = 2,
                    corrective_gain: float = 100.0, progress: Optional[Callable[[str], None]] = None,
-                   structure: str = "per_axis", **fit_options):
+                   structure: str = "per_axis", prior: str = "none", **fit_options):
     """Baseline DMP + coupling model from a demonstration set.
 
     ``safety`` defaults to the clamp plus the orthogonal projection: unrolled
@@ -214,6 +240,12 @@ def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, meth
     dmp = baseline_dmp(demo_set)
     data = training_data(dmp, basis, demo_set.with_obstacles(), structure)
     fit_options["structure"] = structure
+    if prior == "hand_tuned" and method == "ridge":
+        raw = hand_tuned_prior(basis)
+        if raw is not None:  # weights act on scaled regressors: W_scaled = W_raw * scale
+            fit_options["prior"] = raw * data.scale
+    elif prior not in ("hand_tuned", "none"):
+        raise ValueError(f"prior must be 'hand_tuned' or 'none', got {prior!r}")
     equations = NormalEquations(basis.n_regressors)
     equations.add(data.scaled(), data.T)
     say(f"{len(data.targets)} obstacle trials, {len(data.T)} samples, {basis.n_regressors} regressors")
@@ -232,7 +264,7 @@ def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, meth
             added += len(C)
         say(f"corrective iteration {iteration + 1}/{corrective_iterations}: {added} unrolled states added")
         weights, reports = fit_weights(equations, method, progress=progress, **fit_options)
-    metadata = {"method": method, "structure": structure, "n_samples": int(equations.n), "n_trials": len(data.targets),
+    metadata = {"method": method, "structure": structure, "prior": prior if "prior" in fit_options else "none", "n_samples": int(equations.n), "n_trials": len(data.targets),
                 "corrective_iterations": int(corrective_iterations),
                 "training_mse": [r.mse for r in reports], "active": [r.active for r in reports],
                 "w_min": [r.w_min for r in reports], "w_max": [r.w_max for r in reports],

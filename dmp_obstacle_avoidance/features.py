@@ -210,6 +210,21 @@ class FeatureBasis:
         names = [f"phi12[{p},k={k:g},beta={b:.4g}]" for p in points for k in c.k for b in c.beta]
         return names + [f"phi3[k={k:g}]" for k in c.phi3_k]
 
+    def grid_index(self, point: int, k: float, beta: float) -> int:
+        """Row of phi_{1,2}(k, beta) at feature point ``point`` (0 = centre, 1 = nearest)."""
+        c = self.config
+        ki = int(np.argmin(np.abs(self._k - k)))
+        bi = int(np.argmin(np.abs(self._beta - beta)))
+        if not (np.isclose(self._k[ki], k) and np.isclose(self._beta[bi], beta)) or point >= self.n_points:
+            raise ValueError(f"phi(point={point}, k={k}, beta={beta}) is not in this basis")
+        return point * len(self._k) * len(self._beta) + ki * len(self._beta) + bi
+
+    def phi3_index(self, k: float) -> int:
+        ki = int(np.argmin(np.abs(self._k3 - k)))
+        if not np.isclose(self._k3[ki], k):
+            raise ValueError(f"phi_3(k={k}) is not in this basis")
+        return self.n_grid_features + ki
+
     # ------------------------------------------------------------- points
     def _points(self, obstacles: Sequence[Obstacle], Y: np.ndarray) -> np.ndarray:
         """Feature points for end-effector positions Y (T, 3) -> (T, O, n_points, 3)."""

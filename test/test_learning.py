@@ -59,3 +59,14 @@ def test_gram_statistics_give_the_same_residual():
     assert np.allclose(both.gram, stats.gram) and both.t_variance == pytest.approx(np.var(t))
     with pytest.raises(ValueError, match="finite"):
         GramStats.from_data(np.full((3, 2), np.nan), np.zeros(3))
+
+
+def test_ridge_towards_a_prior():
+    from dmp_obstacle_avoidance.coupling_learning import _fit_one
+    X, t, truth = sparse_problem(5, n=500, m=40)
+    stats = GramStats.from_data(X, t)
+    prior = np.full(40, 0.3)
+    far = _fit_one(stats, "ridge", 1e12, None, {}, prior)
+    assert np.allclose(far, prior, atol=1e-6)  # infinite shrinkage: the prior itself
+    near = _fit_one(stats, "ridge", 1e-9, None, {}, prior)
+    assert np.allclose(near, np.linalg.lstsq(X, t, rcond=None)[0], atol=1e-5)  # none: least squares
