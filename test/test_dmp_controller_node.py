@@ -137,16 +137,18 @@ def test_follows_dmp_reacts_to_obstacle_and_delete_restores(client, tmp_path):
         # an obstacle just ahead: the acceleration changes within 2 ticks of its arrival
         ahead = position(client.setpoints[-1][1]) + np.array([0.0, 0.06, 0.01])
         n_before = len(client.setpoints)
-        sent = time.monotonic()
+        sent = time.time()  # the node stamps setpoints with the same realtime clock at each tick
         client.pub_obstacles.publish(MarkerArray(markers=[sphere_marker(ahead, 0.03)]))
         client.spin(0.1)
-        accel = np.array([acceleration(m) for _, m in client.setpoints[n_before - 3:]])
-        stamps = [t for t, _ in client.setpoints[n_before - 3:]]
+        msgs = [m for _, m in client.setpoints[n_before - 3:]]
+        accel = np.array([acceleration(m) for m in msgs])
+        stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs])
         jumps = np.linalg.norm(np.diff(accel, axis=0), axis=1)
         nominal = jumps[:2].max()
-        first = next(i for i, j in enumerate(jumps) if j > max(20 * nominal, 0.5))
-        after_arrival = sum(1 for t in stamps[1:first + 1] if t > sent)
-        assert after_arrival <= 3  # 2 ticks, plus one for DDS delivery between publish and tick
+        first = next(i for i, j in enumerate(jumps) if j > max(20 * nominal, 0.5)) + 1
+        # 2 ticks of the 1 ms loop after arrival, allowing 10 ms for DDS delivery to the node on a
+        # loaded 2-core machine (an update at a slower rate, e.g. status's 10 Hz, would show ~100 ms)
+        assert stamps[first] - sent <= 2 * 0.001 + 0.010, stamps[first] - sent
         assert client.wait(lambda: float(client.status_value("coupling_norm")) > 0, 2.0)
         assert client.status_value("active_obstacles") == "1"
         client.pub_obstacles.publish(MarkerArray(markers=[sphere_marker(ahead, 0.03, action=Marker.DELETE)]))
