@@ -1,0 +1,114 @@
+"""``obstacle_scenario``: plays a scenario YAML (``config/scenarios/*.yaml``).
+
+Publishes ``goal`` (geometry_msgs/PoseStamped) and ``obstacles``
+(visualization_msgs/MarkerArray), both reliable and transient-local so that
+late joiners get the current state. Timeline: for ``approach_time`` seconds the
+goal is the scenario's start (the controller brings the arm there), then the
+goal switches to the scenario's goal at scenario time 0; obstacles appear,
+move at constant velocity and vanish at their scenario times (thesis fig. 7.1).
+The scene is republished whenever it changes, and at ``rate_hz`` while
+anything moves.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..paths import config_path
+from ..scene import load_scene
+from .markers import obstacle_to_marker
+from .params import ConfigError, Param, declare_all
+from .runtime import run_node
+
+SPEC = {
+    "scenario": Param("sphere_mid_motion", "scenario name (config/scenarios/<name>.yaml) or a YAML path"),
+    "approach_time": Param(3.0, "seconds spent sending the arm to the scenario start first", (0.0, 60.0)),
+    "rate_hz": Param(50.0, "republish rate while obstacles move", (1.0, 1000.0)),
+    "frame_id": Param("world", "frame of every message", read_only=True),
+}
+
+
+def resolve_scenario(name: str) -> Path:
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml") and path.is_file():
+        return path
+    candidate = config_path("scenarios", f"{name}.yaml")
+    if candidate.is_file():
+        return candidate
+    known = sorted(p.stem for p in config_path("scenarios").glob("*.yaml"))
+    raise ConfigError(f"no scenario {name!r}; shipped: {', '.join(known)}")
+
+
+class ObstacleScenarioNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("obstacle_scenario", **kwargs)
+        self.values = declare_all(self, SPEC)
+        path = resolve_scenario(self.values["scenario"])
+        try:
+            self.scene = load_scene(path)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        self.frame_id = self.values["frame_id"]
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_obstacles = self.create_publisher(MarkerArray, "obstacles", latched)
+        self.pub_goal = self.create_publisher(PoseStamped, "goal", latched)
+        self.pub_time = self.create_publisher(Float64, "~/scenario_time", 10)
+        self.t0 = time.monotonic() + self.values["approach_time"]
+        self._goal_sent = None
+        self._present = set()
+        self._moving = any(any(t.obstacle.velocity) for t in self.scene.obstacles)
+        self.create_timer(1.0 / self.values["rate_hz"], self._on_timer)
+        self.get_logger().info(f"scenario {self.scene.name} ({path}): {len(self.scene.obstacles)} obstacles, "
+                               f"goal {self.scene.goal.tolist()} after {self.values['approach_time']} s approach")
+
+    def scenario_time(self) -> float:
+        return time.monotonic() - self.t0
+
+    def _goal(self, position):
+        msg = PoseStamped()
+        msg.header.frame_id = self.frame_id
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, position)
+        msg.pose.orientation.w = 1.0
+        self.pub_goal.publish(msg)
+
+    def _on_timer(self):
+        t = self.scenario_time()
+        phase = "start" if t < 0 else "goal"
+        if self._goal_sent != phase:
+            self._goal(self.scene.start if phase == "start" else self.scene.goal)
+            self._goal_sent = phase
+        present = {i for i, timed in enumerate(self.scene.obstacles) if timed.at(t) is not None}
+        if present != self._present or (self._moving and present):
+            stamp = self.get_clock().now().to_msg()
+            markers = []
+            for i, timed in enumerate(self.scene.obstacles):
+                ob = timed.at(t)
+                if ob is not None:
+                    m = obstacle_to_marker(ob, "scenario", i, self.frame_id)
+                elif i in self._present:
+                    m = Marker(ns="scenario", id=i, action=Marker.DELETE)
+                    m.header.frame_id = self.frame_id
+                else:
+                    continue
+                m.header.stamp = stamp
+                markers.append(m)
+            self.pub_obstacles.publish(MarkerArray(markers=markers))
+            self._present = present
+        self.pub_time.publish(Float64(data=float(t)))
+
+
+def main(args=None):
+    return run_node(ObstacleScenarioNode, "obstacle_scenario", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""obstacle_scenario as a process: late joiners get the scene, timeline and motion."""
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ros_helpers import node_process, ros_env, spin_until, unique_domain
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def client(domain):
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("scenario_test", context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    return context, node, executor
+
+
+def test_timeline_late_joiners_and_motion(tmp_path):
+    domain = unique_domain()
+    args = ["obstacle_scenario", "--ros-args", "-p", "scenario:=moving_obstacle", "-p", "approach_time:=0.5"]
+    with node_process(args, domain, tmp_path / "scenario.log"):
+        time.sleep(2.0)  # join late, after the goal switched and the obstacle appeared
+        context, node, executor = client(domain)
+        try:
+            goals, arrays = [], []
+            node.create_subscription(PoseStamped, "goal", goals.append, LATCHED)
+            node.create_subscription(MarkerArray, "obstacles", lambda m: arrays.append((time.monotonic(), m)), LATCHED)
+            assert spin_until(executor, lambda: goals and len(arrays) > 5, 20), (tmp_path / "scenario.log").read_text()
+            assert goals[-1].pose.position.y == 0.3 and goals[-1].header.frame_id == "world"
+            sphere = [m for m in arrays[-1][1].markers if m.action == Marker.ADD][0]
+            assert sphere.type == Marker.SPHERE and sphere.scale.x == 0.1
+            # it moves at -0.15 m/s along x
+            (t1, a1), (t2, a2) = arrays[1], arrays[-1]
+            speed = (a2.markers[0].pose.position.x - a1.markers[0].pose.position.x) / (t2 - t1)
+            assert abs(speed + 0.15) < 0.03
+            # and vanishes at scenario time 4 s
+            assert spin_until(executor, lambda: arrays[-1][1].markers[0].action == Marker.DELETE, 5)
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.shutdown(context=context)
+
+
+def test_goal_goes_to_start_first_then_goal(tmp_path):
+    domain = unique_domain()
+    args = ["obstacle_scenario", "--ros-args", "-p", "scenario:=sphere_mid_motion", "-p", "approach_time:=1.0"]
+    context, node, executor = client(domain)
+    try:
+        goals, arrays = [], []
+        node.create_subscription(PoseStamped, "goal", lambda m: goals.append((time.monotonic(), m)), LATCHED)
+        node.create_subscription(MarkerArray, "obstacles", lambda m: arrays.append((time.monotonic(), m)), LATCHED)
+        with node_process(args, domain, tmp_path / "s.log"):
+            assert spin_until(executor, lambda: goals, 20)
+            assert goals[0][1].pose.position.y == -0.3  # the scenario start
+            assert not arrays  # the sphere appears only at scenario time 0.5 s
+            assert spin_until(executor, lambda: len(goals) == 2 and arrays, 5)
+            assert goals[1][1].pose.position.y == 0.3
+            appeared = arrays[0][0] - goals[1][0]
+            assert 0.35 < appeared < 0.8
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def test_unknown_scenario_exits_with_the_list(tmp_path):
+    exe = os.path.join(os.path.dirname(sys.executable), "obstacle_scenario")
+    result = subprocess.run([exe, "--ros-args", "-p", "scenario:=nope"], env=ros_env(unique_domain()),
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "no scenario 'nope'" in result.stderr and "sphere_mid_motion" in result.stderr
