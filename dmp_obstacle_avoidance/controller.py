@@ -42,6 +42,7 @@ class ControllerConfig:
     goal_tolerance: float = 0.002       # m: movement done when this close and slow
     settle_speed: float = 0.005         # m/s
     max_dt: float = 0.02                # s: a longer gap between ticks is integrated as this
+    obstacle_inflation: float = 0.0     # m: obstacles grown by the tool's radius (the coupling avoids a point)
 
     def validate(self) -> "ControllerConfig":
         for name in ("movement_duration", "max_velocity", "max_acceleration", "ee_timeout", "max_dt",
@@ -50,7 +51,7 @@ class ControllerConfig:
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
             setattr(self, name, value)
-        for name in ("obstacle_timeout", "phase_stop_gain"):
+        for name in ("obstacle_timeout", "phase_stop_gain", "obstacle_inflation"):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
@@ -89,6 +90,7 @@ class ReactiveController:
         self.registry = ObstacleRegistry(timeout=self.config.obstacle_timeout, estimate_velocity=True)
         self._obstacles = []
         self._obstacles_version = -1
+        self._inflation = self.config.obstacle_inflation
         self.mode = "waiting"
         self.reason = "no end-effector state yet"
         self.state = None               # DMPState of the running movement
@@ -118,13 +120,19 @@ class ReactiveController:
         self.measured_position, self.measured_velocity, self.measured_time = position, velocity, float(stamp)
         return None
 
-    def set_goal(self, goal, now: float) -> Optional[str]:
+    def set_goal(self, goal, now: float, force: bool = False) -> Optional[str]:
+        """Move to ``goal``. A goal equal to the current one is ignored (a
+        publisher's heartbeat; after ``stop`` it does not restart the arm)
+        unless ``force``."""
         goal = np.asarray(goal, float)
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             return "goal is not finite"
         lo, hi = np.asarray(self.config.workspace_min), np.asarray(self.config.workspace_max)
         if np.any(goal < lo) or np.any(goal > hi):
             return f"goal {np.round(goal, 3).tolist()} is outside the workspace box"
+        if not force and self.goal is not None and np.allclose(goal, self.goal, rtol=0.0, atol=1e-9) \
+                and self.mode in ("moving", "holding", "waiting"):
+            return None  # a repeated goal (e.g. a publisher's heartbeat) changes nothing
         self.goal = goal
         if self.mode == "moving" and self.state is not None:
             self.dmp.retarget(self.state, goal)  # smooth: through the goal filter
@@ -136,7 +144,7 @@ class ReactiveController:
 
     def start(self, now: float) -> Optional[str]:
         """Replay the default movement of the config from where the arm is."""
-        return self.set_goal(self.config.default_goal, now)
+        return self.set_goal(self.config.default_goal, now, force=True)
 
     def stop(self):
         """Decelerate at the acceleration limit and hold."""
@@ -145,7 +153,7 @@ class ReactiveController:
             self.mode, self.reason = "stopping", "stop requested"
 
     def reset(self):
-        """Forget the movement and hold where the arm is now."""
+        """Forget the movement and the goal; hold where the arm is now."""
         self.state = None
         self.goal = None
         self._resume_goal = None
@@ -172,8 +180,9 @@ class ReactiveController:
         self.mode, self.reason = "moving", "moving to goal"
 
     def obstacles(self):
-        if self.registry.version != self._obstacles_version:
-            self._obstacles = self.registry.obstacles()
+        if self.registry.version != self._obstacles_version or self._inflation != self.config.obstacle_inflation:
+            self._inflation = self.config.obstacle_inflation
+            self._obstacles = [ob.inflated(self._inflation) for ob in self.registry.obstacles()]
             self._obstacles_version = self.registry.version
         return self._obstacles
 
@@ -195,7 +204,7 @@ class ReactiveController:
             self._hold(self.measured_position, "holding position")
             if self._resume_goal is not None:
                 goal, self._resume_goal = self._resume_goal, None
-                self.set_goal(goal, now)
+                self.set_goal(goal, now, force=True)
 
         stale = now - self.measured_time > c.ee_timeout
         if stale and self.mode == "moving":
@@ -204,7 +213,7 @@ class ReactiveController:
         elif not stale and self._resume_goal is not None and self.mode in ("holding", "stopping") \
                 and self.reason == "end-effector state is stale":
             goal, self._resume_goal = self._resume_goal, None
-            self.set_goal(goal, now)
+            self.set_goal(goal, now, force=True)
 
         coupling = self._zero
         if self.mode == "moving" and dt > 0:

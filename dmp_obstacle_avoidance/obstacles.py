@@ -161,6 +161,17 @@ class Obstacle:
                           velocity=self.velocity if velocity is None else velocity,
                           **self._params())
 
+    def inflated(self, margin: float) -> "Obstacle":
+        """The same shape grown by ``margin`` metres on every side (for an end
+        effector of that radius: the coupling avoids a point)."""
+        if margin == 0.0:
+            return self
+        params = {}
+        for key, value in self._params().items():
+            grow = 2.0 * margin if key in ("size", "height") else margin
+            params[key] = np.asarray(value) + grow if isinstance(value, np.ndarray) else value + grow
+        return type(self)(center=self.center, orientation=self.orientation, velocity=self.velocity, **params)
+
     def at_time(self, dt: float) -> "Obstacle":
         """Where this obstacle is after ``dt`` seconds at constant velocity."""
         return self.moved(center=self.center + dt * self.velocity)

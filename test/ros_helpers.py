@@ -19,7 +19,7 @@ def unique_domain() -> int:
 def ros_env(domain: int) -> dict:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_LOCALHOST_ONLY="1", PYTHONUNBUFFERED="1")
+               PYTHONUNBUFFERED="1")
     return env
 
 

@@ -139,3 +139,21 @@ def test_config_validation():
         ControllerConfig(workspace_min=[0, 0, 0], workspace_max=[1, -1, 1]).validate()
     with pytest.raises(ValueError, match="feature_source"):
         ControllerConfig(feature_source="camera").validate()
+
+
+def test_repeated_goal_is_a_heartbeat_not_a_restart():
+    c = fresh()
+    c.set_goal(GOAL, 0.0)
+    sps = run(c, 5.0)
+    assert c.mode == "holding" and c.reason == "goal reached"
+    for i in range(5):  # the same goal again, as a publisher's heartbeat sends it
+        c.set_goal(GOAL, 5.0 + i)
+        assert c.mode == "holding"
+    c.set_goal(START, 10.0)
+    run(c, 0.1, t0=10.0)
+    c.stop()
+    run(c, 1.0, t0=10.1)
+    c.set_goal(START, 11.1)  # after a stop the heartbeat does not restart the arm...
+    assert c.mode == "holding"
+    c.start(11.1)  # ...an explicit start does
+    assert c.mode == "moving"

@@ -62,9 +62,11 @@ def test_goal_goes_to_start_first_then_goal(tmp_path):
             assert spin_until(executor, lambda: goals, 20)
             assert goals[0][1].pose.position.y == -0.3  # the scenario start
             assert not arrays  # the sphere appears only at scenario time 0.5 s
-            assert spin_until(executor, lambda: len(goals) == 2 and arrays, 5)
-            assert goals[1][1].pose.position.y == 0.3
-            appeared = arrays[0][0] - goals[1][0]
+            assert spin_until(executor, lambda: goals[-1][1].pose.position.y == 0.3 and arrays, 5)
+            switched = next(t for t, g in goals if g.pose.position.y == 0.3)
+            starts = [t for t, g in goals if g.pose.position.y == -0.3]
+            assert len(starts) >= 2  # the heartbeat re-sends the goal for late volatile subscribers
+            appeared = arrays[0][0] - switched
             assert 0.35 < appeared < 0.8
     finally:
         executor.shutdown()

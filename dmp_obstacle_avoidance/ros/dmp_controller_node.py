@@ -48,13 +48,15 @@ SPEC = {
     "workspace_max": Param([0.9, 0.9, 1.2], "workspace box upper corner (m)", (-5.0, 5.0), length=3),
     "ee_timeout": Param(0.03, "stop and hold when ee_state is older (s)", (0.001, 10.0)),
     "obstacle_timeout": Param(0.0, "drop obstacles not refreshed within this (s); 0 = keep", (0.0, 3600.0)),
+    "obstacle_inflation": Param(0.0, "grow obstacles by the tool's radius (m): the coupling avoids a point",
+                                (0.0, 0.5)),
     "status_rate_hz": Param(10.0, "status rate", (0.1, 100.0)),
     "markers_rate_hz": Param(5.0, "~/markers rate", (0.0, 100.0)),
     "frame_id": Param("world", "frame of every message", read_only=True),
 }
 
 LIVE = {"max_velocity", "max_acceleration", "ee_timeout", "phase_stop_gain", "movement_duration",
-        "default_goal", "workspace_min", "workspace_max", "feature_source"}
+        "default_goal", "workspace_min", "workspace_max", "feature_source", "obstacle_inflation"}
 
 
 def _extra_check(values):
@@ -69,7 +71,8 @@ def _config_from(values) -> ControllerConfig:
                             max_acceleration=values["max_acceleration"],
                             workspace_min=list(values["workspace_min"]), workspace_max=list(values["workspace_max"]),
                             ee_timeout=values["ee_timeout"], obstacle_timeout=values["obstacle_timeout"],
-                            feature_source=values["feature_source"], phase_stop_gain=values["phase_stop_gain"])
+                            feature_source=values["feature_source"], phase_stop_gain=values["phase_stop_gain"],
+                            obstacle_inflation=values["obstacle_inflation"])
 
 
 class DmpControllerNode(Node):

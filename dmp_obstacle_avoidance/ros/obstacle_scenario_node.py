@@ -6,8 +6,11 @@ late joiners get the current state. Timeline: for ``approach_time`` seconds the
 goal is the scenario's start (the controller brings the arm there), then the
 goal switches to the scenario's goal at scenario time 0; obstacles appear,
 move at constant velocity and vanish at their scenario times (thesis fig. 7.1).
-The scene is republished whenever it changes, and at ``rate_hz`` while
-anything moves.
+The scene is republished whenever it changes, at ``rate_hz`` while anything
+moves, and every ``republish_period`` with the goal: transient-local serves
+late joiners that ask for it, the heartbeat serves volatile subscribers (a
+transient-local subscription would refuse volatile publishers such as RViz's
+goal tool, so the nodes subscribe volatile).
 """
 from __future__ import annotations
 
@@ -31,6 +34,8 @@ SPEC = {
     "scenario": Param("sphere_mid_motion", "scenario name (config/scenarios/<name>.yaml) or a YAML path"),
     "approach_time": Param(3.0, "seconds spent sending the arm to the scenario start first", (0.0, 60.0)),
     "rate_hz": Param(50.0, "republish rate while obstacles move", (1.0, 1000.0)),
+    "republish_period": Param(0.5, "re-send goal and scene this often (s): volatile subscribers that joined "
+                              "late get them too", (0.05, 60.0)),
     "frame_id": Param("world", "frame of every message", read_only=True),
 }
 
@@ -64,6 +69,7 @@ class ObstacleScenarioNode(Node):
         self.t0 = time.monotonic() + self.values["approach_time"]
         self._goal_sent = None
         self._present = set()
+        self._next_heartbeat = 0.0
         self._moving = any(any(t.obstacle.velocity) for t in self.scene.obstacles)
         self.create_timer(1.0 / self.values["rate_hz"], self._on_timer)
         self.get_logger().info(f"scenario {self.scene.name} ({path}): {len(self.scene.obstacles)} obstacles, "
@@ -83,11 +89,14 @@ class ObstacleScenarioNode(Node):
     def _on_timer(self):
         t = self.scenario_time()
         phase = "start" if t < 0 else "goal"
-        if self._goal_sent != phase:
+        heartbeat = time.monotonic() >= self._next_heartbeat
+        if heartbeat:
+            self._next_heartbeat = time.monotonic() + self.values["republish_period"]
+        if self._goal_sent != phase or heartbeat:
             self._goal(self.scene.start if phase == "start" else self.scene.goal)
             self._goal_sent = phase
         present = {i for i, timed in enumerate(self.scene.obstacles) if timed.at(t) is not None}
-        if present != self._present or (self._moving and present):
+        if present != self._present or (self._moving and present) or (heartbeat and present):
             stamp = self.get_clock().now().to_msg()
             markers = []
             for i, timed in enumerate(self.scene.obstacles):
