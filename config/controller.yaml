@@ -20,6 +20,8 @@ dmp_controller:
     workspace_max: [0.9, 0.9, 1.2]
     ee_timeout: 0.03            # s: stale ee_state -> decelerate and hold
     obstacle_timeout: 0.0
+    obstacle_inflation: 0.04    # m: the iiwa flange reaches ~4 cm beyond the ee point the coupling steers
+    retarget_radius: 0.1        # m: nearer new goals retarget the running movement, farther ones start a new one
     status_rate_hz: 10.0
     markers_rate_hz: 5.0
     frame_id: world

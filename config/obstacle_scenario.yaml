@@ -2,6 +2,7 @@
 obstacle_scenario:
   ros__parameters:
     scenario: sphere_mid_motion   # config/scenarios/<name>.yaml, or a path to a scenario YAML
-    approach_time: 3.0            # s: first send the arm to the scenario start
+    approach_time: 10.0           # s: longest wait for the arm to reach the scenario start
+    start_tolerance: 0.01         # m: scenario time 0 once ee_state is this close to the start, at rest
     rate_hz: 50.0                 # republish rate while obstacles move
     frame_id: world

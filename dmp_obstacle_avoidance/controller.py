@@ -43,6 +43,7 @@ class ControllerConfig:
     settle_speed: float = 0.005         # m/s
     max_dt: float = 0.02                # s: a longer gap between ticks is integrated as this
     obstacle_inflation: float = 0.0     # m: obstacles grown by the tool's radius (the coupling avoids a point)
+    retarget_radius: float = 0.1        # m: a new goal this close retargets the running movement
 
     def validate(self) -> "ControllerConfig":
         for name in ("movement_duration", "max_velocity", "max_acceleration", "ee_timeout", "max_dt",
@@ -51,7 +52,7 @@ class ControllerConfig:
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
             setattr(self, name, value)
-        for name in ("obstacle_timeout", "phase_stop_gain", "obstacle_inflation"):
+        for name in ("obstacle_timeout", "phase_stop_gain", "obstacle_inflation", "retarget_radius"):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
@@ -133,9 +134,16 @@ class ReactiveController:
         if not force and self.goal is not None and np.allclose(goal, self.goal, rtol=0.0, atol=1e-9) \
                 and self.mode in ("moving", "holding", "waiting"):
             return None  # a repeated goal (e.g. a publisher's heartbeat) changes nothing
-        self.goal = goal
-        if self.mode == "moving" and self.state is not None:
+        previous, self.goal = self.goal, goal
+        nearby = previous is not None and float(np.linalg.norm(goal - previous)) <= self.config.retarget_radius
+        if self.mode == "moving" and self.state is not None and self.state.t < self.state.tau and nearby:
             self.dmp.retarget(self.state, goal)  # smooth: through the goal filter
+        elif self.mode == "moving" and self.state is not None:
+            # A far goal, or a movement whose phase is over: retargeting would
+            # scale the running forcing term by the new amplitude (or leave a
+            # bare spring); a fresh movement from the current position and
+            # velocity keeps the primitive's shape and timing.
+            self._begin(goal, now)
         elif self.mode in ("holding", "stopping") and self.position is not None:
             self._begin(goal, now)
         else:

@@ -61,8 +61,9 @@ def test_retarget_while_moving_is_smooth():
     c = fresh()
     c.set_goal(GOAL, 0.0)
     sps = run(c, 0.8)
-    new_goal = np.array([0.3, 0.3, 0.7])
+    new_goal = GOAL + np.array([0.0, 0.05, 0.06])  # within retarget_radius: the movement bends
     c.set_goal(new_goal, 0.8)
+    assert c.state.t > 0.7  # the same movement, retargeted
     sps += run(c, 6.0, t0=0.8)
     acc = np.array([sp.acceleration for sp in sps])
     assert np.abs(np.diff(acc, axis=0))[700:].max() < 0.2  # no acceleration step at the new goal
@@ -157,3 +158,17 @@ def test_repeated_goal_is_a_heartbeat_not_a_restart():
     assert c.mode == "holding"
     c.start(11.1)  # ...an explicit start does
     assert c.mode == "moving"
+
+
+def test_far_new_goal_starts_a_fresh_movement_with_its_timing():
+    c = fresh()
+    c.set_goal(GOAL, 0.0)
+    run(c, 0.3)
+    assert c.mode == "moving"
+    c.set_goal(START, 0.3)  # 0.6 m away: not a retarget
+    assert c.state.t == 0.0 and c.state.x == 1.0
+    speed_before = np.linalg.norm(c.velocity)
+    sps = run(c, 0.3, t0=0.3)
+    # continuous velocity at the switch, and the primitive's slow start (not a bare spring)
+    assert np.linalg.norm(sps[0].velocity) == pytest.approx(speed_before, abs=0.02)
+    assert abs(sps[-1].position[1] - sps[0].position[1]) < 0.05

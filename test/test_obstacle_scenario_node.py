@@ -26,15 +26,20 @@ def client(domain):
 
 def test_timeline_late_joiners_and_motion(tmp_path):
     domain = unique_domain()
-    args = ["obstacle_scenario", "--ros-args", "-p", "scenario:=moving_obstacle", "-p", "approach_time:=0.5"]
+    scenario = tmp_path / "crossing.yaml"  # its own timing, independent of the shipped scenarios
+    scenario.write_text("start: [0.55, -0.3, 0.45]\ngoal: [0.55, 0.3, 0.45]\nduration: 2.0\nobstacles:\n"
+                        "  - {shape: sphere, center: [0.75, 0.05, 0.45], radius: 0.05, velocity: [-0.15, 0, 0],"
+                        " appear: 0.0, vanish: 5.0}\n")
+    args = ["obstacle_scenario", "--ros-args", "-p", f"scenario:={scenario}", "-p", "approach_time:=0.5"]
     with node_process(args, domain, tmp_path / "scenario.log"):
-        time.sleep(2.0)  # join late, after the goal switched and the obstacle appeared
+        time.sleep(1.5)  # join late: after the goal switched and the obstacle appeared
         context, node, executor = client(domain)
         try:
             goals, arrays = [], []
             node.create_subscription(PoseStamped, "goal", goals.append, LATCHED)
             node.create_subscription(MarkerArray, "obstacles", lambda m: arrays.append((time.monotonic(), m)), LATCHED)
-            assert spin_until(executor, lambda: goals and len(arrays) > 5, 20), (tmp_path / "scenario.log").read_text()
+            ok = spin_until(executor, lambda: goals and len(arrays) > 5, 20)
+            assert ok, (len(goals), len(arrays), (tmp_path / "scenario.log").read_text())
             assert goals[-1].pose.position.y == 0.3 and goals[-1].header.frame_id == "world"
             sphere = [m for m in arrays[-1][1].markers if m.action == Marker.ADD][0]
             assert sphere.type == Marker.SPHERE and sphere.scale.x == 0.1
@@ -42,8 +47,8 @@ def test_timeline_late_joiners_and_motion(tmp_path):
             (t1, a1), (t2, a2) = arrays[1], arrays[-1]
             speed = (a2.markers[0].pose.position.x - a1.markers[0].pose.position.x) / (t2 - t1)
             assert abs(speed + 0.15) < 0.03
-            # and vanishes at scenario time 4 s
-            assert spin_until(executor, lambda: arrays[-1][1].markers[0].action == Marker.DELETE, 5)
+            # and vanishes at scenario time 5 s
+            assert spin_until(executor, lambda: arrays[-1][1].markers[0].action == Marker.DELETE, 8)
         finally:
             executor.shutdown()
             node.destroy_node()

@@ -48,6 +48,8 @@ SPEC = {
     "workspace_max": Param([0.9, 0.9, 1.2], "workspace box upper corner (m)", (-5.0, 5.0), length=3),
     "ee_timeout": Param(0.03, "stop and hold when ee_state is older (s)", (0.001, 10.0)),
     "obstacle_timeout": Param(0.0, "drop obstacles not refreshed within this (s); 0 = keep", (0.0, 3600.0)),
+    "retarget_radius": Param(0.1, "a new goal this close retargets the running movement; farther: a new movement (m)",
+                             (0.0, 10.0)),
     "obstacle_inflation": Param(0.0, "grow obstacles by the tool's radius (m): the coupling avoids a point",
                                 (0.0, 0.5)),
     "status_rate_hz": Param(10.0, "status rate", (0.1, 100.0)),
@@ -56,7 +58,7 @@ SPEC = {
 }
 
 LIVE = {"max_velocity", "max_acceleration", "ee_timeout", "phase_stop_gain", "movement_duration",
-        "default_goal", "workspace_min", "workspace_max", "feature_source", "obstacle_inflation"}
+        "default_goal", "workspace_min", "workspace_max", "feature_source", "obstacle_inflation", "retarget_radius"}
 
 
 def _extra_check(values):
@@ -72,7 +74,8 @@ def _config_from(values) -> ControllerConfig:
                             workspace_min=list(values["workspace_min"]), workspace_max=list(values["workspace_max"]),
                             ee_timeout=values["ee_timeout"], obstacle_timeout=values["obstacle_timeout"],
                             feature_source=values["feature_source"], phase_stop_gain=values["phase_stop_gain"],
-                            obstacle_inflation=values["obstacle_inflation"])
+                            obstacle_inflation=values["obstacle_inflation"],
+                            retarget_radius=values["retarget_radius"])
 
 
 class DmpControllerNode(Node):
@@ -173,9 +176,13 @@ class DmpControllerNode(Node):
         if not self._frame_ok(msg.header, "goal"):
             return
         p = msg.pose.position
+        before = self.controller.goal
         reason = self.controller.set_goal([p.x, p.y, p.z], self._now())
         if reason:
             self._refuse("goal", reason)
+        elif self.controller.goal is not before:
+            self.get_logger().info(f"new goal {[round(p.x, 4), round(p.y, 4), round(p.z, 4)]} "
+                                   f"({self.controller.mode})")
 
     def _on_obstacles(self, msg: MarkerArray):
         problems = apply_marker_array(self.controller.registry, msg, self._now(), self.frame_id)

@@ -2,10 +2,12 @@
 
 Publishes ``goal`` (geometry_msgs/PoseStamped) and ``obstacles``
 (visualization_msgs/MarkerArray), both reliable and transient-local so that
-late joiners get the current state. Timeline: for ``approach_time`` seconds the
-goal is the scenario's start (the controller brings the arm there), then the
-goal switches to the scenario's goal at scenario time 0; obstacles appear,
-move at constant velocity and vanish at their scenario times (thesis fig. 7.1).
+late joiners get the current state. Timeline: first the goal is the
+scenario's start (the controller brings the arm there); scenario time 0 is
+when ``ee_state`` shows the arm at rest at the start (or ``approach_time``
+after launch, whichever comes first); then the goal switches to the scenario's
+goal and obstacles appear, move at constant velocity and vanish at their
+scenario times (thesis fig. 7.1).
 The scene is republished whenever it changes, at ``rate_hz`` while anything
 moves, and every ``republish_period`` with the goal: transient-local serves
 late joiners that ask for it, the heartbeat serves volatile subscribers (a
@@ -18,7 +20,9 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
@@ -32,7 +36,9 @@ from .runtime import run_node
 
 SPEC = {
     "scenario": Param("sphere_mid_motion", "scenario name (config/scenarios/<name>.yaml) or a YAML path"),
-    "approach_time": Param(3.0, "seconds spent sending the arm to the scenario start first", (0.0, 60.0)),
+    "approach_time": Param(10.0, "longest wait for the arm to reach the scenario start (s)", (0.0, 120.0)),
+    "start_tolerance": Param(0.01, "the scenario begins once ee_state is this close to the start, at rest (m)",
+                             (0.0001, 1.0)),
     "rate_hz": Param(50.0, "republish rate while obstacles move", (1.0, 1000.0)),
     "republish_period": Param(0.5, "re-send goal and scene this often (s): volatile subscribers that joined "
                               "late get them too", (0.05, 60.0)),
@@ -66,7 +72,10 @@ class ObstacleScenarioNode(Node):
         self.pub_obstacles = self.create_publisher(MarkerArray, "obstacles", latched)
         self.pub_goal = self.create_publisher(PoseStamped, "goal", latched)
         self.pub_time = self.create_publisher(Float64, "~/scenario_time", 10)
-        self.t0 = time.monotonic() + self.values["approach_time"]
+        self.deadline = time.monotonic() + self.values["approach_time"]
+        self.t0 = None
+        self.create_subscription(Odometry, "ee_state", self._on_ee_state,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         self._goal_sent = None
         self._present = set()
         self._next_heartbeat = 0.0
@@ -75,8 +84,22 @@ class ObstacleScenarioNode(Node):
         self.get_logger().info(f"scenario {self.scene.name} ({path}): {len(self.scene.obstacles)} obstacles, "
                                f"goal {self.scene.goal.tolist()} after {self.values['approach_time']} s approach")
 
+    def _on_ee_state(self, msg):
+        if self.t0 is not None:
+            return
+        p, v = msg.pose.pose.position, msg.twist.twist.linear
+        gap = float(np.linalg.norm(np.array([p.x, p.y, p.z]) - self.scene.start))
+        speed = float(np.linalg.norm([v.x, v.y, v.z]))
+        if gap < self.values["start_tolerance"] and speed < 0.01:
+            self.t0 = time.monotonic()
+            self.get_logger().info(f"arm at the start ({1000 * gap:.1f} mm): scenario time 0")
+
     def scenario_time(self) -> float:
-        return time.monotonic() - self.t0
+        now = time.monotonic()
+        if self.t0 is None and now >= self.deadline:
+            self.t0 = self.deadline
+            self.get_logger().warn("the arm did not reach the scenario start in time: starting anyway")
+        return -1.0 if self.t0 is None else now - self.t0
 
     def _goal(self, position):
         msg = PoseStamped()
