@@ -205,8 +205,7 @@ class ReactiveController:
         if self.measured_position is None:
             return None
         dt = min(max(float(dt), 0.0), c.max_dt) if math.isfinite(dt) else 0.0
-        if self.registry.prune(now):
-            pass
+        self.registry.prune(now)
         acted = []
         if self.mode == "waiting":
             self._hold(self.measured_position, "holding position")
