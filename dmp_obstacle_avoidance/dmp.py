@@ -240,9 +240,8 @@ class DMP:
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
             raise ValueError("demo contains NaN or inf")
         if yd is None or ydd is None:
+            # start and goal then come from the smoothed positions (sensor noise stays out of g - y0)
             y, yd, ydd = derivatives(t, y)
-            # The differentiator smooths; keep the recorded end points as start/goal.
-            y = np.asarray(y)
         t = t - t[0]
         tau = float(t[-1])
         if tau <= 0:

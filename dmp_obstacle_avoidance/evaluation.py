@@ -53,7 +53,7 @@ def write_report(model_path, demos, out, shapes=None, progress=None, held_out_ev
     if not held.trials:
         raise ValueError("no held-out obstacle trials: the set is too small")
     plt = _pyplot()
-    lines = [f"# Coupling model evaluation", "", f"Model: `{model_path}`  ",
+    lines = ["# Coupling model evaluation", "", f"Model: `{model_path}`  ",
              f"Demonstrations: `{demos}` ({len(demo_set.trials)} trials; every {held_out_every}th obstacle trial "
              f"held out: {len(held.trials)})  ", f"Model metadata: {model.describe()}", ""]
 

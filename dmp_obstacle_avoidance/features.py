@@ -212,7 +212,6 @@ class FeatureBasis:
 
     def grid_index(self, point: int, k: float, beta: float) -> int:
         """Row of phi_{1,2}(k, beta) at feature point ``point`` (0 = centre, 1 = nearest)."""
-        c = self.config
         ki = int(np.argmin(np.abs(self._k - k)))
         bi = int(np.argmin(np.abs(self._beta - beta)))
         if not (np.isclose(self._k[ki], k) and np.isclose(self._beta[bi], beta)) or point >= self.n_points:

@@ -40,6 +40,13 @@ def _vector(value, name: str, size: int = 3) -> np.ndarray:
     return arr
 
 
+def _positive_vector(value, name: str) -> np.ndarray:
+    arr = _vector(value, name)
+    if np.any(arr <= 0):
+        raise ValueError(f"{name} must be > 0, got {arr.tolist()}")
+    return arr
+
+
 def _positive(value, name: str) -> float:
     try:
         number = float(value)
@@ -193,10 +200,7 @@ class Ellipsoid(Obstacle):
     kind = "ellipsoid"
 
     def __init__(self, center, semi_axes, orientation=(0.0, 0.0, 0.0, 1.0), velocity=(0.0, 0.0, 0.0)):
-        axes = _vector(semi_axes, "semi_axes")
-        if np.any(axes <= 0):
-            raise ValueError(f"semi_axes must be > 0, got {axes.tolist()}")
-        self.semi_axes = axes
+        self.semi_axes = _positive_vector(semi_axes, "semi_axes")
         super().__init__(center, orientation, velocity)
 
     def _params(self):
@@ -273,11 +277,8 @@ class Box(Obstacle):
     kind = "box"
 
     def __init__(self, center, size, orientation=(0.0, 0.0, 0.0, 1.0), velocity=(0.0, 0.0, 0.0)):
-        size = _vector(size, "size")
-        if np.any(size <= 0):
-            raise ValueError(f"size must be > 0, got {size.tolist()}")
-        self.size = size
-        self.half = size / 2.0
+        self.size = _positive_vector(size, "size")
+        self.half = self.size / 2.0
         super().__init__(center, orientation, velocity)
 
     def _params(self):

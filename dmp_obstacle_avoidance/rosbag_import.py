@@ -9,8 +9,6 @@ back to the bag's receive times when stamps are zero.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
-
 import numpy as np
 
 from .demonstrations import DemoError, Trial, write_demo_set, load_demo_set

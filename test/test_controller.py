@@ -145,7 +145,7 @@ def test_config_validation():
 def test_repeated_goal_is_a_heartbeat_not_a_restart():
     c = fresh()
     c.set_goal(GOAL, 0.0)
-    sps = run(c, 5.0)
+    run(c, 5.0)
     assert c.mode == "holding" and c.reason == "goal reached"
     for i in range(5):  # the same goal again, as a publisher's heartbeat sends it
         c.set_goal(GOAL, 5.0 + i)

@@ -1,5 +1,4 @@
 """dmp_controller as a separate process, driven over DDS by a test client."""
-import math
 import time
 
 import numpy as np

@@ -6,7 +6,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from dmp_obstacle_avoidance.obstacle_registry import ObstacleRegistry
 from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
-from dmp_obstacle_avoidance.ros.markers import apply_marker_array, marker_to_obstacle, obstacle_to_marker
+from dmp_obstacle_avoidance.marker_conversion import apply_marker_array, marker_to_obstacle
+from dmp_obstacle_avoidance.ros.markers import obstacle_to_marker
 
 
 def marker(kind, scale, ns="scene", mid=0, frame="world", action=Marker.ADD, lifetime=0.0, x=0.5):

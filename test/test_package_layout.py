@@ -72,3 +72,4 @@ def test_colcon_build_installs_executables_and_share(tmp_path):
                          env={**env, "PYTHONPATH": str(next((prefix / "lib").glob("python3*/site-packages")))},
                          capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
+    assert Path(out.stdout.strip()) == prefix / "share" / PACKAGE, out.stdout

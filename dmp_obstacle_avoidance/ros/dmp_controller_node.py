@@ -24,7 +24,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..controller import ControllerConfig, ReactiveController
 from ..coupling import CouplingModel, CouplingSafety
 from ..model_files import load_model
-from .markers import apply_marker_array
+from ..marker_conversion import apply_marker_array
 from .params import Param, declare_all
 from .runtime import run_node
 
@@ -121,6 +121,7 @@ class DmpControllerNode(Node):
         self.missed = 0
         self.overruns = 0
         self.refused = {}
+        self._last_stamp = None  # header stamp of the last accepted ee_state
         self._last_tick = None
         self._window_start = time.monotonic()
         self._window_ticks = 0
@@ -169,8 +170,6 @@ class DmpControllerNode(Node):
         if reason:
             return self._refuse("ee_state", reason)
         self._last_stamp = stamp
-
-    _last_stamp = None
 
     def _on_goal(self, msg: PoseStamped):
         if not self._frame_ok(msg.header, "goal"):

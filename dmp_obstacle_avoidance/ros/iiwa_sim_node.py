@@ -26,7 +26,7 @@ from visualization_msgs.msg import MarkerArray
 from ..obstacle_registry import ObstacleRegistry
 from ..sim.ik import IKGains
 from ..sim.simulator import DEFAULT_Q, DOWN, ArmSimulator, SimConfig
-from .markers import apply_marker_array
+from ..marker_conversion import apply_marker_array
 from .params import Param, declare_all
 from .runtime import run_node
 

@@ -1,10 +1,9 @@
 """Core obstacles -> visualization_msgs/Marker (rclpy messages); the other
-direction lives in the pure ``marker_conversion`` module and is re-exported."""
+direction is the pure ``marker_conversion`` module."""
 from __future__ import annotations
 
 from visualization_msgs.msg import Marker
 
-from ..marker_conversion import apply_marker_array, duration_seconds, marker_key, marker_to_obstacle  # noqa: F401
 from ..obstacles import Cylinder, Ellipsoid, Obstacle, Sphere
 
 def obstacle_to_marker(ob: Obstacle, ns: str, marker_id: int, frame_id: str = "world") -> Marker:

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Dict, Hashable, Optional
 
 import numpy as np
+import pinocchio as pin
 
 from ..obstacles import Obstacle
 from .computed_torque import ComputedTorqueController
@@ -72,7 +73,6 @@ class ArmSimulator:
         """One free PyBullet step from a moving state must equal pinocchio's
         undamped forward dynamics: proves damping is zero and both models agree.
         Returns the joint-velocity mismatch (rad/s); raises past ``tolerance``."""
-        import pinocchio as pin
         q0 = np.array(self.config.q_init, float)
         qd0 = np.linspace(0.8, -0.8, self.arm.nq)
         tau = np.linspace(-5.0, 5.0, self.arm.nq)
@@ -153,8 +153,7 @@ class ArmSimulator:
         placement = self.arm.forward(q)
         position = placement.translation.copy()
         velocity = self.arm.ee_velocity(q, qd)
-        from scipy.spatial.transform import Rotation
-        orientation = Rotation.from_matrix(placement.rotation).as_quat()
+        orientation = pin.Quaternion(placement.rotation).coeffs().copy()  # (x, y, z, w)
         return ArmState(self.t, q, qd, position, velocity, orientation, self.holding, tuple(self.limits))
 
     def clearance(self):
