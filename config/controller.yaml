@@ -2,9 +2,10 @@
 dmp_controller:
   ros__parameters:
     rate_hz: 1000.0
-    executor: single            # single | events
-    model_file: ""              # learnt coupling model (.npz); empty = hand-tuned (or the default model, below)
-    use_learnt_model: false
+    executor: events            # single | events (events: 1 kHz with three nodes and a recorder on two cores)
+    model_file: ""              # learnt coupling model (.npz); empty = the default model (below)
+    use_learnt_model: true      # false: the hand-tuned eq. 5.1b coupling (gamma, k, beta) only
+    untrained_shapes: hand_tuned    # obstacles of shapes the model never saw: hand_tuned | model
     movement_duration: 2.0      # s, tau of a new movement
     default_goal: [0.5, 0.3, 0.5]
     gamma: [4000.0, 4000.0, 40.0]   # hand-tuned eq. 5.1b

@@ -131,3 +131,54 @@ class CouplingModel:
                 "active": int(np.count_nonzero(np.any(self.weights != 0, axis=0))),
                 "w_min": float(self.weights.min()), "w_max": float(self.weights.max()),
                 "safety": asdict(self.safety), **self.metadata}
+
+
+class ShapeRoutedCoupling:
+    """One coupling model per obstacle shape, and a fallback for the rest.
+
+    A single linear model cannot both go *over* obstacles and *around* them:
+    the mode is a hidden variable the features do not carry (thesis ch. 8).
+    Measured here: a model learnt from around-a-cylinder demonstrations still
+    lets 3-13 of 19 held-out trials touch the cylinder, while the over-mode
+    shapes learn cleanly (0 of 57). So a learnt model serves the shapes it was
+    trained on and every other obstacle gets ``fallback`` (the hand-tuned
+    eq. 5.1b). Features add over obstacles (eq. 5.1c), so routing is exact:
+    ``C_t = sum_m W_m phi_m(obstacles of m)``, then one safety filter.
+    """
+
+    def __init__(self, models: dict, fallback: CouplingModel, safety: Optional[CouplingSafety] = None):
+        if not models:
+            raise ValueError("ShapeRoutedCoupling needs at least one shape model")
+        self.models = dict(models)
+        self.fallback = fallback
+        self.safety = safety or CouplingSafety()
+        self.metadata = {"routing": {kind: m.metadata.get("method", "model") for kind, m in self.models.items()},
+                         "fallback": fallback.metadata.get("method", "model")}
+        self.last_limits = ()
+
+    def _groups(self, obstacles):
+        groups = {}
+        for obstacle in obstacles:
+            model = self.models.get(obstacle.kind, self.fallback)
+            groups.setdefault(id(model), (model, []))[1].append(obstacle)
+        return groups.values()
+
+    def raw(self, y, yd, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0) -> np.ndarray:
+        total = np.zeros(3)
+        for model, group in self._groups(obstacles):
+            total += model.raw(y, yd, group, goal, tau)
+        return total
+
+    def raw_batch(self, Y, YD, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0) -> np.ndarray:
+        total = np.zeros((len(np.asarray(Y).reshape(-1, 3)), 3))
+        for model, group in self._groups(obstacles):
+            total += model.raw_batch(Y, YD, group, goal, tau)
+        return total
+
+    def __call__(self, t, y, yd, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0) -> np.ndarray:
+        c, self.last_limits = self.safety.apply(self.raw(y, yd, obstacles, goal, tau), np.asarray(yd, float))
+        return c
+
+    def describe(self) -> dict:
+        return {"safety": asdict(self.safety), **self.metadata,
+                "models": {kind: m.describe() for kind, m in self.models.items()}}

@@ -266,6 +266,7 @@ def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, meth
         weights, reports = fit_weights(equations, method, progress=progress, **fit_options)
     metadata = {"method": method, "structure": structure, "prior": prior if "prior" in fit_options else "none", "n_samples": int(equations.n), "n_trials": len(data.targets),
                 "corrective_iterations": int(corrective_iterations),
+                "trained_shapes": sorted({o.kind for tt in data.targets for o in tt.trial.obstacles}),
                 "training_mse": [r.mse for r in reports], "active": [r.active for r in reports],
                 "w_min": [r.w_min for r in reports], "w_max": [r.w_max for r in reports],
                 "demo_fit_mse": [r.mse for r in demo_reports], "version": 1}

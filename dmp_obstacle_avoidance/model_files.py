@@ -75,16 +75,35 @@ def default_model_path() -> Path:
     return config_path("models", "default_model.npz")
 
 
-def load_model(model_file: str, use_default: bool, safety: CouplingSafety):
+def route_by_shape(model: CouplingModel, fallback: CouplingModel, safety: Optional[CouplingSafety] = None):
+    """``model`` for the obstacle shapes it was trained on (metadata
+    ``trained_shapes``), ``fallback`` for the others; ``model`` itself when the
+    file does not say what it was trained on."""
+    shapes = model.metadata.get("trained_shapes")
+    if not shapes:
+        return model
+    from .coupling import ShapeRoutedCoupling
+    return ShapeRoutedCoupling({kind: model for kind in shapes}, fallback, safety or model.safety)
+
+
+def load_model(model_file: str, use_default: bool, safety: CouplingSafety, fallback: Optional[CouplingModel] = None):
     """What a node runs with: ``(dmp or None, coupling or None, description)``.
 
     An explicit ``model_file`` must load; the default learnt model is used when
-    asked for; otherwise the caller falls back to the hand-tuned coupling."""
+    asked for; otherwise the caller falls back to the hand-tuned coupling.
+    With ``fallback``, obstacles of shapes the model was not trained on get
+    ``fallback`` instead (``route_by_shape``)."""
     if model_file:
-        dmp, model = load_model_file(model_file, safety)
-        return dmp, model, f"learnt model {model_file}"
-    if use_default:
-        path = default_model_path()
-        dmp, model = load_model_file(path, safety)
-        return dmp, model, f"default learnt model {path}"
-    return None, None, "hand-tuned"
+        path, what = Path(model_file), "learnt model"
+    elif use_default:
+        path, what = default_model_path(), "default learnt model"
+    else:
+        return None, None, "hand-tuned"
+    dmp, model = load_model_file(path, safety)
+    description = f"{what} {path}"
+    if fallback is not None:
+        routed = route_by_shape(model, fallback, safety)
+        if routed is not model:
+            description += f" for {', '.join(model.metadata['trained_shapes'])}; other shapes hand-tuned"
+        model = routed
+    return dmp, model, description

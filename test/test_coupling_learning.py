@@ -84,3 +84,28 @@ def test_shared_structure_is_rotation_equivariant(sphere_set):
     c_rot = model.raw(R.apply(y), R.apply(yd), [Sphere(R.apply(centre), 0.06, orientation=R.as_quat())])
     assert np.linalg.norm(c) > 0.1
     assert np.allclose(c_rot, R.apply(c), atol=1e-9 * np.linalg.norm(c) + 1e-9)
+
+
+def test_bounded_model_does_not_diverge_on_50_random_unseen_scenes(sphere_set):
+    from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid
+    train, _ = sphere_set
+    dmp, model, reports, _ = learn_coupling(train, method="bounded", corrective_iterations=1)
+    assert model.metadata["method"] == "bounded"
+    assert max(max(abs(r.w_min), abs(r.w_max)) for r in reports) < 1e3  # the ridge refit keeps weights bounded
+    rng = np.random.default_rng(7)
+    scenes = 0
+    while scenes < 50:
+        start = rng.uniform([0.3, -0.4, 0.35], [0.6, -0.2, 0.55])
+        goal = rng.uniform([0.4, 0.2, 0.35], [0.7, 0.45, 0.6])
+        centre = start + rng.uniform(0.3, 0.7) * (goal - start) + rng.normal(0, 0.03, 3)
+        size = rng.uniform(0.03, 0.12)
+        kind = scenes % 4
+        obstacle = [Sphere(centre, size), Ellipsoid(centre, [size, 0.7 * size, 1.3 * size]),
+                    Box(centre, [2 * size, 1.5 * size, size]), Cylinder(centre, 0.6 * size, 0.4)][kind]
+        if obstacle.signed_distance(goal) < 0.03 or obstacle.signed_distance(start) < 0.03:
+            continue
+        scenes += 1
+        traj = unroll(dmp, model, start, goal, rng.uniform(0.8, 2.5), [obstacle], dt=0.004, duration_factor=3.0)
+        assert np.all(np.isfinite(traj.y)), obstacle
+        assert np.abs(traj.y - goal).max() < 1.0, obstacle
+        assert np.linalg.norm(traj.y[-1] - goal) < 0.01, obstacle

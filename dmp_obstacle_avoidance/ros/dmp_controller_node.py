@@ -23,7 +23,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..controller import ControllerConfig, ReactiveController
 from ..coupling import CouplingModel, CouplingSafety
-from ..model_files import load_model
+from ..model_files import default_model_path, load_model
 from ..marker_conversion import apply_marker_array
 from .params import Param, declare_all
 from .runtime import run_node
@@ -31,8 +31,10 @@ from .runtime import run_node
 SPEC = {
     "rate_hz": Param(1000.0, "control rate", (10.0, 2000.0)),
     "executor": Param("single", "single | events", choices=("single", "events")),
-    "model_file": Param("", "learnt coupling model (.npz); empty = the default model, else hand-tuned"),
-    "use_learnt_model": Param(False, "use the default learnt model when model_file is empty"),
+    "model_file": Param("", "learnt coupling model (.npz); empty = the default model (use_learnt_model)"),
+    "use_learnt_model": Param(True, "model_file empty: the default learnt model; false: hand-tuned only"),
+    "untrained_shapes": Param("hand_tuned", "obstacles of shapes the model was not trained on: hand_tuned | model",
+                              choices=("hand_tuned", "model")),
     "movement_duration": Param(2.0, "tau of a new movement (s)", (0.1, 60.0)),
     "default_goal": Param([0.5, 0.3, 0.5], "goal of ~/start (m, world)", (-2.0, 2.0), length=3),
     "gamma": Param([4000.0, 4000.0, 40.0], "hand-tuned gamma_1..3 (eq. 5.1b)", (0.0, 1e6), length=3),
@@ -86,10 +88,15 @@ class DmpControllerNode(Node):
         self.executor_kind = v["executor"]
         self.frame_id = v["frame_id"]
         safety = CouplingSafety(max_norm=v["coupling_max"], project_orthogonal=v["project_orthogonal"])
-        dmp, coupling, source = load_model(v["model_file"], v["use_learnt_model"], safety)
+        hand = CouplingModel.hand_tuned(gamma=tuple(v["gamma"]), k=v["k"], beta=v["beta"], safety=safety)
+        use_default = v["use_learnt_model"]
+        if use_default and not v["model_file"] and not default_model_path().is_file():
+            self.get_logger().warning(f"no default model at {default_model_path()} (make model); hand-tuned coupling")
+            use_default = False
+        fallback = hand if v["untrained_shapes"] == "hand_tuned" else None
+        dmp, coupling, source = load_model(v["model_file"], use_default, safety, fallback)
         if coupling is None:
-            coupling = CouplingModel.hand_tuned(gamma=tuple(v["gamma"]), k=v["k"], beta=v["beta"], safety=safety)
-            source = f"hand-tuned gamma={list(v['gamma'])}"
+            coupling, source = hand, f"hand-tuned gamma={list(v['gamma'])}"
         self.controller = ReactiveController(dmp=dmp, coupling=coupling, config=_config_from(v))
         self.add_on_set_parameters_callback(self._on_change)
 
@@ -128,6 +135,7 @@ class DmpControllerNode(Node):
         self.achieved_rate = 0.0
         self._next_status = 0.0
         self._next_markers = 0.0
+        self._status_key = None
         self.create_timer(self.period, self._on_timer)
         self.get_logger().info(f"dmp_controller ready: {v['rate_hz']:.0f} Hz, coupling {source}, "
                                f"executor {self.executor_kind}")
@@ -219,7 +227,9 @@ class DmpControllerNode(Node):
             self._publish(sp)
         self.ticks += 1
         self._window_ticks += 1
-        if start >= self._next_status:
+        key = (self.controller.mode, self.controller.reason)
+        if start >= self._next_status or key != self._status_key:  # a stop or a stale feed shows at once
+            self._status_key = key
             self._next_status = start + 1.0 / self.values["status_rate_hz"]
             self._publish_status(sp, start)
         if self.values["markers_rate_hz"] > 0 and sp is not None and start >= self._next_markers:
