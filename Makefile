@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: all demo test bench venv clean
+.PHONY: all demo test bench model venv clean
 all: test
 
 venv: $(STAMP)
@@ -23,6 +23,9 @@ $(STAMP): requirements.txt requirements-test.txt setup.py package.xml
 
 demo: $(STAMP)
 	$(VENV)/bin/dmp-oa demo
+
+model: $(STAMP)
+	$(VENV)/bin/dmp-oa make-model
 
 test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)

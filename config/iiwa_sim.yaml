@@ -6,7 +6,7 @@ iiwa_sim:
     clearance_rate_hz: 100.0
     realtime_factor: 1.0
     publish_clock: false        # true with realtime_factor != 1 and use_sim_time on the other nodes
-    command_timeout: 0.1        # s, like MoveIt Servo: hold when setpoints stop
+    command_timeout: 0.05       # s: hold when setpoints stop (like MoveIt Servo), well within 100 ms of a dead controller
     obstacle_timeout: 0.0       # s, 0 = obstacles stay until deleted
     kp: 400.0                   # computed torque, 1/s^2
     kd: 40.0                    # 1/s
@@ -15,6 +15,7 @@ iiwa_sim:
     ik_damping: 0.001
     q_init: [0.0, 0.5, 0.0, -1.4, 0.0, 1.2, 0.0]
     orientation: [0.0, 1.0, 0.0, 0.0]   # flange pointing down (x, y, z, w)
-    tool_offset: [0.0, 0.0, 0.0]
+    tool_offset: [0.0, 0.0, 0.05]   # m, link-7 frame: the flange face (link 7 ends 4.8 cm past its frame), so the
+                                    # controlled point is the arm's lowest point when the flange points down
     reach: 0.95
     frame_id: world

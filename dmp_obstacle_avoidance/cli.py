@@ -1,10 +1,14 @@
 """The ``dmp-oa`` command line.
 
-* ``demo``: learn a DMP from the bundled demonstration, unroll it without and
-  with an obstacle on its path (hand-tuned eq. 5.1b coupling and the Pastor
-  term for comparison), print the outcome, write plots to ``out/demo/offline``.
+* ``demo``: the whole system (``make demo``): ensure the default model, start
+  ``iiwa_sim``, ``dmp_controller`` and ``obstacle_scenario`` as processes, run a
+  scenario (``--scenario``, ``--all``), record it, print the outcome, write
+  ``out/demo/<scenario>/`` (report.md, path.png, clearance.png, a rosbag2).
+  ``--offline``: no ROS, a DMP from the bundled demonstration unrolled past a
+  sphere (hand-tuned eq. 5.1b and the Pastor term), plots to ``out/demo/offline``.
 * ``generate-demos``: a human-like demonstration set (fig. 7.3 set-up).
 * ``learn``: baseline DMP + coupling model from a demonstration set -> ``.npz``.
+* ``make-model``: rebuild the default model (``config/models/default_model.npz``).
 * ``evaluate``: the Table 7.1 analogue, fit and unrolling plots, per-trial metrics.
 * ``rollout``: unroll a model through a scene YAML offline -> ``t,x,y,z`` CSV.
 * ``import-bag``: append a rosbag2 recording of a demonstration to a set.
@@ -43,6 +47,45 @@ def load_trajectory_csv(path: Path):
 
 
 def cmd_demo(args) -> int:
+    """The whole system on one scenario (or ``--all``); ``--offline``: no ROS."""
+    if args.offline:
+        return cmd_offline_demo(args)
+    from .default_model import ensure_default_model
+    from .scene import scenario_path, shipped_scenarios
+    from .ros.demo_run import DemoError, run_scenario
+    names = shipped_scenarios() if args.all else [args.scenario]
+    for name in names:
+        scenario_path(name)  # an unknown name fails before anything starts
+    if args.coupling == "learnt":
+        print(f"Default model: {ensure_default_model(progress=_progress)}")
+    rows = []
+    for name in names:
+        out = Path(args.out or "out/demo") / Path(name).stem
+        try:
+            result = run_scenario(name, out, coupling=args.coupling, bag=not args.no_bag, progress=_progress,
+                                  timeout=args.timeout)
+        except DemoError as exc:
+            print(f"dmp-oa demo: {name}: {exc}", file=sys.stderr)
+            return 1
+        row = result.summary_row()
+        rows.append(row)
+        print(f"{row['scenario']}: {'reached the goal' if result.success else 'FAILED'} -- goal error "
+              f"{row['goal_error_mm']} mm, min arm clearance {row['min_clearance_mm']} mm, contacts "
+              f"{row['contacts']}, reached after {row['reached_s']} s; controller {row['rate_hz']} Hz, "
+              f"p99 period {row['period_p99_ms']} ms, {row['missed_ticks']} missed ticks, "
+              f"{row['stale_events']} stale-state holds")
+        print(f"  wrote {out / 'report.md'}, path.png, clearance.png" + ("" if args.no_bag else ", bag/"))
+    if len(rows) > 1:
+        print(f"\n{'scenario':<20} {'ok':<4} {'goal err mm':>11} {'clearance mm':>12} {'contacts':>8} "
+              f"{'reached s':>9} {'p99 ms':>7}")
+        for r in rows:
+            print(f"{r['scenario']:<20} {'yes' if r['success'] else 'NO':<4} {r['goal_error_mm']:>11} "
+                  f"{str(r['min_clearance_mm']):>12} {r['contacts']:>8} {str(r['reached_s']):>9} "
+                  f"{str(r['period_p99_ms']):>7}")
+    return 0 if all(r["success"] for r in rows) else 1
+
+
+def cmd_offline_demo(args) -> int:
     from .coupling import CouplingModel, steering_term
     from .dmp import DMP
     from .obstacles import Sphere, min_signed_distance
@@ -83,7 +126,7 @@ def cmd_demo(args) -> int:
         verdict = "collides" if clearance < 0 else "avoids"
         print(f"  {name:<22} {clearance * 1000:>11.1f} mm {error * 1000:>8.2f} mm {peak:>7.2f} m/s2  {verdict}")
 
-    out = Path(args.out)
+    out = Path(args.out or "out/demo/offline")
     out.mkdir(parents=True, exist_ok=True)
     plotting.plot_paths(out / "path.png", demo=y, runs={k: v.y for k, v in runs.items()},
                         obstacles=[sphere], title="DMP with obstacle-avoidance coupling (offline)")
@@ -144,6 +187,16 @@ def cmd_learn(args) -> int:
     return 0
 
 
+def cmd_make_model(args) -> int:
+    import time
+    from .default_model import build_default_model
+    start = time.perf_counter()
+    print("Building the default coupling model:")
+    path = build_default_model(args.out, args.demos, progress=_progress)
+    print(f"Wrote {path} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
 def cmd_evaluate(args) -> int:
     from .evaluation import write_report
     report = write_report(args.model, args.demos, args.out, shapes=args.shapes, progress=_progress)
@@ -181,10 +234,19 @@ def cmd_import_bag(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dmp-oa", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="learn, unroll through an obstacle, print the outcome, write plots")
-    demo.add_argument("--demo", help="a t,x,y,z CSV demonstration (default: the bundled one)")
-    demo.add_argument("--radius", type=float, default=0.06, help="sphere radius in metres")
-    demo.add_argument("--out", default="out/demo/offline", help="output folder")
+    demo = sub.add_parser("demo", help="run the nodes through an obstacle scenario, print the outcome, write "
+                                        "report, plots and a rosbag2")
+    demo.add_argument("--scenario", default="sphere_mid_motion", help="shipped scenario name or a YAML path")
+    demo.add_argument("--all", action="store_true", help="every shipped scenario, one table")
+    demo.add_argument("--coupling", choices=["learnt", "hand_tuned", "none"], default="learnt",
+                      help="learnt: the default model (learnt first when missing)")
+    demo.add_argument("--no-bag", action="store_true", help="do not write the rosbag2")
+    demo.add_argument("--timeout", type=float, default=120.0, help="longest run per scenario (s)")
+    demo.add_argument("--offline", action="store_true",
+                      help="no ROS: a DMP from --demo unrolled past a sphere (hand-tuned and Pastor terms)")
+    demo.add_argument("--demo", help="--offline: a t,x,y,z CSV demonstration (default: the bundled one)")
+    demo.add_argument("--radius", type=float, default=0.06, help="--offline: sphere radius in metres")
+    demo.add_argument("--out", default=None, help="output folder (default out/demo, offline: out/demo/offline)")
     demo.set_defaults(func=cmd_demo)
 
     gen = sub.add_parser("generate-demos", help="write a human-like demonstration set")
@@ -209,6 +271,11 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--held-out-every", type=int, default=5,
                        help="keep every n-th obstacle trial out of training (0: train on all)")
     learn.set_defaults(func=cmd_learn)
+
+    make = sub.add_parser("make-model", help="rebuild the default model from the default generated demo set")
+    make.add_argument("--out", help="model file (default: config/models/default_model.npz)")
+    make.add_argument("--demos", help="demo set folder (generated when missing; default: data/demos/default)")
+    make.set_defaults(func=cmd_make_model)
 
     ev = sub.add_parser("evaluate", help="report: Table 7.1 analogue, fits, unrolled trials")
     ev.add_argument("model")

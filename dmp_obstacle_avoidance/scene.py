@@ -108,3 +108,20 @@ def unroll_scene(dmp, model, scene: Scene, dt: float = 0.001, settle: float = 1.
         return model(t, y, yd, obstacles, goal=scene.goal, tau=scene.duration)
     return dmp.rollout(dt=dt, y0=scene.start, goal=scene.goal, tau=scene.duration, coupling=coupling,
                        duration=scene.duration + settle)
+
+
+def scenario_path(name) -> Path:
+    """A shipped scenario by name (``config/scenarios/<name>.yaml``) or a YAML path."""
+    from .paths import config_path
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml") and path.is_file():
+        return path
+    candidate = config_path("scenarios", f"{name}.yaml")
+    if candidate.is_file():
+        return candidate
+    raise ValueError(f"no scenario {str(name)!r}; shipped: {', '.join(shipped_scenarios())}")
+
+
+def shipped_scenarios() -> List[str]:
+    from .paths import config_path
+    return sorted(p.stem for p in config_path("scenarios").glob("*.yaml"))

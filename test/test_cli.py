@@ -13,7 +13,7 @@ def run(*args, cwd=None):
 
 
 def test_demo_prints_outcome_and_writes_plots(tmp_path):
-    result = run("demo", "--out", str(tmp_path / "demo"))
+    result = run("demo", "--offline", "--out", str(tmp_path / "demo"))
     assert result.returncode == 0, result.stderr
     out = result.stdout
     assert "reproduction RMSE" in out
@@ -27,7 +27,7 @@ def test_demo_prints_outcome_and_writes_plots(tmp_path):
 def test_demo_refuses_a_bad_file_cleanly(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("time,a,b\n0,1,2\n")
-    result = run("demo", "--demo", str(bad), "--out", str(tmp_path / "o"))
+    result = run("demo", "--offline", "--demo", str(bad), "--out", str(tmp_path / "o"))
     assert result.returncode == 2
     assert "header must be 't,x,y,z'" in result.stderr
     assert "Traceback" not in result.stderr

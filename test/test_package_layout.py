@@ -58,6 +58,8 @@ def test_colcon_build_installs_executables_and_share(tmp_path):
         exe = prefix / "lib" / PACKAGE / name
         assert exe.is_file() and os.access(exe, os.X_OK), name
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file()
+    for data in ("launch/demo.launch.py", "config/models/default_model.npz", "config/scenarios/box.yaml"):
+        assert (prefix / "share" / PACKAGE / data).is_file(), data
     # exactly the look-up ros2 run / launch use, in a fresh interpreter
     probe = ("from ament_index_python.packages import get_package_share_directory as g;"
              "import pathlib; p = pathlib.Path(g('dmp_obstacle_avoidance'));"
@@ -73,3 +75,29 @@ def test_colcon_build_installs_executables_and_share(tmp_path):
                          capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert Path(out.stdout.strip()) == prefix / "share" / PACKAGE, out.stdout
+
+
+def test_launch_file_names_existing_executables_and_config_files():
+    """``launch`` / ``launch_ros`` have no wheels here: check the file statically."""
+    import ast
+    tree = ast.parse((ROOT / "launch" / "demo.launch.py").read_text())
+    functions = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+    assert "generate_launch_description" in functions
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
+    nodes = [c for c in calls if getattr(c.func, "id", None) == "Node"]
+    executables = sorted(kw.value.value for c in nodes for kw in c.keywords if kw.arg == "executable")
+    assert executables == ["dmp_controller", "iiwa_sim", "obstacle_scenario"]
+    assert set(executables) <= set(console_scripts())
+    constants = {t.id: n.value.value for n in tree.body if isinstance(n, ast.Assign)
+                 for t in n.targets if isinstance(t, ast.Name) and isinstance(n.value, ast.Constant)}
+    assert constants["PACKAGE"] == PACKAGE
+    for c in nodes:
+        assert [getattr(kw.value, "id", None) for kw in c.keywords if kw.arg == "package"] == ["PACKAGE"]
+    joined = [c for c in calls if getattr(c.func, "attr", None) == "join"]
+    files = [a.value for c in joined for a in c.args if isinstance(a, ast.Constant) and a.value.endswith(".yaml")]
+    assert sorted(files) == ["controller.yaml", "iiwa_sim.yaml", "obstacle_scenario.yaml"]
+    for name in files:
+        assert (ROOT / "config" / name).is_file(), name
+    # the parameters the launch arguments set exist on the nodes
+    from dmp_obstacle_avoidance.ros import dmp_controller_node, obstacle_scenario_node
+    assert "use_learnt_model" in dmp_controller_node.SPEC and "scenario" in obstacle_scenario_node.SPEC

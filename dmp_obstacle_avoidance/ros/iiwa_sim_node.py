@@ -3,7 +3,8 @@
 In: ``setpoint`` (trajectory_msgs/MultiDOFJointTrajectory, one point),
 ``obstacles`` (visualization_msgs/MarkerArray). Out: ``joint_states``,
 ``ee_state`` (nav_msgs/Odometry), ``clearance`` (std_msgs/Float64, negative =
-penetration), ``contacts`` (std_msgs/Int32).
+penetration), ``contacts`` (std_msgs/Int32), ``~/status``
+(diagnostic_msgs/DiagnosticStatus: tracking or holding, at 10 Hz and on change).
 
 The timer callback steps the physics as many 1 ms steps as real time (times
 ``realtime_factor``) has advanced since the start, so missed timer ticks do not
@@ -15,6 +16,7 @@ import sys
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
@@ -81,6 +83,7 @@ class IiwaSimNode(Node):
         self.pub_ee = self.create_publisher(Odometry, "ee_state", 10)
         self.pub_clearance = self.create_publisher(Float64, "clearance", 10)
         self.pub_contacts = self.create_publisher(Int32, "contacts", 10)
+        self.pub_status = self.create_publisher(DiagnosticStatus, "~/status", 10)
 
         self._joint_msg = JointState()
         self._joint_msg.name = list(self.sim.arm.joint_names)
@@ -100,6 +103,8 @@ class IiwaSimNode(Node):
         self._sim_start = self.sim.t
         self._next_publish = 0.0
         self._next_clearance = 0.0
+        self._next_status = 0.0
+        self._was_holding = None
         self.create_timer(1.0 / values["physics_rate_hz"], self._on_timer)
         self.get_logger().info(
             f"iiwa_sim ready: {values['physics_rate_hz']:.0f} Hz physics, command timeout "
@@ -183,6 +188,21 @@ class IiwaSimNode(Node):
             self._contacts_msg.data = int(contacts)
             self.pub_clearance.publish(self._clearance_msg)
             self.pub_contacts.publish(self._contacts_msg)
+        # at 10 Hz, and at once when the arm starts or stops holding (a dead controller shows within ms)
+        if now >= self._next_status or self.sim.holding != self._was_holding:
+            self._next_status = now + 0.1
+            self._was_holding = self.sim.holding
+            self._publish_status()
+
+    def _publish_status(self):
+        status = DiagnosticStatus(name="iiwa_sim", hardware_id="iiwa_sim")
+        holding = self.sim.holding
+        status.level = DiagnosticStatus.WARN if holding else DiagnosticStatus.OK
+        status.message = "holding: no fresh setpoint" if holding else "tracking setpoints"
+        values = {"mode": "holding" if holding else "tracking", "sim_time": f"{self.sim.t:.4f}",
+                  "refused": str(self.refused), "capped_steps": str(self.capped_steps)}
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        self.pub_status.publish(status)
 
     def _publish_state(self):
         s = self.sim.state()

@@ -28,8 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..paths import config_path
-from ..scene import load_scene
+from ..scene import load_scene, scenario_path
 from .markers import obstacle_to_marker
 from .params import ConfigError, Param, declare_all
 from .runtime import run_node
@@ -47,14 +46,10 @@ SPEC = {
 
 
 def resolve_scenario(name: str) -> Path:
-    path = Path(name)
-    if path.suffix in (".yaml", ".yml") and path.is_file():
-        return path
-    candidate = config_path("scenarios", f"{name}.yaml")
-    if candidate.is_file():
-        return candidate
-    known = sorted(p.stem for p in config_path("scenarios").glob("*.yaml"))
-    raise ConfigError(f"no scenario {name!r}; shipped: {', '.join(known)}")
+    try:
+        return scenario_path(name)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 class ObstacleScenarioNode(Node):

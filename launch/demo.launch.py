@@ -1,0 +1,33 @@
+"""ros2 launch dmp_obstacle_avoidance demo.launch.py [scenario:=NAME] [use_learnt_model:=true|false]
+
+The three nodes of ``dmp-oa demo`` with their YAML files from the package's
+share directory: iiwa_sim, dmp_controller, obstacle_scenario. (``dmp-oa demo``
+does the same without ``launch`` and also records, summarises and plots.)
+"""
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+PACKAGE = "dmp_obstacle_avoidance"
+
+
+def generate_launch_description():
+    config = os.path.join(get_package_share_directory(PACKAGE), "config")
+    scenario = LaunchConfiguration("scenario")
+    use_learnt_model = LaunchConfiguration("use_learnt_model")
+    return LaunchDescription([
+        DeclareLaunchArgument("scenario", default_value="sphere_mid_motion",
+                              description="config/scenarios/<name>.yaml or a path to a scenario YAML"),
+        DeclareLaunchArgument("use_learnt_model", default_value="true",
+                              description="false: the hand-tuned eq. 5.1b coupling only"),
+        Node(package=PACKAGE, executable="iiwa_sim", name="iiwa_sim", output="screen",
+             parameters=[os.path.join(config, "iiwa_sim.yaml")]),
+        Node(package=PACKAGE, executable="dmp_controller", name="dmp_controller", output="screen",
+             parameters=[os.path.join(config, "controller.yaml"), {"use_learnt_model": use_learnt_model}]),
+        Node(package=PACKAGE, executable="obstacle_scenario", name="obstacle_scenario", output="screen",
+             parameters=[os.path.join(config, "obstacle_scenario.yaml"), {"scenario": scenario}]),
+    ])

@@ -1,0 +1,56 @@
+"""``dmp-oa demo`` (what ``make demo`` runs) end to end, as CI runs it: one
+scenario, the three nodes as processes, within a time bound, nothing left behind."""
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from ros_helpers import unique_domain
+
+DEMO = Path(sys.executable).parent / "dmp-oa"
+
+
+def _processes_on_domain(domain: int):
+    found = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            env = (proc / "environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if f"ROS_DOMAIN_ID={domain}".encode() in env:
+            found.append(int(proc.name))
+    return found
+
+
+def test_demo_runs_one_scenario_and_writes_report_plots_and_bag(tmp_path):
+    domain = unique_domain()
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    start = time.monotonic()
+    result = subprocess.run([str(DEMO), "demo", "--scenario", "sphere_mid_motion", "--out", str(tmp_path)],
+                            capture_output=True, text=True, timeout=240, env=env)
+    elapsed = time.monotonic() - start
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "sphere_mid_motion: reached the goal" in result.stdout
+    assert elapsed < 180  # generous: about 20 s here
+    out = tmp_path / "sphere_mid_motion"
+    report = (out / "report.md").read_text()
+    assert "**Success**" in report and "contacts 0" in report
+    for png in ("path.png", "clearance.png"):
+        assert (out / png).stat().st_size > 10_000
+    from rosbags.rosbag2 import Reader
+    with Reader(out / "bag") as bag:
+        counts = {c.topic: c.msgcount for c in bag.connections}
+    assert counts["/ee_state"] > 2000 and counts["/setpoint"] > 2000  # about 1 kHz each for several seconds
+    assert counts["/obstacles"] >= 1 and counts["/goal"] >= 1 and counts["/clearance"] > 100
+    assert _processes_on_domain(domain) == []  # no orphaned node
+
+
+def test_demo_refuses_an_unknown_scenario_before_starting_anything(tmp_path):
+    result = subprocess.run([str(DEMO), "demo", "--scenario", "no_such_scenario", "--out", str(tmp_path)],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "no scenario 'no_such_scenario'" in result.stderr and "sphere_mid_motion" in result.stderr
+    assert not any(tmp_path.iterdir())

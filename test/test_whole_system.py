@@ -1,0 +1,88 @@
+"""The whole system: iiwa_sim, dmp_controller and obstacle_scenario as separate
+processes over DDS (own ROS_DOMAIN_ID, localhost), recorded by ``DemoSystem``."""
+import time
+
+import numpy as np
+import pytest
+
+from dmp_obstacle_avoidance.ros.demo_run import DemoSystem, analyse
+from ros_helpers import unique_domain
+
+
+
+def _run(tmp_path, coupling):
+    with DemoSystem("sphere_mid_motion", coupling, log_dir=tmp_path, domain=unique_domain()) as system:
+        system.run(timeout=90.0)
+        system.supervisor.stop_all()
+        return analyse(system)
+
+
+def test_sphere_appearing_mid_motion_is_avoided_with_the_learnt_coupling(tmp_path):
+    result = _run(tmp_path, "learnt")
+    assert len(result.clearance) > 100  # the sphere was there and measured for the whole movement
+    assert result.contacts == 0
+    assert result.min_clearance > 0.0
+    assert result.goal_error < 0.01
+    # and it did have to swerve: the executed path leaves the straight line by centimetres
+    off_line = np.abs(result.ee[result.t >= 0][:, 2] - result.goal[2]).max()
+    assert off_line > 0.03
+
+
+def test_the_same_scene_without_coupling_collides(tmp_path):
+    result = _run(tmp_path, "none")
+    assert result.contacts > 0 or result.min_clearance <= 0.0
+
+
+def _status_after(system, topic, t_ns, predicate):
+    """Receive time (s after ``t_ns``) of the first status on ``topic`` satisfying ``predicate``."""
+    for stamp, msg in system.recorder.decoded(topic):
+        if stamp * 1e9 >= t_ns and predicate({kv.key: kv.value for kv in msg.values}):
+            return stamp - t_ns * 1e-9
+    return None
+
+
+def _start_moving(system):
+    system.wait_ready({"/ee_state": "iiwa_sim", "/status": "dmp_controller", "/iiwa_sim/status": "iiwa_sim"})
+    system.start_scenario()
+    assert system.spin_until(lambda: system.scenario_time() >= 0.3, 60.0), "the scenario did not start"
+
+
+def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_path):
+    with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain()) as system:
+        _start_moving(system)
+        killed = time.monotonic_ns()
+        system.supervisor.kill("iiwa_sim")
+        system.recorder.spin(1.0)  # record first, judge after: decoding while spinning delays receive stamps
+        stale = _status_after(system, "/status", killed, lambda v: v["stale_ee_state"] == "true")
+        holding = _status_after(system, "/status", killed,
+                                lambda v: v["mode"] == "holding" and v["stale_ee_state"] == "true")
+        assert stale is not None and stale <= 0.1, stale
+        assert holding is not None and holding <= 0.1, holding
+
+        restarted = time.monotonic_ns()
+        system.supervisor.start("iiwa_sim", system.commands["iiwa_sim"])
+        goal = system.scene.goal
+
+        def at_goal():  # one message decoded per check: cheap next to the 1 kHz stream
+            if system.recorder.newest("/ee_state") < restarted:
+                return False
+            p = system.recorder.latest("/ee_state").pose.pose.position
+            return np.linalg.norm([p.x - goal[0], p.y - goal[1], p.z - goal[2]]) < 0.01
+
+        assert system.spin_until(at_goal, 60.0), "the controller did not resume to the goal"
+        assert _status_after(system, "/status", restarted, lambda v: v["mode"] == "moving") is not None
+
+
+def test_killing_the_controller_makes_the_sim_hold(tmp_path):
+    with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain()) as system:
+        _start_moving(system)
+        killed = time.monotonic_ns()
+        system.supervisor.kill("dmp_controller")
+        system.recorder.spin(1.5)
+        holding = _status_after(system, "/iiwa_sim/status", killed, lambda v: v["mode"] == "holding")
+        assert holding is not None and holding <= 0.1, holding
+        # the arm stays where it stopped
+        late = [m.pose.pose.position for s, m in system.recorder.decoded("/ee_state") if s * 1e9 > killed + 0.7e9]
+        assert len(late) > 50
+        path = np.array([[p.x, p.y, p.z] for p in late])
+        assert np.ptp(path, axis=0).max() < 0.002
