@@ -46,6 +46,7 @@ setup(
     extras_require={
         "venv": requirements("requirements.txt"),
         "test": requirements("requirements-test.txt"),
+        "bench": requirements("requirements-bench.txt"),
     },
     zip_safe=True,
     maintainer="dmp_obstacle_avoidance developers",

@@ -227,8 +227,8 @@ class DmpControllerNode(Node):
             self._publish(sp)
         self.ticks += 1
         self._window_ticks += 1
-        key = (self.controller.mode, self.controller.reason)
-        if start >= self._next_status or key != self._status_key:  # a stop or a stale feed shows at once
+        key = (self.controller.mode, self.controller.reason, self.controller.registry.version)
+        if start >= self._next_status or key != self._status_key:  # a stop, a stale feed, a new obstacle: at once
             self._status_key = key
             self._next_status = start + 1.0 / self.values["status_rate_hz"]
             self._publish_status(sp, start)
