@@ -54,3 +54,26 @@ def test_demo_refuses_an_unknown_scenario_before_starting_anything(tmp_path):
     assert result.returncode == 2
     assert "no scenario 'no_such_scenario'" in result.stderr and "sphere_mid_motion" in result.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_ctrl_c_stops_the_demo_and_its_nodes(tmp_path):
+    import signal
+    domain = unique_domain()
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    log = open(tmp_path / "demo.log", "w")
+    proc = subprocess.Popen([str(DEMO), "demo", "--out", str(tmp_path / "out")], stdout=log,
+                            stderr=subprocess.STDOUT, env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(_processes_on_domain(domain)) < 3:
+            time.sleep(0.2)  # dmp-oa itself, iiwa_sim, dmp_controller
+        assert len(_processes_on_domain(domain)) >= 3, (tmp_path / "demo.log").read_text()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and _processes_on_domain(domain):
+        time.sleep(0.2)
+    assert _processes_on_domain(domain) == []

@@ -90,8 +90,10 @@ class Recorder:
     def __init__(self, domain: int, topics: Dict[str, tuple] = TOPICS):
         import rclpy
         from rclpy.experimental import EventsExecutor
+        from rclpy.signals import SignalHandlerOptions
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain)
+        # rclpy's own SIGINT handler would swallow Ctrl-C here: keep Python's, so the supervisor stops the nodes
+        rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("demo_recorder", context=self.context)
         # the events executor costs far less per message than rebuilding a wait set per spin_once
         self.executor = EventsExecutor(context=self.context)
