@@ -92,6 +92,26 @@ class CouplingModel:
         self.safety = safety or CouplingSafety()
         self.metadata = dict(metadata or {})
         self.last_limits = ()
+        self.dmp = None  # the baseline DMP it was learnt with, when known (saved with it)
+
+    def save(self, path, dmp=None, metadata: Optional[dict] = None):
+        """Write a model file (``.npz``, see ``model_files``): the DMP (``dmp`` or
+        the one it was learnt with), the basis config, weights, scaling, safety
+        and metadata."""
+        from .model_files import save_model
+        dmp = dmp if dmp is not None else self.dmp
+        if dmp is None:
+            raise ValueError("a model file holds the DMP too: pass dmp= (learn_coupling attaches it)")
+        return save_model(path, dmp, self, metadata)
+
+    @classmethod
+    def load(cls, path, safety: Optional[CouplingSafety] = None) -> "CouplingModel":
+        """Read a model file (``allow_pickle=False``); its DMP is ``model.dmp``.
+        A missing, corrupt, truncated or mismatched file raises ``ModelFileError``."""
+        from .model_files import load_model_file
+        dmp, model = load_model_file(path, safety)
+        model.dmp = dmp
+        return model
 
     @classmethod
     def hand_tuned(cls, gamma=(1000.0, 1000.0, 10.0), k: float = 2.0, beta: float = 20.0 / math.pi,

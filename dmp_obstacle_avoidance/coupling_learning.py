@@ -271,6 +271,7 @@ def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, meth
                 "w_min": [r.w_min for r in reports], "w_max": [r.w_max for r in reports],
                 "demo_fit_mse": [r.mse for r in demo_reports], "version": 1}
     model = CouplingModel(basis, weights, data.scale, safety=safety, metadata=metadata)
+    model.dmp = dmp
     return dmp, model, reports, data
 
 

@@ -70,3 +70,19 @@ def test_safety_filter_is_stored_with_the_model(tmp_path):
     assert loaded.safety.max_norm == 7.0 and loaded.safety.project_orthogonal
     _, overridden = load_model_file(path, CouplingSafety())
     assert not overridden.safety.project_orthogonal
+
+
+def test_coupling_model_save_and_load_methods(saved, tmp_path):
+    _, dmp, model = saved
+    with pytest.raises(ValueError, match="holds the DMP"):
+        model.save(tmp_path / "no_dmp.npz")
+    model.dmp = dmp
+    path = model.save(tmp_path / "again.npz", metadata={"note": "x"})
+    loaded = CouplingModel.load(path)
+    assert np.array_equal(loaded.weights, model.weights)
+    assert np.array_equal(loaded.feature_scale, model.feature_scale)
+    assert loaded.metadata["note"] == "x" and loaded.metadata["method"] == "ridge"
+    assert np.allclose(loaded.dmp.rollout().y, dmp.rollout().y)
+    (tmp_path / "broken.npz").write_bytes(path.read_bytes()[:200])
+    with pytest.raises(ModelFileError):
+        CouplingModel.load(tmp_path / "broken.npz")
