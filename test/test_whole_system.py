@@ -56,8 +56,11 @@ def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_pat
         stale = _status_after(system, "/status", killed, lambda v: v["stale_ee_state"] == "true")
         holding = _status_after(system, "/status", killed,
                                 lambda v: v["mode"] == "holding" and v["stale_ee_state"] == "true")
-        assert stale is not None and stale <= 0.1, stale
-        assert holding is not None and holding <= 0.1, holding
+        seen = [(round(t - killed * 1e-9, 3), v["mode"], v["reason"], v["ticks"]) for t, v in
+                ((t, {kv.key: kv.value for kv in m.values}) for t, m in system.recorder.decoded("/status"))
+                if t * 1e9 >= killed - 0.1e9][:12]
+        assert stale is not None and stale <= 0.1, seen
+        assert holding is not None and holding <= 0.1, seen
 
         restarted = time.monotonic_ns()
         system.supervisor.start("iiwa_sim", system.commands["iiwa_sim"])

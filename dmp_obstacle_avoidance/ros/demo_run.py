@@ -65,6 +65,9 @@ def ros_environment(domain: Optional[int] = None) -> dict:
         domain = int(env.get("ROS_DOMAIN_ID", 100 + os.getpid() % 100))
     env["ROS_DOMAIN_ID"] = str(domain)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # Fast DDS's shared-memory transport: a SIGKILLed peer froze the others' traffic within ~10 ms in
+    # 2 of 5 runs here (the kill test); UDP alone survived 6 of 6. A node that dies must not stop the rest.
+    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
