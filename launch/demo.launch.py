@@ -1,4 +1,5 @@
 """ros2 launch dmp_obstacle_avoidance demo.launch.py [scenario:=NAME] [use_learnt_model:=true|false]
+[fastdds_transports:=UDPv4|DEFAULT]
 
 The three nodes of ``dmp-oa demo`` with their YAML files from the package's
 share directory: iiwa_sim, dmp_controller, obstacle_scenario. (``dmp-oa demo``
@@ -8,7 +9,7 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -24,6 +25,10 @@ def generate_launch_description():
                               description="config/scenarios/<name>.yaml or a path to a scenario YAML"),
         DeclareLaunchArgument("use_learnt_model", default_value="true",
                               description="false: the hand-tuned eq. 5.1b coupling only"),
+        DeclareLaunchArgument("fastdds_transports", default_value="UDPv4",
+                              description="Fast DDS builtin transports; UDPv4: a killed node cannot freeze the "
+                                          "others' shared-memory traffic (README, Performance)"),
+        SetEnvironmentVariable("FASTDDS_BUILTIN_TRANSPORTS", LaunchConfiguration("fastdds_transports")),
         Node(package=PACKAGE, executable="iiwa_sim", name="iiwa_sim", output="screen",
              parameters=[os.path.join(config, "iiwa_sim.yaml")]),
         Node(package=PACKAGE, executable="dmp_controller", name="dmp_controller", output="screen",
