@@ -56,7 +56,8 @@ def test_timeline_late_joiners_and_motion(tmp_path):
 
 def test_goal_goes_to_start_first_then_goal(tmp_path):
     domain = unique_domain()
-    args = ["obstacle_scenario", "--ros-args", "-p", "scenario:=sphere_mid_motion", "-p", "approach_time:=1.0"]
+    # approach_time covers discovery: under a saturated core it took ~3 s here
+    args = ["obstacle_scenario", "--ros-args", "-p", "scenario:=sphere_mid_motion", "-p", "approach_time:=6.0"]
     context, node, executor = client(domain)
     try:
         goals, arrays = [], []
@@ -66,7 +67,7 @@ def test_goal_goes_to_start_first_then_goal(tmp_path):
             assert spin_until(executor, lambda: goals, 20)
             assert goals[0][1].pose.position.y == -0.3  # the scenario start
             assert not arrays  # the sphere appears only at scenario time 0.5 s
-            assert spin_until(executor, lambda: goals[-1][1].pose.position.y == 0.3 and arrays, 5)
+            assert spin_until(executor, lambda: goals[-1][1].pose.position.y == 0.3 and arrays, 12)
             switched = next(t for t, g in goals if g.pose.position.y == 0.3)
             starts = [t for t, g in goals if g.pose.position.y == -0.3]
             assert len(starts) >= 2  # the heartbeat re-sends the goal for late volatile subscribers
