@@ -5,13 +5,14 @@ import time
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.ros.demo_run import DemoSystem, analyse
+from dmp_obstacle_avoidance.ros.demo_run import ANALYSED_TOPICS, DemoSystem, analyse
 from ros_helpers import unique_domain
 
 
 
 def _run(tmp_path, coupling):
-    with DemoSystem("sphere_mid_motion", coupling, log_dir=tmp_path, domain=unique_domain()) as system:
+    with DemoSystem("sphere_mid_motion", coupling, log_dir=tmp_path, domain=unique_domain(),
+                    topics=ANALYSED_TOPICS) as system:
         system.run(timeout=90.0)
         system.supervisor.stop_all()
         return analyse(system)
@@ -48,7 +49,8 @@ def _start_moving(system):
 
 
 def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_path):
-    with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain()) as system:
+    with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain(),
+                    topics=ANALYSED_TOPICS) as system:
         _start_moving(system)
         killed = time.monotonic_ns()
         system.supervisor.kill("iiwa_sim")
@@ -77,7 +79,8 @@ def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_pat
 
 
 def test_killing_the_controller_makes_the_sim_hold(tmp_path):
-    with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain()) as system:
+    with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain(),
+                    topics=ANALYSED_TOPICS) as system:
         _start_moving(system)
         killed = time.monotonic_ns()
         system.supervisor.kill("dmp_controller")

@@ -36,6 +36,9 @@ TOPICS = {
     "/obstacle_scenario/scenario_time": ("std_msgs/msg/Float64", "reliable"),
     "/iiwa_sim/status": ("diagnostic_msgs/msg/DiagnosticStatus", "reliable"),
 }
+#: What ``analyse`` needs.
+ANALYSED_TOPICS = ("/ee_state", "/status", "/clearance", "/contacts", "/obstacle_scenario/scenario_time",
+                   "/iiwa_sim/status")
 COUPLINGS = ("learnt", "hand_tuned", "none")
 
 
@@ -176,7 +179,8 @@ class DemoSystem:
 
     def __init__(self, scenario: str, coupling: str = "learnt", log_dir: Path = Path("out/demo/logs"),
                  domain: Optional[int] = None, controller_args: Sequence[str] = (),
-                 sim_args: Sequence[str] = (), approach_time: float = 15.0):
+                 sim_args: Sequence[str] = (), approach_time: float = 15.0,
+                 topics: Optional[Sequence[str]] = None):
         self.scenario_file = scenario_path(scenario)
         self.scene: Scene = load_scene(self.scenario_file)
         self.coupling = coupling
@@ -194,11 +198,13 @@ class DemoSystem:
                                   f"scenario:={self.scenario_file}", "-p", f"approach_time:={approach_time}"],
         }
         self.recorder: Optional[Recorder] = None
+        # fewer topics, less recorder load on the two cores the nodes share (tests need no joint_states)
+        self.topics = TOPICS if topics is None else {name: TOPICS[name] for name in topics}
 
     # ------------------------------------------------------------ life cycle
     def __enter__(self):
         try:
-            self.recorder = Recorder(self.domain)
+            self.recorder = Recorder(self.domain, self.topics)
             for name in ("iiwa_sim", "dmp_controller"):
                 self.supervisor.start(name, self.commands[name])
         except BaseException:
