@@ -1,6 +1,7 @@
 """The whole system: iiwa_sim, dmp_controller and obstacle_scenario as separate
 processes over DDS (own ROS_DOMAIN_ID, localhost), recorded by ``DemoSystem``."""
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -42,19 +43,23 @@ def _status_after(system, topic, t_ns, predicate):
     return None
 
 
-def _start_moving(system):
-    system.wait_ready({"/ee_state": "iiwa_sim", "/status": "dmp_controller", "/iiwa_sim/status": "iiwa_sim"})
-    system.start_scenario()
-    assert system.spin_until(lambda: system.scenario_time() >= 0.3, 60.0), "the scenario did not start"
+@contextmanager
+def _killed_while_moving(tmp_path, node: str):
+    """The system mid-movement, ``node`` SIGKILLed, 1.5 s recorded after it: ``(system, kill time ns)``.
+    Recording first and judging after matters: decoding while spinning delays the receive stamps."""
+    with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain(),
+                    topics=ANALYSED_TOPICS) as system:
+        system.wait_ready({"/ee_state": "iiwa_sim", "/status": "dmp_controller", "/iiwa_sim/status": "iiwa_sim"})
+        system.start_scenario()
+        assert system.spin_until(lambda: system.scenario_time() >= 0.3, 60.0), "the scenario did not start"
+        killed = time.monotonic_ns()
+        system.supervisor.kill(node)
+        system.recorder.spin(1.5)
+        yield system, killed
 
 
 def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_path):
-    with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain(),
-                    topics=ANALYSED_TOPICS) as system:
-        _start_moving(system)
-        killed = time.monotonic_ns()
-        system.supervisor.kill("iiwa_sim")
-        system.recorder.spin(1.0)  # record first, judge after: decoding while spinning delays receive stamps
+    with _killed_while_moving(tmp_path, "iiwa_sim") as (system, killed):
         stale = _status_after(system, "/status", killed, lambda v: v["stale_ee_state"] == "true")
         holding = _status_after(system, "/status", killed,
                                 lambda v: v["mode"] == "holding" and v["stale_ee_state"] == "true")
@@ -79,12 +84,7 @@ def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_pat
 
 
 def test_killing_the_controller_makes_the_sim_hold(tmp_path):
-    with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain(),
-                    topics=ANALYSED_TOPICS) as system:
-        _start_moving(system)
-        killed = time.monotonic_ns()
-        system.supervisor.kill("dmp_controller")
-        system.recorder.spin(1.5)
+    with _killed_while_moving(tmp_path, "dmp_controller") as (system, killed):
         holding = _status_after(system, "/iiwa_sim/status", killed, lambda v: v["mode"] == "holding")
         assert holding is not None and holding <= 0.1, holding
         # the arm stays where it stopped
