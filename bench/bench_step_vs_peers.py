@@ -22,7 +22,7 @@ from _common import emit, stats, time_call
 from dmp_obstacle_avoidance.controller import ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.coupling import CouplingModel, steering_term
 from dmp_obstacle_avoidance.dmp import DMP
-from dmp_obstacle_avoidance.model_files import default_model_path, load_model, route_by_shape
+from dmp_obstacle_avoidance.model_files import default_model_path, load_model
 from dmp_obstacle_avoidance.obstacles import Sphere
 
 START, GOAL = np.array([0.5, -0.3, 0.5]), np.array([0.5, 0.3, 0.5])

@@ -31,7 +31,7 @@ def build_default_model(out: Optional[Path] = None, demos: Optional[Path] = None
     from .coupling_learning import learn_coupling
     from .demo_generator import generate_demo_set
     from .demonstrations import load_demo_set
-    from .model_files import default_model_path, save_model
+    from .model_files import default_model_path
     say = progress or (lambda message: None)
     out = Path(out) if out else default_model_path()
     demos = Path(demos) if demos else default_demos_dir()
@@ -41,10 +41,9 @@ def build_default_model(out: Optional[Path] = None, demos: Optional[Path] = None
     train, held = load_demo_set(demos).split(HELD_OUT_EVERY)
     say(f"learning from {len(train.with_obstacles())} obstacle trials "
         f"({len(held.trials)} held out), {LEARN_OPTIONS}")
-    dmp, model, _, _ = learn_coupling(train, progress=say, **LEARN_OPTIONS)
-    return save_model(out, dmp, model, {"demos": "default", "demo_options": {**DEMO_OPTIONS,
-                                                                            "shapes": list(DEMO_OPTIONS["shapes"])},
-                                        "held_out_every": HELD_OUT_EVERY})
+    _, model, _, _ = learn_coupling(train, progress=say, **LEARN_OPTIONS)
+    options = {**DEMO_OPTIONS, "shapes": list(DEMO_OPTIONS["shapes"])}
+    return model.save(out, metadata={"demos": "default", "demo_options": options, "held_out_every": HELD_OUT_EVERY})
 
 
 def ensure_default_model(progress: Optional[Callable[[str], None]] = None) -> Path:

@@ -6,6 +6,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 from dmp_obstacle_avoidance.ros.supervisor import ProcessSupervisor, wait_for
 
 # a child that starts a grandchild, prints the grandchild's pid, and ignores SIGINT
@@ -80,10 +82,6 @@ def test_sigterm_to_the_supervising_process_stops_its_children(tmp_path):
 
 def test_an_unknown_executable_is_a_clear_error():
     from dmp_obstacle_avoidance.ros.supervisor import executable
-    try:
+    with pytest.raises(FileNotFoundError, match="no_such_node_here"):
         executable("no_such_node_here")
-    except FileNotFoundError as exc:
-        assert "no_such_node_here" in str(exc)
-    else:
-        raise AssertionError("expected FileNotFoundError")
     assert executable("iiwa_sim").endswith("iiwa_sim")

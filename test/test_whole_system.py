@@ -4,7 +4,6 @@ import time
 from contextlib import contextmanager
 
 import numpy as np
-import pytest
 
 from dmp_obstacle_avoidance.ros.demo_run import ANALYSED_TOPICS, DemoSystem, analyse
 from ros_helpers import unique_domain

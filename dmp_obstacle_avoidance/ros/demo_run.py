@@ -120,9 +120,6 @@ class Recorder:
             if time.monotonic() >= end:
                 break
 
-    def count(self, topic: str) -> int:
-        return len(self.messages[topic])
-
     def since(self, topic: str, t_ns: int) -> int:
         """How many messages arrived at or after ``t_ns`` (cheap: counts back from the newest)."""
         count = 0
