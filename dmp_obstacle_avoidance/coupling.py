@@ -16,6 +16,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .features import FeatureBasis, FeatureConfig, rotated_velocity
+from .limits import LimitFlag
 from .obstacles import Obstacle
 
 _Z_AXIS = np.array([0.0, 0.0, 1.0])
@@ -49,11 +50,12 @@ class CouplingSafety:
         self.project_orthogonal = bool(self.project_orthogonal)
 
     def apply(self, coupling: np.ndarray, yd: np.ndarray) -> tuple:
-        """Filtered ``C_t`` and a tuple of the limits that acted."""
-        acted = []
-        c = np.where(np.isfinite(coupling), coupling, 0.0)
+        """Filtered ``C_t`` and the ``LimitFlag`` of what acted (``"coupling_clamp" in flags`` works)."""
+        flags = 0
+        c = coupling
         if not np.all(np.isfinite(coupling)):
-            acted.append("nonfinite")
+            c = np.where(np.isfinite(coupling), coupling, 0.0)
+            flags |= LimitFlag.COUPLING_NONFINITE
         if self.project_orthogonal:
             speed2 = float(yd @ yd)
             if speed2 > 1e-18:
@@ -62,8 +64,8 @@ class CouplingSafety:
             norm = float(np.sqrt(c @ c))
             if norm > self.max_norm:
                 c = c * (self.max_norm / norm)
-                acted.append("coupling_clamp")
-        return c, tuple(acted)
+                flags |= LimitFlag.COUPLING_CLAMP
+        return c, LimitFlag(flags)
 
 
 class CouplingModel:
@@ -131,11 +133,12 @@ class CouplingModel:
                    metadata={"method": "hand_tuned", "gamma": list(map(float, gamma)),
                              "k": float(k), "beta": float(beta)})
 
-    def raw(self, y, yd, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0) -> np.ndarray:
-        """``W phi`` before the safety filter (3,)."""
+    def raw(self, y, yd, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0,
+            weights=None) -> np.ndarray:
+        """``W phi`` before the safety filter (3,); ``weights`` scale each obstacle's features."""
         if len(obstacles) == 0:
             return np.zeros(3)
-        return self._effective @ self.basis.regressors(y, yd, obstacles, goal, tau)
+        return self._effective @ self.basis.regressors(y, yd, obstacles, goal, tau, weights)
 
     def raw_batch(self, Y, YD, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0) -> np.ndarray:
         """``W phi`` along a trajectory (T, 3)."""
@@ -176,22 +179,25 @@ class ShapeRoutedCoupling:
                          "fallback": fallback.metadata.get("method", "model")}
         self.last_limits = ()
 
-    def _groups(self, obstacles):
+    def _groups(self, obstacles, weights=None):
         groups = {}
-        for obstacle in obstacles:
+        for i, obstacle in enumerate(obstacles):
             model = self.models.get(obstacle.kind, self.fallback)
-            groups.setdefault(id(model), (model, []))[1].append(obstacle)
-        return groups.values()
+            group = groups.setdefault(id(model), (model, [], []))
+            group[1].append(obstacle)
+            group[2].append(1.0 if weights is None else weights[i])
+        return [(model, group, None if weights is None else np.array(w)) for model, group, w in groups.values()]
 
-    def raw(self, y, yd, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0) -> np.ndarray:
+    def raw(self, y, yd, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0,
+            weights=None) -> np.ndarray:
         total = np.zeros(3)
-        for model, group in self._groups(obstacles):
-            total += model.raw(y, yd, group, goal, tau)
+        for model, group, group_weights in self._groups(obstacles, weights):
+            total += model.raw(y, yd, group, goal, tau, group_weights)
         return total
 
     def raw_batch(self, Y, YD, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0) -> np.ndarray:
         total = np.zeros((len(np.asarray(Y).reshape(-1, 3)), 3))
-        for model, group in self._groups(obstacles):
+        for model, group, _ in self._groups(obstacles):
             total += model.raw_batch(Y, YD, group, goal, tau)
         return total
 

@@ -314,14 +314,16 @@ class DMP:
         return state
 
     def step(self, state: DMPState, dt: float, coupling_term=None,
-             y_measured=None) -> DMPState:
+             y_measured=None, alpha_phase: Optional[float] = None) -> DMPState:
         """Advance ``state`` by ``dt`` seconds in place and return it.
 
         ``coupling_term`` is ``C_t`` of eq. 3.1 (n_dims,), held over the step;
-        ``y_measured`` drives phase stopping (eq. 3.2) when ``alpha_phase > 0``.
+        ``y_measured`` drives phase stopping (eq. 3.2) when ``alpha_phase``
+        (this call's, else the DMP's) is > 0.
         """
         if dt <= 0:
             return state
+        alpha_phase = self.alpha_phase if alpha_phase is None else float(alpha_phase)
         h = dt / self.n_substeps
         tau = state.tau
         for _ in range(self.n_substeps):
@@ -345,9 +347,9 @@ class DMP:
             state.yd = z / tau
             state.y = state.y + h * state.yd
             slow = 1.0
-            if self.alpha_phase > 0.0 and y_measured is not None:
+            if alpha_phase > 0.0 and y_measured is not None:
                 err = y_measured - state.y
-                slow = 1.0 / (1.0 + self.alpha_phase * float(err @ err))
+                slow = 1.0 / (1.0 + alpha_phase * float(err @ err))
             state.x = x * np.exp(-self.alpha_x * slow * h / tau)
             if self.alpha_goal > 0.0:
                 state.goal = state.goal + (h * self.alpha_goal / tau) * (state.goal_target - state.goal)

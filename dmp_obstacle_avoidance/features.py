@@ -4,7 +4,7 @@ For an end effector at ``y`` with velocity ``ydot`` and an obstacle point ``p``
 moving with ``pdot``, with the relative velocity ``u = ydot - pdot`` (eq. 4.1
 uses ``ydot``; the relative form is the thesis' own suggestion in ch. 8)::
 
-    v = p - y,  d = |v|,  theta = arccos(v.u / (|v| |u|))
+    v = p - y,  d = |v|,  theta = arccos(v.u / (|v| |u|))  (as atan2(|v x u|, v.u))
     R u = u rotated by pi/2 about r = v x u  (= r_hat x u, away from p)
 
 the vector features are (eq. 4.1g-i, 5.1b)::
@@ -130,21 +130,23 @@ def rotated_velocity(v: np.ndarray, u: np.ndarray, headon_axis: np.ndarray):
     """``R u`` of eq. 4.1b: ``u`` rotated by pi/2 about ``v x u`` (broadcast over ...).
 
     Returns ``(Ru, theta)``. ``Ru = r_hat x u = (u (v.u) - v |u|^2) / |v x u|``
-    has length ``|u|`` and points away from ``v``'s side; ``|v x u|`` comes from
-    Lagrange's identity ``|v|^2 |u|^2 - (v.u)^2``. Where ``v`` and ``u`` are
-    parallel to within 1e-4 rad the head-on fallback direction is used.
+    has length ``|u|`` and points away from ``v``'s side. ``theta`` is
+    ``atan2(|v x u|, v.u)``: the same angle as eq. 4.1's arccos, but well
+    conditioned near head-on, where arccos turns a one-ulp change of the cosine
+    into 1e-8 rad. Where ``v`` and ``u`` are parallel to within 1e-4 rad the
+    head-on fallback direction is used.
     """
     vu = _dot(v, u)
     vv = _dot(v, v)
     uu = _dot(u, u)
     denom2 = vv * uu
     valid = denom2 > _EPS * _EPS
+    cross = np.cross(v, u)
+    cross2 = _dot(cross, cross)
+    theta = np.arctan2(np.sqrt(cross2), vu)
     all_valid = valid.all()
-    cos = vu / np.sqrt(denom2 if all_valid else np.where(valid, denom2, 1.0))
     if not all_valid:
-        cos = np.where(valid, cos, 1.0)  # at the point or at rest: theta = 0
-    theta = np.arccos(np.minimum(np.maximum(cos, -1.0), 1.0))
-    cross2 = denom2 - vu * vu
+        theta = np.where(valid, theta, 0.0)  # at the point or at rest: theta = 0
     regular = cross2 > 1e-8 * denom2
     regular &= valid
     all_regular = regular.all()
@@ -252,8 +254,11 @@ class FeatureBasis:
 
     # ----------------------------------------------------------- features
     def evaluate_batch(self, Y, YD, obstacles: Sequence[Obstacle], goal=None,
-                       tau: float = 1.0) -> np.ndarray:
-        """Features along a trajectory: Y, YD (T, 3) -> (T, n_features, 3)."""
+                       tau: float = 1.0, weights=None) -> np.ndarray:
+        """Features along a trajectory: Y, YD (T, 3) -> (T, n_features, 3).
+
+        ``weights`` (O,), optional, scales every feature of each obstacle (the
+        controller's influence cull), on top of the eq. 5.1c goal weights."""
         Y = np.asarray(Y, float).reshape(-1, 3)
         YD = np.asarray(YD, float).reshape(-1, 3)
         T = len(Y)
@@ -267,8 +272,12 @@ class FeatureBasis:
             U = np.repeat(YD[:, None, :], len(obstacles), axis=1)
         if c.tau_scaled_velocity:
             U = U * tau
-        weighted = goal is not None and c.goal_distance_scale > 0.0
-        weights = self.goal_weights(obstacles, goal) if weighted else None  # (O,)
+        goal_weighted = goal is not None and c.goal_distance_scale > 0.0
+        weighted = goal_weighted or weights is not None
+        if goal_weighted:
+            weights = self.goal_weights(obstacles, goal) * (1.0 if weights is None else np.asarray(weights, float))
+        elif weighted:
+            weights = np.asarray(weights, float)  # (O,)
 
         if self.n_points:
             V = self._points(obstacles, Y) - Y[:, None, None, :]  # (T, O, P, 3)
@@ -307,14 +316,15 @@ class FeatureBasis:
             out[:, self.n_grid_features:] = (field3[..., None] * direction[:, :, None, :]).sum(axis=1)
         return out
 
-    def evaluate(self, y, yd, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0) -> np.ndarray:
+    def evaluate(self, y, yd, obstacles: Sequence[Obstacle], goal=None, tau: float = 1.0,
+                 weights=None) -> np.ndarray:
         """Features at one state: (n_features, 3)."""
         return self.evaluate_batch(np.asarray(y, float)[None], np.asarray(yd, float)[None],
-                                   obstacles, goal, tau)[0]
+                                   obstacles, goal, tau, weights)[0]
 
-    def regressors(self, y, yd, obstacles, goal=None, tau: float = 1.0) -> np.ndarray:
+    def regressors(self, y, yd, obstacles, goal=None, tau: float = 1.0, weights=None) -> np.ndarray:
         """The flat regressor vector (n_regressors,) that learnt weights multiply."""
-        return self.evaluate(y, yd, obstacles, goal, tau).reshape(-1)
+        return self.evaluate(y, yd, obstacles, goal, tau, weights).reshape(-1)
 
     def _distance_term(self, d, k):
         if self.config.distance == "exp":

@@ -25,6 +25,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 _AXIS_ENDS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+ELLIPSOID_MAX_ITERATIONS = 80  # safeguarded Newton; typically 5-12 are used
 _DIAGONALS = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)], float)
 
 
@@ -214,28 +215,47 @@ class Ellipsoid(Obstacle):
         return 1.0 / np.sqrt(np.sum((w / self.semi_axes) ** 2, axis=-1))
 
     def _local_closest(self, q):
-        """Closest point on the ellipsoid: the root ``t`` of
-        ``sum_i (a_i q_i / (t + a_i^2))^2 = 1`` (Eberly 2013), by bisection."""
+        """Closest point on the ellipsoid (Eberly 2013, "Distance from a point to
+        an ellipse, an ellipsoid, or a hyperellipsoid").
+
+        With ``s = t + a_min^2`` the root of the secular equation
+        ``S(s) = sum_i (a_i q_i / (s + a_i^2 - a_min^2))^2 = 1`` gives the
+        closest point ``x_i = a_i^2 q_i / (s + a_i^2 - a_min^2)``. ``S`` is convex
+        and decreasing in ``s > 0``, so from a lower bound safeguarded Newton
+        steps climb monotonically to the root; far from it, ``s sqrt(S(s))`` is a
+        larger lower bound (each term falls at most as ``1/s^2``). The bracket
+        ``[max_i(a_i |q_i| - a_i^2 + a_min^2), |a q|]`` holds the root. The same
+        iteration runs in the compiled kernel (``compiled.geometry``).
+        """
         a = self.semi_axes
         q = np.asarray(q, float)
         tiny = 1e-30 * a.max()
-        # Off-axis nudge keeps the secular function unbounded at t -> -a_min^2;
-        # the closest point moves by O(tiny). Bisection is geometric in
-        # s = t + a_min^2 > 0 so that the tiny roots of degenerate (on-axis,
-        # inside) points are resolved as well as the large ones of far points.
+        # Off-axis nudge keeps S unbounded at s -> 0 for points on the plane of
+        # the smallest axis; the closest point moves by O(tiny).
         qs = np.where(np.abs(q) < tiny, np.where(q < 0, -tiny, tiny), q)
         a2 = a * a
-        shift = a2.min()
-        lo = np.full(q.shape[:-1], 1e-300)
-        hi = np.zeros(q.shape[:-1]) + (np.sqrt((qs * qs).sum(axis=-1)) * a.max() + a2.max())
-        for _ in range(200):
-            mid = np.sqrt(lo) * np.sqrt(hi)  # no underflow of lo * hi
-            with np.errstate(over="ignore", divide="ignore"):
-                value = np.sum((a * qs / (mid[..., None] + (a2 - shift))) ** 2, axis=-1) - 1.0
-            lo = np.where(value > 0, mid, lo)
-            hi = np.where(value > 0, hi, mid)
-        s = np.sqrt(lo) * np.sqrt(hi)
-        return a2 * qs / (s[..., None] + (a2 - shift))  # t + a^2 without cancellation
+        offset = a2 - a2.min()
+        aq2 = (a * qs) ** 2
+        lo = np.maximum(np.max(a * np.abs(qs) - offset, axis=-1), 1e-300)
+        hi = np.sqrt(aq2.sum(axis=-1))
+        s = lo.copy()
+        for _ in range(ELLIPSOID_MAX_ITERATIONS):
+            denom = s[..., None] + offset
+            terms = aq2 / (denom * denom)
+            total = terms.sum(axis=-1)
+            slope = -2.0 * (terms / denom).sum(axis=-1)
+            above = total > 1.0
+            lo = np.where(above, s, lo)
+            hi = np.where(above, hi, s)
+            newton = s - (total - 1.0) / slope
+            candidate = np.where(above, np.maximum(newton, s * np.sqrt(total)), newton)
+            inside = (candidate > lo) & (candidate < hi)
+            step = np.where(inside, candidate, np.sqrt(lo) * np.sqrt(hi))
+            done = np.abs(step - s) <= 1e-15 * s
+            s = step
+            if np.all(done):
+                break
+        return a2 * qs / (s[..., None] + offset)  # t + a^2 without cancellation
 
     def _local_signed_distance(self, q):
         q = np.asarray(q, float)

@@ -204,7 +204,7 @@ def test_safety_filter_clamps_and_projects():
     assert abs(c @ yd) < 1e-12 and np.linalg.norm(c) == pytest.approx(5.0)
     assert "coupling_clamp" in acted
     c, acted = CouplingSafety().apply(np.array([np.nan, 1.0, 0.0]), yd)
-    assert np.all(np.isfinite(c)) and "nonfinite" in acted
+    assert np.all(np.isfinite(c)) and "coupling_nonfinite" in acted
 
 
 def reach_demo():

@@ -1,0 +1,140 @@
+"""Packing the controller's objects into the flat arrays the kernel reads.
+
+Rebuilt only when the obstacle set, the coupling or a parameter changes; a
+tick only writes dt and the state. Couplings that are not linear feature
+models (``CouplingModel``, ``ShapeRoutedCoupling``) cannot be packed:
+``pack_coupling`` returns ``None`` and the controller uses the numpy tick.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..coupling import CouplingModel, ShapeRoutedCoupling
+from ..obstacles import SHAPES, Box, Cylinder, Ellipsoid, Sphere
+from .coupling import (MF_AXIS, MF_GOAL_SCALE, MF_WIDTH, MI_CENTER, MI_CLOSEST, MI_NB, MI_NEAREST, MI_NK,
+                       MI_NK3, MI_NSURF, MI_PI_MINUS, MI_RADIAL3, MI_RELATIVE, MI_SQUARED, MI_TAU_SCALED,
+                       MI_WIDTH)
+from .geometry import KIND_CODES, OB_BOUND, OB_CENTER, OB_ROTATION, OB_SIZE, OB_VELOCITY, OB_WIDTH
+from .tick import DP_ALPHA_GOAL, DP_ALPHA_X, DP_ALPHA_Z, DP_AMPLITUDE, DP_BETA_Z, DP_SUBSTEPS, DP_WIDTH
+
+
+class PackedDMP:
+    """The DMP's weights, kernel centres and widths, and its gains."""
+
+    def __init__(self, dmp):
+        self.weights = np.ascontiguousarray(dmp.weights, float)
+        self.centers = np.ascontiguousarray(dmp.centers, float)
+        self.widths = np.ascontiguousarray(dmp.widths, float)
+        self.params = np.zeros(DP_WIDTH)
+        self.params[DP_ALPHA_Z] = dmp.alpha_z
+        self.params[DP_BETA_Z] = dmp.beta_z
+        self.params[DP_ALPHA_X] = dmp.alpha_x
+        self.params[DP_ALPHA_GOAL] = dmp.alpha_goal
+        self.params[DP_AMPLITUDE] = float(dmp.amplitude_scaling)
+        self.params[DP_SUBSTEPS] = dmp.n_substeps
+        self.psi = np.zeros(len(self.centers))
+
+
+class PackedCoupling:
+    """Models (one row each) and the shape -> model routing of a coupling."""
+
+    def __init__(self, models, routing, safety):
+        self.models = models
+        self.routing = routing          # kind code -> model row
+        self.safety = safety
+        n_k = max(len(m.basis.config.k) for m in models)
+        n_b = max(len(m.basis.config.beta) for m in models)
+        n_k3 = max(max(len(m.basis.config.phi3_k), 1) for m in models)
+        n_reg = max(m.basis.n_regressors for m in models)
+        M = len(models)
+        self.mi = np.zeros((M, MI_WIDTH), np.int64)
+        self.mf = np.zeros((M, MF_WIDTH))
+        self.mk = np.zeros((M, max(n_k, 1)))
+        self.mb = np.zeros((M, max(n_b, 1)))
+        self.mk3 = np.zeros((M, n_k3))
+        self.mW = np.zeros((M, 3, n_reg))
+        self.n_surface = np.zeros(M, np.int64)
+        for r, model in enumerate(models):
+            c = model.basis.config
+            row = self.mi[r]
+            row[MI_NK], row[MI_NB], row[MI_NK3] = len(c.k), len(c.beta), len(c.phi3_k)
+            row[MI_CENTER], row[MI_NEAREST] = int(c.include_center), int(c.include_nearest)
+            row[MI_CLOSEST] = int(c.surface_point == "closest")
+            row[MI_NSURF] = c.n_surface_points
+            row[MI_RADIAL3] = int(c.phi3_direction == "radial")
+            row[MI_SQUARED] = int(c.distance == "exp_squared")
+            row[MI_PI_MINUS], row[MI_TAU_SCALED] = int(c.pi_minus_theta), int(c.tau_scaled_velocity)
+            row[MI_RELATIVE] = int(c.relative_velocity)
+            self.mf[r, MF_GOAL_SCALE] = c.goal_distance_scale
+            self.mf[r, MF_AXIS:MF_AXIS + 3] = c.headon_axis
+            self.mk[r, :len(c.k)] = c.k
+            self.mb[r, :len(c.beta)] = c.beta
+            self.mk3[r, :len(c.phi3_k)] = c.phi3_k
+            self.mW[r, :, :model.basis.n_regressors] = model._effective
+            self.n_surface[r] = c.n_surface_points
+        self.phi = np.zeros(n_reg)
+        self.max_surface = int(self.n_surface.max())
+
+
+def pack_coupling(coupling):
+    """A ``PackedCoupling`` for a linear model or a shape-routed set, else ``None``."""
+    if isinstance(coupling, CouplingModel):
+        return PackedCoupling([coupling], {code: 0 for code in KIND_CODES.values()}, coupling.safety)
+    if isinstance(coupling, ShapeRoutedCoupling):
+        models, rows = [], {}
+        for model in list(coupling.models.values()) + [coupling.fallback]:
+            if not isinstance(model, CouplingModel):
+                return None
+            if id(model) not in rows:
+                rows[id(model)] = len(models)
+                models.append(model)
+        routing = {code: rows[id(coupling.models.get(kind, coupling.fallback))]
+                   for kind, code in KIND_CODES.items()}
+        return PackedCoupling(models, routing, coupling.safety)
+    return None
+
+
+def obstacle_row(ob) -> np.ndarray:
+    """The float row of one obstacle (layout in ``compiled.geometry``)."""
+    row = np.zeros(OB_WIDTH)
+    row[OB_CENTER:OB_CENTER + 3] = ob.center
+    row[OB_ROTATION:OB_ROTATION + 9] = ob.rotation.reshape(-1)
+    row[OB_VELOCITY:OB_VELOCITY + 3] = ob.velocity
+    if isinstance(ob, Sphere):
+        row[OB_SIZE:OB_SIZE + 3] = ob.radius
+    elif isinstance(ob, Ellipsoid):
+        row[OB_SIZE:OB_SIZE + 3] = ob.semi_axes
+    elif isinstance(ob, Cylinder):
+        row[OB_SIZE], row[OB_SIZE + 1] = ob.radius, ob.height / 2.0
+    elif isinstance(ob, Box):
+        row[OB_SIZE:OB_SIZE + 3] = ob.half
+    else:
+        raise ValueError(f"cannot pack obstacle {ob!r}")
+    row[OB_BOUND] = ob.bounding_radius
+    return row
+
+
+class PackedObstacles:
+    """Rows for a list of obstacles under one coupling's routing. Rows of an
+    obstacle object are cached on it, so an update of one marker re-packs one row."""
+
+    def __init__(self, obstacles, packed: PackedCoupling):
+        n = len(obstacles)
+        self.n = n
+        self.oi = np.zeros((max(n, 1), 3), np.int64)
+        self.of = np.zeros((max(n, 1), OB_WIDTH))
+        self.osurf = np.zeros((max(n, 1), max(packed.max_surface, 1), 3))
+        for i, ob in enumerate(obstacles):
+            code = KIND_CODES[ob.kind]
+            model = packed.routing[code]
+            n_surface = int(packed.n_surface[model])
+            self.oi[i] = (code, model, n_surface)
+            cached = getattr(ob, "_packed_row", None)
+            if cached is None:
+                cached = ob._packed_row = obstacle_row(ob)
+            self.of[i] = cached
+            if n_surface:
+                self.osurf[i, :n_surface] = ob.cached_surface_points(n_surface)
+
+
+assert set(KIND_CODES) == set(SHAPES)

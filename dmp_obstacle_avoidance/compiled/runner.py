@@ -1,0 +1,130 @@
+"""``CompiledTick``: the controller's moving tick through the numba kernel.
+
+It owns the packed arrays and keeps them current: the DMP and the coupling
+models are packed once, the obstacles when the controller's obstacle list
+changes, the limits when the config (or the coupling's safety) changes. The
+DMP state and the setpoint live in the packed arrays; the controller's
+``DMPState`` fields and ``position`` / ``velocity`` / ``acceleration`` are
+views of them, re-adopted whenever Python code rebinds one.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
+from .tick import (CF_COUPLING_MAX, CF_DT, CF_GOAL_TOLERANCE, CF_HAS_GOAL_WEIGHT, CF_INFLUENCE_BAND,
+                   CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
+                   CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH, CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
+                   ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD, moving_tick)
+
+_STATE_FIELDS = (("y", ST_Y), ("yd", ST_YD), ("ydd", ST_YDD), ("goal", ST_GOAL),
+                 ("goal_target", ST_GOAL_TARGET), ("y0", ST_Y0))
+_SETPOINT_FIELDS = (("position", 0), ("velocity", 3), ("acceleration", 6))
+
+
+class CompiledTick:
+    def __init__(self, dmp: PackedDMP, coupling: PackedCoupling, coupling_object, dmp_object):
+        self.dmp = dmp
+        self.coupling = coupling
+        self._coupling_object = coupling_object
+        self._dmp_object = dmp_object
+        self.state = np.zeros(ST_WIDTH)
+        self.setpoint = np.zeros(9)
+        self.measured = np.zeros(6)
+        self.cfg = np.zeros(CF_WIDTH)
+        self.out = np.zeros(3)
+        self.scratch = np.zeros(16)
+        self._state_views = [(name, self.state[i:i + 3]) for name, i in _STATE_FIELDS]
+        self._setpoint_views = [(name, self.setpoint[i:i + 3]) for name, i in _SETPOINT_FIELDS]
+        self._cfg_key = None
+        self._obstacle_list = None
+        self.obstacles = PackedObstacles([], coupling)
+
+    @classmethod
+    def build(cls, controller):
+        """A runner for the controller's DMP and coupling, or ``None`` if the
+        coupling is not a packable linear model (the numpy tick is used then)."""
+        packed = pack_coupling(controller.coupling)
+        if packed is None or controller.dmp.n_dims != 3:
+            return None
+        return cls(PackedDMP(controller.dmp), packed, controller.coupling, controller.dmp)
+
+    # ------------------------------------------------------------ packing
+    def _refresh(self, controller):
+        if controller.coupling is not self._coupling_object or controller.dmp is not self._dmp_object:
+            packed = pack_coupling(controller.coupling)
+            if packed is None:
+                raise ValueError("the controller's coupling changed to one the compiled tick cannot pack")
+            self.coupling, self._coupling_object = packed, controller.coupling
+            self.dmp, self._dmp_object = PackedDMP(controller.dmp), controller.dmp
+            self._cfg_key = None
+            self._obstacle_list = None
+        config, safety = controller.config, self.coupling.safety
+        key = (id(config), config._version, safety.max_norm, safety.project_orthogonal)
+        if key != self._cfg_key:
+            self._cfg_key = key
+            cfg = self.cfg
+            cfg[CF_MAX_VELOCITY] = config.max_velocity
+            cfg[CF_MAX_ACCELERATION] = config.max_acceleration
+            cfg[CF_COUPLING_MAX] = safety.max_norm
+            cfg[CF_PROJECT] = float(safety.project_orthogonal)
+            cfg[CF_MEASURED_FEATURES] = float(config.feature_source == "measured")
+            cfg[CF_PHASE_GAIN] = config.phase_stop_gain
+            cfg[CF_INFLUENCE_RADIUS] = config.influence_radius
+            cfg[CF_INFLUENCE_BAND] = config.influence_band
+            cfg[CF_HAS_GOAL_WEIGHT] = 1.0
+            cfg[CF_GOAL_TOLERANCE] = config.goal_tolerance
+            cfg[CF_SETTLE_SPEED] = config.settle_speed
+            cfg[CF_WORKSPACE_MIN:CF_WORKSPACE_MIN + 3] = config.workspace_min
+            cfg[CF_WORKSPACE_MAX:CF_WORKSPACE_MAX + 3] = config.workspace_max
+            self._needs_measured = config.feature_source == "measured" or config.phase_stop_gain > 0
+        obstacles = controller.obstacles()
+        if obstacles is not self._obstacle_list:
+            self._obstacle_list = obstacles
+            self.obstacles = PackedObstacles(obstacles, self.coupling)
+
+    def _adopt(self, owner, views):
+        for name, view in views:
+            current = getattr(owner, name)
+            if current is not view:
+                view[:] = current
+                setattr(owner, name, view)
+
+    # --------------------------------------------------------------- tick
+    def step(self, controller, dt: float) -> int:
+        self._refresh(controller)
+        state = controller.state
+        self._adopt(state, self._state_views)
+        self._adopt(controller, self._setpoint_views)
+        st = self.state
+        st[ST_X], st[ST_T], st[ST_TAU] = state.x, state.t, state.tau
+        if self._needs_measured:
+            self.measured[0:3] = controller.measured_position
+            self.measured[3:6] = controller.measured_velocity
+        self.cfg[CF_DT] = dt
+        d, c, o = self.dmp, self.coupling, self.obstacles
+        flags = moving_tick(d.weights, d.centers, d.widths, d.params, st, self.setpoint, self.measured, self.cfg,
+                            c.mi, c.mf, c.mk, c.mb, c.mk3, c.mW, o.oi, o.of, o.osurf, o.n,
+                            self.out, c.phi, self.scratch, d.psi)
+        state.x, state.t = float(st[ST_X]), float(st[ST_T])
+        controller.last_coupling = state.coupling = self.out.copy()
+        return flags
+
+    def warm_up(self):
+        """Compile the kernel (or load it from numba's on-disk cache) on a
+        throw-away state, with one obstacle of each shape."""
+        from ..obstacles import Box, Cylinder, Ellipsoid, Sphere
+        obstacles = [Sphere([0.5, 0.0, 0.5], 0.05), Ellipsoid([0.5, 0.1, 0.5], [0.03, 0.04, 0.05]),
+                     Cylinder([0.4, 0.0, 0.5], 0.03, 0.2), Box([0.6, 0.0, 0.5], [0.05, 0.06, 0.07])]
+        packed = PackedObstacles(obstacles, self.coupling)
+        state, setpoint, measured, cfg = np.zeros(ST_WIDTH), np.zeros(9), np.zeros(6), self.cfg.copy()
+        state[ST_Y:ST_Y + 3] = (0.3, 0.0, 0.5)
+        state[ST_YD:ST_YD + 3] = (0.2, 0.0, 0.0)
+        state[ST_GOAL:ST_GOAL + 3] = state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3] = (0.7, 0.0, 0.5)
+        state[ST_X], state[ST_TAU] = 1.0, 1.0
+        cfg[CF_DT], cfg[CF_MAX_VELOCITY], cfg[CF_MAX_ACCELERATION] = 0.001, 1.0, 10.0
+        cfg[CF_WORKSPACE_MIN:CF_WORKSPACE_MIN + 3], cfg[CF_WORKSPACE_MAX:CF_WORKSPACE_MAX + 3] = -2.0, 2.0
+        d, c = self.dmp, self.coupling
+        moving_tick(d.weights, d.centers, d.widths, d.params, state, setpoint, measured, cfg,
+                    c.mi, c.mf, c.mk, c.mb, c.mk3, c.mW, packed.oi, packed.of, packed.osurf, packed.n,
+                    np.zeros(3), c.phi, np.zeros(16), d.psi)

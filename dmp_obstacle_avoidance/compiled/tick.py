@@ -1,0 +1,189 @@
+"""The compiled moving tick: coupling term, its safety filter, the DMP step
+(eq. 3.1-3.2) and the setpoint limits, in one ``@njit`` call.
+
+``ReactiveController`` keeps the numpy implementation of the same tick as the
+reference (``ReactiveController._moving_step_numpy``); the two are held equal
+by ``test/test_compiled.py``. Arrays (all float64 unless noted):
+
+* ``state`` (``ST_*``): the DMP state, updated in place;
+* ``setpoint`` (9): position, velocity, acceleration, updated in place;
+* ``measured`` (6): measured position and velocity;
+* ``cfg`` (``CF_*``): dt and the controller limits;
+* ``dmp_w`` (D, N), ``dmp_c`` (N), ``dmp_h`` (N), ``dmp_p`` (``DP_*``);
+* the packed coupling models and obstacles of ``compiled.coupling``.
+
+Returns the limit flags (``limits.LimitFlag`` bits).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .coupling import coupling_raw
+
+ST_Y, ST_YD, ST_YDD, ST_GOAL, ST_GOAL_TARGET, ST_Y0 = 0, 3, 6, 9, 12, 15
+ST_X, ST_T, ST_TAU = 18, 19, 20
+ST_WIDTH = 21
+
+DP_ALPHA_Z, DP_BETA_Z, DP_ALPHA_X, DP_ALPHA_GOAL, DP_AMPLITUDE, DP_SUBSTEPS = range(6)
+DP_WIDTH = 6
+
+CF_DT, CF_MAX_VELOCITY, CF_MAX_ACCELERATION, CF_COUPLING_MAX, CF_PROJECT, CF_MEASURED_FEATURES, \
+    CF_PHASE_GAIN, CF_INFLUENCE_RADIUS, CF_INFLUENCE_BAND, CF_HAS_GOAL_WEIGHT, CF_GOAL_TOLERANCE, \
+    CF_SETTLE_SPEED = range(12)
+CF_WORKSPACE_MIN, CF_WORKSPACE_MAX = 12, 15
+CF_WIDTH = 18
+
+# limits.LimitFlag bit values, repeated here so the kernel needs no Python objects
+F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE, F_COUPLING_CLAMP, F_COUPLING_NONFINITE, \
+    F_GOAL_REACHED = 1, 2, 4, 8, 16, 32, 64
+
+
+@njit(cache=True)
+def dmp_step(dmp_w, dmp_c, dmp_h, dmp_p, state, dt, coupling, phase_gain, y_measured, psi):
+    """``DMP.step`` on the packed state (eq. 3.1-3.3, phase stopping eq. 3.2)."""
+    n_sub = int(dmp_p[DP_SUBSTEPS])
+    h = dt / n_sub
+    tau = state[ST_TAU]
+    az, bz, ax, ag = dmp_p[DP_ALPHA_Z], dmp_p[DP_BETA_Z], dmp_p[DP_ALPHA_X], dmp_p[DP_ALPHA_GOAL]
+    n_dims, n_basis = dmp_w.shape
+    for _ in range(n_sub):
+        x = state[ST_X]
+        total = 0.0
+        for i in range(n_basis):
+            e = x - dmp_c[i]
+            psi[i] = math.exp((e * e) * -dmp_h[i])
+            total += psi[i]
+        gain = x / total if total > 1e-300 else 0.0
+        err2 = 0.0
+        for d in range(n_dims):
+            f = 0.0
+            for i in range(n_basis):
+                f += dmp_w[d, i] * psi[i]
+            f *= gain
+            if dmp_p[DP_AMPLITUDE] != 0.0:
+                f *= state[ST_GOAL + d] - state[ST_Y0 + d]
+            z = tau * state[ST_YD + d]
+            zd = az * (bz * (state[ST_GOAL + d] - state[ST_Y + d]) - z) + f
+            zd += coupling[d]
+            zd /= tau
+            z = z + h * zd
+            state[ST_YDD + d] = zd / tau
+            state[ST_YD + d] = z / tau
+            state[ST_Y + d] = state[ST_Y + d] + h * state[ST_YD + d]
+            if phase_gain > 0.0:
+                e = y_measured[d] - state[ST_Y + d]
+                err2 += e * e
+        slow = 1.0 / (1.0 + phase_gain * err2) if phase_gain > 0.0 else 1.0
+        state[ST_X] = x * math.exp(-ax * slow * h / tau)
+        if ag > 0.0:
+            for d in range(n_dims):
+                state[ST_GOAL + d] = state[ST_GOAL + d] + (h * ag / tau) * (
+                    state[ST_GOAL_TARGET + d] - state[ST_GOAL + d])
+        state[ST_T] += h
+
+
+@njit(cache=True)
+def safety_filter(c, yd, max_norm, project):
+    """``CouplingSafety.apply``: non-finite -> 0, optional projection orthogonal
+    to ``ydot`` (ch. 6), clamp of ``|C_t|``. Returns flags."""
+    flags = 0
+    for j in range(3):
+        if not math.isfinite(c[j]):
+            c[j] = 0.0
+            flags |= F_COUPLING_NONFINITE
+    if project:
+        speed2 = yd[0] * yd[0] + yd[1] * yd[1] + yd[2] * yd[2]
+        if speed2 > 1e-18:
+            k = (c[0] * yd[0] + c[1] * yd[1] + c[2] * yd[2]) / speed2
+            for j in range(3):
+                c[j] = c[j] - k * yd[j]
+    if max_norm > 0.0:
+        norm = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        if norm > max_norm:
+            for j in range(3):
+                c[j] = c[j] * (max_norm / norm)
+            flags |= F_COUPLING_CLAMP
+    return flags
+
+
+@njit(cache=True)
+def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
+                mi, mf, mk, mb, mk3, mW, oi, of, osurf, n_obs, coupling, phi, scratch, psi):
+    dt = cfg[CF_DT]
+    flags = 0
+    if cfg[CF_MEASURED_FEATURES] != 0.0:
+        y = measured[0:3]
+        yd = measured[3:6]
+    else:
+        y = state[ST_Y:ST_Y + 3]
+        yd = state[ST_YD:ST_YD + 3]
+    coupling[:] = 0.0
+    if n_obs > 0:
+        coupling_raw(mi, mf, mk, mb, mk3, mW, oi, of, osurf, n_obs, y, yd,
+                     state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3], cfg[CF_HAS_GOAL_WEIGHT] != 0.0, state[ST_TAU],
+                     cfg[CF_INFLUENCE_RADIUS], cfg[CF_INFLUENCE_BAND], phi, scratch, coupling)
+        flags |= safety_filter(coupling, yd, cfg[CF_COUPLING_MAX], cfg[CF_PROJECT] != 0.0)
+    dmp_step(dmp_w, dmp_c, dmp_h, dmp_p, state, dt, coupling, cfg[CF_PHASE_GAIN], measured[0:3], psi)
+
+    # The limits act on the DMP state itself, so it continues from where the setpoint really is.
+    acc = scratch[0:3]
+    vel = scratch[3:6]
+    a2 = 0.0
+    for j in range(3):
+        acc[j] = (state[ST_YD + j] - setpoint[3 + j]) / dt
+        a2 += acc[j] * acc[j]
+    a_norm = math.sqrt(a2)
+    max_acc = cfg[CF_MAX_ACCELERATION]
+    for j in range(3):
+        vel[j] = state[ST_YD + j]
+    if a_norm > max_acc:
+        for j in range(3):
+            acc[j] = acc[j] * (max_acc / a_norm)
+            vel[j] = setpoint[3 + j] + acc[j] * dt
+        flags |= F_ACCELERATION
+    v_norm = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+    max_vel = cfg[CF_MAX_VELOCITY]
+    if v_norm > max_vel:
+        for j in range(3):
+            vel[j] = vel[j] * (max_vel / v_norm)
+            acc[j] = (vel[j] - setpoint[3 + j]) / dt
+        flags |= F_VELOCITY
+    for j in range(3):
+        setpoint[j] = setpoint[j] + vel[j] * dt
+        setpoint[3 + j] = vel[j]
+        setpoint[6 + j] = acc[j]
+    flags |= workspace_limit(setpoint, cfg)
+    finite = True
+    for j in range(9):
+        if not math.isfinite(setpoint[j]):
+            finite = False
+    if not finite:
+        return flags | F_NONFINITE
+    for j in range(3):
+        state[ST_Y + j] = setpoint[j]
+        state[ST_YD + j] = setpoint[3 + j]
+        state[ST_YDD + j] = setpoint[6 + j]
+    g2 = 0.0
+    for j in range(3):
+        g2 += (setpoint[j] - state[ST_GOAL_TARGET + j]) ** 2
+    if state[ST_T] > state[ST_TAU] and math.sqrt(g2) < cfg[CF_GOAL_TOLERANCE] and v_norm < cfg[CF_SETTLE_SPEED]:
+        flags |= F_GOAL_REACHED
+    return flags
+
+
+@njit(cache=True)
+def workspace_limit(setpoint, cfg):
+    """Clip the position into the workspace box; stop the motion outward."""
+    flags = 0
+    for j in range(3):
+        lo, hi = cfg[CF_WORKSPACE_MIN + j], cfg[CF_WORKSPACE_MAX + j]
+        p = setpoint[j]
+        if p < lo or p > hi:
+            setpoint[j] = min(max(p, lo), hi)
+            setpoint[3 + j] = 0.0
+            setpoint[6 + j] = 0.0
+            flags = F_WORKSPACE
+    return flags

@@ -1,0 +1,224 @@
+"""The compiled tick equals the numpy reference (issue: real time on a small machine).
+
+Geometry per shape, the coupling term of every model kind, and whole
+controller runs with both backends, on random states, moving obstacles and
+the degenerate cases (on the centre, inside, at rest, head-on).
+"""
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from dmp_obstacle_avoidance.compiled import geometry
+from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
+from dmp_obstacle_avoidance.compiled.packing import PackedObstacles, obstacle_row, pack_coupling
+from dmp_obstacle_avoidance.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
+from dmp_obstacle_avoidance.features import FeatureBasis, FeatureConfig
+from dmp_obstacle_avoidance.model_files import default_model_path
+from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
+
+TOL = 1e-12
+
+
+def random_obstacle(rng, kind, center=None, velocity=(0.0, 0.0, 0.0)):
+    center = rng.uniform([0.3, -0.3, 0.3], [0.7, 0.3, 0.7]) if center is None else center
+    quat = Rotation.random(random_state=int(rng.integers(1 << 31))).as_quat()
+    if kind == "sphere":
+        return Sphere(center, rng.uniform(0.03, 0.08), quat, velocity)
+    if kind == "ellipsoid":
+        return Ellipsoid(center, rng.uniform(0.02, 0.09, 3), quat, velocity)
+    if kind == "cylinder":
+        return Cylinder(center, rng.uniform(0.02, 0.05), rng.uniform(0.1, 0.3), quat, velocity)
+    return Box(center, rng.uniform(0.04, 0.14, 3), quat, velocity)
+
+
+def probe_points(rng, ob, n=300):
+    """Far, near, inside, on the centre, on the local axes and planes."""
+    local = np.vstack([rng.normal(size=(n, 3)) * 0.15, rng.normal(size=(n, 3)) * 0.02,
+                       np.zeros((1, 3)), np.eye(3) * 0.01, -np.eye(3) * 0.2,
+                       [[0.0, 0.01, 0.02], [0.03, 0.0, 0.0], [0.0, 0.0, 0.005]]])
+    return ob.to_world(local)
+
+
+@pytest.mark.parametrize("kind", ["sphere", "ellipsoid", "cylinder", "box"])
+def test_geometry_equals_numpy_shapes(kind):
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        ob = random_obstacle(rng, kind)
+        row = obstacle_row(ob)
+        code = geometry.KIND_CODES[kind]
+        out = np.empty(3)
+        points = probe_points(rng, ob)
+        sd = ob.signed_distance(points)
+        closest = ob.closest_point(points)
+        ray = ob.ray_point(points)
+        for p, d_ref, c_ref, r_ref in zip(points, sd, closest, ray):
+            assert geometry.signed_distance(code, row, p) == pytest.approx(d_ref, abs=TOL)
+            geometry.closest_point(code, row, p, out)
+            np.testing.assert_allclose(out, c_ref, rtol=0, atol=TOL)
+            geometry.ray_point(code, row, p, out)
+            np.testing.assert_allclose(out, r_ref, rtol=0, atol=TOL)
+
+
+def test_ellipsoid_closest_point_is_exact_and_cheap():
+    rng = np.random.default_rng(3)
+    ob = Ellipsoid([0.5, 0.0, 0.5], [0.02, 0.09, 0.05], Rotation.random(random_state=1).as_quat())
+    points = probe_points(rng, ob, 2000)
+    c = ob.closest_point(points)
+    q, p = ob.to_local(c), ob.to_local(points)
+    assert np.abs(((q / ob.semi_axes) ** 2).sum(axis=1) - 1.0).max() < 1e-12  # on the surface
+    # p - c is along the surface normal q / a^2 (where p is off the surface)
+    n, g = p - q, q / ob.semi_axes ** 2
+    off = np.linalg.norm(n, axis=1) > 1e-9
+    sine = np.linalg.norm(np.cross(n[off], g[off]), axis=1) / (
+        np.linalg.norm(n[off], axis=1) * np.linalg.norm(g[off], axis=1))
+    assert sine.max() < 1e-9
+    # no other surface point is nearer (dense sampling of the surface)
+    from dmp_obstacle_avoidance.obstacles import fibonacci_directions
+    surface = ob.to_world(fibonacci_directions(20000) * ob.semi_axes)
+    for point, d in zip(points[:50], np.abs(ob.signed_distance(points[:50]))):
+        assert np.linalg.norm(surface - point, axis=1).min() >= d - 1e-9
+
+
+def _models():
+    hand = CouplingModel.hand_tuned(gamma=(4000.0, 4000.0, 40.0))
+    options = CouplingModel.hand_tuned(gamma=(900.0, 700.0, 30.0), k=3.0, surface_point="closest",
+                                       phi3_direction="radial", distance="exp_squared", pi_minus_theta=True,
+                                       tau_scaled_velocity=True)
+    rng = np.random.default_rng(11)
+    basis = FeatureBasis.default()
+    learnt = CouplingModel(basis, rng.normal(size=(3, basis.n_regressors)) * 50.0,
+                           feature_scale=rng.uniform(0.5, 2.0, basis.n_regressors))
+    no_centre = FeatureBasis(FeatureConfig(include_center=False, n_surface_points=3, k=[1.0, 4.0],
+                                           beta=[2.0], phi3_k=[2.0, 5.0]))
+    odd = CouplingModel(no_centre, rng.normal(size=(3, no_centre.n_regressors)) * 80.0)
+    routed = ShapeRoutedCoupling({"sphere": learnt, "box": odd}, fallback=hand)
+    return {"hand_tuned": hand, "options": options, "learnt": learnt, "no_centre": odd, "routed": routed}
+
+
+@pytest.mark.parametrize("name", ["hand_tuned", "options", "learnt", "no_centre", "routed"])
+def test_coupling_term_equals_numpy_models(name):
+    model = _models()[name]
+    packed = pack_coupling(model)
+    rng = np.random.default_rng(5)
+    phi, scratch, out = np.zeros(packed.mW.shape[2]), np.zeros(16), np.zeros(3)
+    kinds = ["sphere", "ellipsoid", "cylinder", "box"]
+    for trial in range(120):
+        n = int(rng.integers(1, 5))
+        moving = trial % 3 == 0
+        obstacles = [random_obstacle(rng, kinds[int(rng.integers(4))],
+                                     velocity=rng.normal(size=3) * 0.1 if moving else (0.0, 0.0, 0.0))
+                     for _ in range(n)]
+        y = rng.uniform([0.3, -0.3, 0.3], [0.7, 0.3, 0.7])
+        yd = rng.normal(size=3) * 0.4
+        case = trial % 6
+        if case == 1:
+            yd = np.zeros(3)                                  # at rest
+        elif case == 2:
+            y = obstacles[0].center.copy()                    # on the centre
+        elif case == 3:
+            yd = (obstacles[0].center - y) * 2.0 + obstacles[0].velocity  # head-on (relative velocity)
+        elif case == 4:
+            y = obstacles[0].center + 0.2 * (y - obstacles[0].center) / np.linalg.norm(y - obstacles[0].center) \
+                * 0.01                                        # inside
+        goal = rng.uniform([0.3, -0.3, 0.3], [0.7, 0.3, 0.7])
+        weights = rng.uniform(0.2, 1.0, n)
+        tau = float(rng.uniform(0.5, 3.0))
+        ref = model.raw(y, yd, obstacles, goal=goal, tau=tau, weights=weights)
+        pob = PackedObstacles(obstacles, packed)
+        # weights enter the kernel as the influence taper: give radius/band that reproduce them
+        for i, w in enumerate(weights):
+            pob.of[i, geometry.OB_BOUND] = _bound_for_weight(pob.of[i], y, w)
+        coupling_raw(packed.mi, packed.mf, packed.mk, packed.mb, packed.mk3, packed.mW, pob.oi, pob.of,
+                     pob.osurf, pob.n, y, yd, goal, True, tau, 10.0, 1.0, phi, scratch, out)
+        scale = max(1.0, float(np.abs(ref).max()))
+        np.testing.assert_allclose(out, ref, rtol=0, atol=TOL * scale * 100, err_msg=f"trial {trial}")
+
+
+def _bound_for_weight(row, y, weight, radius=10.0, band=1.0):
+    """A bounding radius whose smoothstep weight at ``y`` is ``weight`` (radius 10, band 1)."""
+    from scipy.optimize import brentq
+    dist = np.linalg.norm(y - row[:3])
+    f = lambda s: s * s * (3 - 2 * s) - weight
+    s = brentq(f, 0.0, 1.0, xtol=1e-15)
+    return dist - (radius - s * band)
+
+
+def _run_pair(coupling, obstacles_at, seconds=3.0, dt=0.001, measured=False, on_tick=None, **config):
+    """Tick both backends side by side on the same inputs; obstacles_at(i) -> {key: obstacle} updates."""
+    runs = []
+    for backend in ("numpy", "compiled"):
+        c = ReactiveController(coupling=coupling, config=ControllerConfig(backend=backend, **config))
+        assert c.backend == backend
+        c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
+        c.set_goal([0.5, 0.3, 0.5], 0.0)
+        out = []
+        for i in range(int(seconds / dt)):
+            now = (i + 1) * dt
+            for key, ob in obstacles_at(i).items():
+                c.upsert_obstacle(key, ob, now)
+            if on_tick is not None:
+                on_tick(i, c)
+            sp = c.tick(now, dt)
+            # a lagging arm when measured: features and phase stopping see a different state
+            lag = 0.97 if measured else 1.0
+            c.update_measurement(sp.position * lag + (1 - lag) * np.array([0.5, 0.0, 0.5]), sp.velocity, now)
+            out.append((sp.position, sp.velocity, sp.acceleration, sp.coupling, sp.limit_flags, c.mode, sp.phase))
+        runs.append(out)
+    return runs
+
+
+def _assert_runs_equal(runs):
+    (a, b) = runs
+    assert len(a) == len(b)
+    # positions and velocities to 1e-12; the acceleration is a velocity difference over dt = 1 ms
+    # (1e-12 / dt); C_t is a 615-term dot product with weights up to ~1e4, whose summation order
+    # (BLAS in numpy, a loop in the kernel) alone moves it by ~1e-10
+    tolerances = (TOL, TOL, TOL / 1e-3, 1e-8)
+    for i, (x, y) in enumerate(zip(a, b)):
+        for k, tol in enumerate(tolerances):
+            np.testing.assert_allclose(x[k], y[k], rtol=0, atol=tol, err_msg=f"tick {i} field {k}")
+        assert x[4:] == pytest.approx(y[4:], abs=TOL), f"tick {i}"
+
+
+@pytest.mark.parametrize("kind", ["sphere", "ellipsoid", "cylinder", "box"])
+def test_controller_backends_agree_on_every_shape(kind):
+    rng = np.random.default_rng({"sphere": 1, "ellipsoid": 2, "cylinder": 3, "box": 4}[kind])
+    ob = random_obstacle(rng, kind, center=np.array([0.5, 0.0, 0.52]))
+    _assert_runs_equal(_run_pair(_models()["routed"], lambda i: {("s", 0): ob} if i == 300 else {}))
+
+
+def test_controller_backends_agree_with_moving_obstacles_and_the_default_model():
+    from dmp_obstacle_avoidance.model_files import load_model
+    dmp, coupling, _ = load_model("", True, None, CouplingModel.hand_tuned(gamma=(4000.0, 4000.0, 40.0)))
+    rng = np.random.default_rng(9)
+    moving = random_obstacle(rng, "ellipsoid", center=np.array([0.45, 0.0, 0.5]))
+    others = [random_obstacle(rng, k) for k in ("cylinder", "box", "sphere")]
+
+    def updates(i):
+        if i % 20 == 0:  # re-sent at 50 Hz, moving at 0.1 m/s: velocity estimated by the registry
+            out = {("m", 0): moving.moved(center=moving.center + [0.0, 0.0, 1e-4 * i])}
+            if i == 400:
+                out.update({("o", j): ob for j, ob in enumerate(others)})
+            return out
+        return {}
+
+    runs = []
+    for coupling_model in (coupling,):
+        runs = _run_pair(coupling_model, updates, seconds=2.5, measured=True, phase_stop_gain=100.0,
+                         feature_source="measured")
+    _assert_runs_equal(runs)
+    assert default_model_path().is_file()
+
+
+def test_controller_backends_agree_in_the_influence_band_and_at_the_limits():
+    spheres = {("far", i): Sphere([0.5 + 0.03 * i, 0.05 * i - 0.3, 0.9 + 0.01 * i], 0.03) for i in range(12)}
+    def tighten(i, c):
+        if i == 1200:  # the box closes in front of the goal: the workspace limit clips
+            c.config.workspace_max = [0.9, 0.15, 1.2]
+
+    runs = _run_pair(_models()["learnt"], lambda i: spheres if i == 0 else {}, seconds=2.5, on_tick=tighten,
+                     max_acceleration=2.0, max_velocity=0.3, influence_radius=0.45, influence_band=0.2)
+    _assert_runs_equal(runs)
+    flags = {r[4] for r in runs[1]}
+    assert len(flags) > 2  # acceleration, velocity and workspace limits acted on the way
