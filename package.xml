@@ -23,6 +23,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <!-- pinocchio and pybullet: rosdep keys ros-jazzy-pinocchio / python3-pybullet-pip -->
   <exec_depend>pinocchio</exec_depend>
 

@@ -1,5 +1,6 @@
 """Simulator real-time factor: physics + IK + computed torque at 1 kHz, the
-core without ROS, and the iiwa_sim node's achieved ee_state rate (JSON lines)."""
+core without ROS; the iiwa_sim node's achieved ee_state rate and its CPU per
+simulated second with the shipped YAML (JSON lines)."""
 import os
 import subprocess
 import sys
@@ -26,36 +27,81 @@ def core(seconds=3.0):
     wall = time.perf_counter() - begin
     sim.close()
     emit("sim_core_realtime_factor", physics_hz=1000, sim_seconds=seconds,
-         realtime_factor=round(seconds / wall, 2), us_per_step=round(1e6 * wall / n, 1))
+         realtime_factor=round(seconds / wall, 2), us_per_step=round(1e6 * wall / n, 1), target=10.0)
 
 
-def node(seconds=5.0):
+def _cpu_seconds(pid: int) -> float:
+    """user + sys CPU time of a process so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def node(seconds=10.0):
+    """The iiwa_sim node with the shipped YAML, tracking a moving setpoint: its
+    ee_state rate and its CPU (user + sys) per simulated second."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from geometry_msgs.msg import Transform, Twist
     from nav_msgs.msg import Odometry
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
     domain = 100 + os.getpid() % 100
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               FASTDDS_BUILTIN_TRANSPORTS=os.environ.get("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4"))
     exe = os.path.join(os.path.dirname(sys.executable), "iiwa_sim")
     proc = subprocess.Popen([exe, "--ros-args", "--params-file", str(ROOT / "config" / "iiwa_sim.yaml")],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     n = rclpy.create_node("bench_sim", context=context)
-    stamps = []
-    n.create_subscription(Odometry, "ee_state", lambda m: stamps.append(time.monotonic()), 100)
+    stamps, sim_time, start = [], [0.0], [None]
+
+    def on_ee(msg):
+        stamps.append(time.monotonic())
+        if start[0] is None:
+            p = msg.pose.pose.position
+            start[0] = np.array([p.x, p.y, p.z])
+
+    def on_status(msg):
+        sim_time[0] = float({kv.key: kv.value for kv in msg.values}["sim_time"])
+
+    n.create_subscription(Odometry, "ee_state", on_ee, 100)
+    n.create_subscription(DiagnosticStatus, "iiwa_sim/status", on_status, 10)
+    pub = n.create_publisher(MultiDOFJointTrajectory, "setpoint", 10)
+    msg = MultiDOFJointTrajectory()
+    msg.header.frame_id = "world"
+    point = MultiDOFJointTrajectoryPoint(transforms=[Transform()], velocities=[Twist()])
+    point.transforms[0].rotation.w = 1.0
+    msg.points = [point]
     ex = rclpy.executors.SingleThreadedExecutor(context=context)
     ex.add_node(n)
-    end = time.monotonic() + 30
-    while len(stamps) < 200 and time.monotonic() < end:
+
+    def command(t):  # the arm tracks a sine at 500 Hz setpoints, as the controller would send
+        y = start[0] + [0.0, 0.1 * np.sin(2 * t), 0.0]
+        point.transforms[0].translation.x, point.transforms[0].translation.y, point.transforms[0].translation.z = y
+        point.velocities[0].linear.y = 0.2 * np.cos(2 * t)
+        pub.publish(msg)
+
+    end = time.monotonic() + 60
+    while (len(stamps) < 200 or sim_time[0] == 0.0) and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.01)
     stamps.clear()
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.01)
+    cpu0, sim0, t0 = _cpu_seconds(proc.pid), sim_time[0], time.monotonic()
+    next_command = t0
+    while time.monotonic() < t0 + seconds:
+        now = time.monotonic()
+        if now >= next_command:
+            command(now - t0)
+            next_command = now + 0.002
+        ex.spin_once(timeout_sec=0.001)
+    cpu, sim_seconds = _cpu_seconds(proc.pid) - cpu0, sim_time[0] - sim0
     proc.terminate()
     proc.wait()
     gaps = np.diff(stamps) * 1e3
     emit("sim_node_ee_state_rate", configured_hz=1000, achieved_hz=round(len(stamps) / seconds, 1),
          gap_median_ms=round(float(np.median(gaps)), 3), gap_p99_ms=round(float(np.percentile(gaps, 99)), 3))
+    emit("sim_node_cpu", wall_seconds=seconds, sim_seconds=round(sim_seconds, 3),
+         cpu_seconds=round(cpu, 3), cpu_per_sim_second=round(cpu / max(sim_seconds, 1e-9), 3), target=0.35,
+         yaml="config/iiwa_sim.yaml")
     ex.shutdown()
     rclpy.shutdown(context=context)
 

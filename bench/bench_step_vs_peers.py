@@ -2,7 +2,9 @@
 
 * ours, ``controller_tick``: ReactiveController.tick with the shipped default
   model (615 regressors, the learnt C_t of eq. 5.4a) plus the safety filter and
-  setpoint limits -- what the 1 kHz node does per tick.
+  setpoint limits -- what the 1 kHz node does per tick: the compiled kernel
+  (the default backend), and the numpy reference for comparison; also with the
+  hand-tuned eq. 5.1b term.
 * ours, ``dmp_step_pastor``: DMP.step with the Pastor steering term (eq. 4.1f),
   the same work as the peers do.
 * movement_primitives 0.9.1: ``DMP.step`` with ``CouplingTermObstacleAvoidance3D``
@@ -34,9 +36,14 @@ def obstacles(n):
     return [np.array([0.48 + 0.01 * i, -0.1 + 0.03 * i, 0.47]) for i in range(n)]
 
 
-def ours_controller(n):
-    dmp, coupling, _ = load_model("", True, None, fallback=CouplingModel.hand_tuned())
-    c = ReactiveController(dmp=dmp, coupling=coupling, config=ControllerConfig(movement_duration=1000.0))
+def ours_controller(n, coupling="learnt", backend="compiled"):
+    if coupling == "learnt":
+        dmp, model, _ = load_model("", True, None, fallback=CouplingModel.hand_tuned())
+    else:
+        dmp, model = None, None  # the controller's default: hand-tuned eq. 5.1b
+    c = ReactiveController(dmp=dmp, coupling=model,
+                           config=ControllerConfig(movement_duration=1000.0, backend=backend))
+    assert c.warm_up() == backend
     c.update_measurement(START, None, 0.0)
     for i, centre in enumerate(obstacles(n)):
         c.upsert_obstacle(i, Sphere(centre, 0.04), 0.0)
@@ -121,8 +128,12 @@ def pydmps_step(n):
 def main():
     if not default_model_path().is_file():
         raise SystemExit(f"no default model at {default_model_path()}: run `make model`")
+    medians = {}
     for n in (1, 10):
         results = {"ours_controller_tick_learnt": stats(time_call(ours_controller(n), REPEATS)),
+                   "ours_controller_tick_hand_tuned": stats(time_call(ours_controller(n, "hand_tuned"), REPEATS)),
+                   "ours_controller_tick_learnt_numpy_reference":
+                       stats(time_call(ours_controller(n, backend="numpy"), REPEATS)),
                    "ours_dmp_step_pastor": stats(time_call(ours_pastor(n), REPEATS))}
         peers = {}
         try:
@@ -136,10 +147,19 @@ def main():
             emit("step_vs_peers_skip", peer="pydmps", reason=str(exc))
         for name, s in {**results, **peers}.items():
             emit("step_vs_peers", obstacles=n, implementation=name, **s)
+            medians[(name, n)] = s["median_us"]
         for ours, s in results.items():
             for peer, p in peers.items():
                 emit("step_vs_peers_ratio", obstacles=n, ours=ours, peer=peer,
                      peer_over_ours=round(p["median_us"] / s["median_us"], 2))
+    # the real-time issue's acceptance figures, from the medians of this run
+    cython = medians.get(("movement_primitives_euler_cython", 1))
+    for kind in ("learnt", "hand_tuned"):
+        one, ten = medians[(f"ours_controller_tick_{kind}", 1)], medians[(f"ours_controller_tick_{kind}", 10)]
+        emit("step_acceptance", coupling=kind, ours_1_obstacle_us=one, ours_10_obstacles_us=ten,
+             ten_over_one=round(ten / one, 2), ten_over_one_target=3.0,
+             ours_over_mp_euler_cython=None if cython is None else round(one / cython, 3),
+             ours_over_mp_target=0.5)
 
 
 if __name__ == "__main__":

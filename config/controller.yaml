@@ -3,6 +3,7 @@ dmp_controller:
   ros__parameters:
     rate_hz: 1000.0
     executor: events            # single | events (events: 1 kHz with three nodes and a recorder on two cores)
+    backend: compiled           # compiled (numba kernel, built before the timer starts) | numpy (the reference)
     model_file: ""              # learnt coupling model (.npz); empty = the default model (below)
     use_learnt_model: true      # false: the hand-tuned eq. 5.1b coupling (gamma, k, beta) only
     untrained_shapes: hand_tuned    # obstacles of shapes the model never saw: hand_tuned | model
@@ -19,9 +20,12 @@ dmp_controller:
     max_acceleration: 10.0
     workspace_min: [-0.9, -0.9, 0.05]
     workspace_max: [0.9, 0.9, 1.2]
-    ee_timeout: 0.03            # s: stale ee_state -> decelerate and hold
+    ee_timeout: 0.05            # s: stale ee_state -> pause the movement (DMP frozen), brake the setpoint;
+                                # fresh states resume the same movement
     obstacle_timeout: 0.0
     obstacle_inflation: 0.04    # m: the iiwa flange reaches ~4 cm beyond the ee point the coupling steers
+    influence_radius: 0.4       # m: obstacles farther (bounding sphere) are culled before the kernel...
+    influence_band: 0.1         # m: ...fading out smoothly over this band
     retarget_radius: 0.1        # m: nearer new goals retarget the running movement, farther ones start a new one
     status_rate_hz: 10.0
     markers_rate_hz: 5.0

@@ -2,8 +2,10 @@
 iiwa_sim:
   ros__parameters:
     physics_rate_hz: 1000.0
-    publish_rate_hz: 1000.0
+    publish_rate_hz: 1000.0     # ee_state
+    joint_states_rate_hz: 100.0 # visualisation only
     clearance_rate_hz: 100.0
+    clearance_max_distance: 0.5 # m: the clearance search is bounded; farther reads as this
     realtime_factor: 1.0
     publish_clock: false        # true with realtime_factor != 1 and use_sim_time on the other nodes
     command_timeout: 0.05       # s: hold when setpoints stop (like MoveIt Servo), well within 100 ms of a dead controller

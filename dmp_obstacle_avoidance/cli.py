@@ -73,7 +73,7 @@ def cmd_demo(args) -> int:
               f"{row['goal_error_mm']} mm, min arm clearance {row['min_clearance_mm']} mm, contacts "
               f"{row['contacts']}, reached after {row['reached_s']} s; controller {row['rate_hz']} Hz, "
               f"p99 period {row['period_p99_ms']} ms, {row['missed_ticks']} missed ticks, "
-              f"{row['stale_events']} stale-state holds")
+              f"{row['stale_events']} stale-state pauses (during the movement)")
         print(f"  wrote {out / 'report.md'}, path.png, clearance.png" + ("" if args.no_bag else ", bag/"))
     if len(rows) > 1:
         print(f"\n{'scenario':<20} {'ok':<4} {'goal err mm':>11} {'clearance mm':>12} {'contacts':>8} "
@@ -231,6 +231,28 @@ def cmd_import_bag(args) -> int:
     return 0
 
 
+def cmd_params(args) -> int:
+    from .parameters import TABLES, markdown
+    nodes = [args.node] if args.node else list(TABLES)
+    text = "\n".join(markdown(node) for node in nodes)
+    if args.markdown:
+        text = PARAMETERS_HEADER + "\n" + text
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f"Wrote {args.out}")
+    else:
+        print(text, end="")
+    return 0
+
+
+PARAMETERS_HEADER = """# Node parameters
+
+Generated from `dmp_obstacle_avoidance/parameters.py` by `dmp-oa params --markdown --out docs/parameters.md`;
+the shipped `config/<node>.yaml` files hold exactly these defaults. *live*: a change at run time
+(`ros2 param set`) takes effect on the next tick; *restart*: refused at run time with that reason.
+"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dmp-oa", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -293,6 +315,13 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument("--path", type=int, default=0)
     bag.add_argument("--direction", default="forward", choices=["forward", "backward"])
     bag.set_defaults(func=cmd_import_bag)
+
+    params = sub.add_parser("params", help="print the nodes' parameter tables (name, type, default, range, "
+                                           "unit, live or restart-only)")
+    params.add_argument("node", nargs="?", choices=["dmp_controller", "iiwa_sim", "obstacle_scenario"])
+    params.add_argument("--markdown", action="store_true", help="with the docs header")
+    params.add_argument("--out", help="write to this file")
+    params.set_defaults(func=cmd_params)
 
     roll = sub.add_parser("rollout", help="unroll a model through a scene offline")
     roll.add_argument("model")

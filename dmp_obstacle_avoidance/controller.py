@@ -9,9 +9,9 @@ held position: before any goal, after a movement, after a stop), ``moving``
 (DMP running), ``stopping`` (decelerating at ``max_acceleration`` after
 ``stop()``; the movement is dropped), ``paused`` (the end-effector state is
 stale: the DMP is frozen -- phase and transformation system, as eq. 3.2's
-phase stopping does for a lagging arm -- and the setpoint decelerates to rest
-within ``pause_time``; fresh states resume the *same* movement from the held
-setpoint with its phase and goal).
+phase stopping does for a lagging arm -- and the setpoint brakes to rest at
+``max_acceleration``, within 50 ms from 0.5 m/s; fresh states resume the
+*same* movement from the held setpoint with its phase and goal).
 
 The moving tick -- features, coupling model, its safety filter, the DMP step,
 the velocity / acceleration / workspace limits -- has two implementations
@@ -54,7 +54,6 @@ class ControllerConfig:
     workspace_min: list = field(default_factory=lambda: [-0.9, -0.9, 0.05])
     workspace_max: list = field(default_factory=lambda: [0.9, 0.9, 1.2])
     ee_timeout: float = 0.05            # s: older measured state -> pause the movement
-    pause_time: float = 0.04            # s: a paused setpoint is at rest this long after the pause
     obstacle_timeout: float = 0.0       # s: 0 = obstacles stay until deleted
     feature_source: str = "dmp"         # dmp | measured
     phase_stop_gain: float = 0.0        # alpha_phase of eq. 3.2 (needs measured feedback)
@@ -74,7 +73,7 @@ class ControllerConfig:
 
     def validate(self) -> "ControllerConfig":
         for name in ("movement_duration", "max_velocity", "max_acceleration", "ee_timeout", "max_dt",
-                     "goal_tolerance", "settle_speed", "pause_time", "influence_band"):
+                     "goal_tolerance", "settle_speed", "influence_band"):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
@@ -163,7 +162,6 @@ class ReactiveController:
         self.velocity = np.zeros(3)
         self.acceleration = np.zeros(3)
         self._resume_goal = None        # goal to start once the first state arrives
-        self._pause_deceleration = 0.0
         self.last_coupling = np.zeros(3)
         self.limit_counts = {}
         self.movement_index = 0         # +1 for every new movement (not for a resume)
@@ -327,10 +325,8 @@ class ReactiveController:
             elif flags & _GOAL_REACHED:
                 self._hold(self.position, "goal reached")
         else:
-            if self.mode == "stopping" and dt > 0:
+            if self.mode in ("stopping", "paused") and dt > 0:
                 self._decelerate(dt, c.max_acceleration)
-            elif self.mode == "paused" and dt > 0:
-                self._decelerate(dt, self._pause_deceleration)
             elif self.mode == "holding" and stale != (self.reason == STALE_REASON):
                 self.reason = STALE_REASON if stale else "holding position"
             flags = self._apply_limits()
@@ -343,10 +339,7 @@ class ReactiveController:
                         flags & ~_GOAL_REACHED)
 
     def _pause(self):
-        """Freeze the movement; brake so the setpoint rests ``pause_time`` later."""
-        c = self._config
-        speed = float(np.sqrt(self.velocity @ self.velocity))
-        self._pause_deceleration = max(c.max_acceleration, speed / c.pause_time)
+        """Freeze the movement; the setpoint brakes to rest at the acceleration limit."""
         self.mode, self.reason = "paused", STALE_REASON
         self.pauses += 1
 

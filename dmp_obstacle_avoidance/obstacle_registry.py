@@ -7,6 +7,7 @@ can be estimated from successive poses when the source gives none.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Dict, Hashable, List, Optional
 
@@ -31,6 +32,8 @@ class ObstacleRegistry:
         self.max_speed = float(max_speed)
         self._entries: Dict[Hashable, _Entry] = {}
         self.version = 0  # bumped on every change, so users can cache derived data
+        self._pruned_timeout = self.timeout
+        self._next_expiry = math.inf  # no entry can expire before this: prune is O(1) per tick until then
 
     def __len__(self):
         return len(self._entries)
@@ -45,7 +48,13 @@ class ObstacleRegistry:
                 raw = np.zeros(3)
             a = self.velocity_smoothing
             obstacle = obstacle.moved(velocity=a * previous.obstacle.velocity + (1 - a) * raw)
-        self._entries[key] = _Entry(obstacle, now, float(lifetime))
+        if previous is not None and previous.obstacle.same_as(obstacle):
+            # a re-sent, unchanged marker (a heartbeat): refresh its lifetime only, so
+            # nothing derived from the obstacle set is rebuilt
+            previous.seen, previous.lifetime = now, float(lifetime)
+            return
+        entry = self._entries[key] = _Entry(obstacle, now, float(lifetime))
+        self._next_expiry = min(self._next_expiry, self._expiry(entry))
         self.version += 1
 
     def delete(self, key: Hashable) -> bool:
@@ -62,16 +71,29 @@ class ObstacleRegistry:
         if keys:
             self.version += 1
 
+    def _expiry(self, entry: _Entry) -> float:
+        limits = [entry.lifetime] if entry.lifetime > 0 else []
+        if self.timeout > 0:
+            limits.append(self.timeout)
+        return entry.seen + min(limits) if limits else math.inf
+
     def prune(self, now: float) -> bool:
-        """Drop expired entries; True if any went."""
-        expired = [k for k, e in self._entries.items()
-                   if (e.lifetime > 0 and now - e.seen > e.lifetime)
-                   or (self.timeout > 0 and now - e.seen > self.timeout)]
+        """Drop expired entries; True if any went. Cheap when nothing can have
+        expired yet (the control loop calls it every tick)."""
+        if now <= self._next_expiry and not self._timeout_changed():
+            return False
+        expired = [k for k, e in self._entries.items() if now > self._expiry(e)]
         for key in expired:
             del self._entries[key]
         if expired:
             self.version += 1
+        self._next_expiry = min((self._expiry(e) for e in self._entries.values()), default=math.inf)
         return bool(expired)
+
+    def _timeout_changed(self) -> bool:
+        changed = self.timeout != self._pruned_timeout
+        self._pruned_timeout = self.timeout
+        return changed
 
     def as_dict(self) -> Dict[Hashable, Obstacle]:
         return {k: e.obstacle for k, e in self._entries.items()}

@@ -180,6 +180,16 @@ class Obstacle:
             params[key] = np.asarray(value) + grow if isinstance(value, np.ndarray) else value + grow
         return type(self)(center=self.center, orientation=self.orientation, velocity=self.velocity, **params)
 
+    def same_as(self, other: "Obstacle") -> bool:
+        """The same shape, size, pose and velocity (a re-sent marker)."""
+        if type(other) is not type(self):
+            return False
+        if not (np.array_equal(self.center, other.center) and np.array_equal(self.orientation, other.orientation)
+                and np.array_equal(self.velocity, other.velocity)):
+            return False
+        mine, theirs = self._params(), other._params()
+        return all(np.array_equal(np.asarray(v), np.asarray(theirs[k])) for k, v in mine.items())
+
     def at_time(self, dt: float) -> "Obstacle":
         """Where this obstacle is after ``dt`` seconds at constant velocity."""
         return self.moved(center=self.center + dt * self.velocity)

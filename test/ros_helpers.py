@@ -49,3 +49,18 @@ def spin_until(executor, predicate, timeout: float) -> bool:
         if predicate():
             return True
     return predicate()
+
+
+@contextmanager
+def cpu_hog(processes: int = 2):
+    """Busy loops, one per core, at the same priority as the test: a small,
+    busy machine. Started and stopped here; nothing outlives the block."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+            for _ in range(processes)]
+    try:
+        yield hogs
+    finally:
+        for hog in hogs:
+            hog.kill()
+        for hog in hogs:
+            hog.wait()

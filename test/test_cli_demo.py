@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from ros_helpers import unique_domain
+from ros_helpers import cpu_hog, unique_domain
 
 DEMO = Path(sys.executable).parent / "dmp-oa"
 
@@ -46,6 +46,23 @@ def test_demo_runs_one_scenario_and_writes_report_plots_and_bag(tmp_path):
     assert counts["/ee_state"] > 2000 and counts["/setpoint"] > 2000  # about 1 kHz each for several seconds
     assert counts["/obstacles"] >= 1 and counts["/goal"] >= 1 and counts["/clearance"] > 100
     assert _processes_on_domain(domain) == []  # no orphaned node
+
+
+def test_demo_succeeds_while_a_cpu_hog_keeps_both_cores_busy(tmp_path):
+    """The behaviour holds on a busy machine because the loop degrades gracefully
+    (compiled tick, catch-up physics, pause and resume), not because it is idle."""
+    domain = unique_domain()
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    with cpu_hog(2) as hogs:
+        result = subprocess.run([str(DEMO), "demo", "--scenario", "sphere_mid_motion", "--out", str(tmp_path)],
+                                capture_output=True, text=True, timeout=400, env=env)
+        assert all(hog.poll() is None for hog in hogs), "the hog stopped early: the test measured an idle machine"
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "sphere_mid_motion: reached the goal" in result.stdout
+    report = (tmp_path / "sphere_mid_motion" / "report.md").read_text()
+    assert "**Success**" in report and "contacts 0" in report
+    assert "| movement_rate_hz |" in report and "| missed_ticks |" in report  # the movement's loop figures
+    assert _processes_on_domain(domain) == []
 
 
 def test_demo_refuses_an_unknown_scenario_before_starting_anything(tmp_path):

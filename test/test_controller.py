@@ -83,18 +83,31 @@ def test_stop_decelerates_within_the_limit_then_holds():
     assert np.allclose(run(c, 0.2, t0=1.4)[-1].position, held)
 
 
-def test_stale_measurement_holds_within_100_ms_and_resumes():
+def test_stale_measurement_pauses_within_100_ms_and_resumes_the_same_movement():
     c = fresh()
     c.set_goal(GOAL, 0.0)
-    run(c, 0.8)
-    # the measurement stops arriving at t = 0.8
-    sps = run(c, 0.3, t0=0.8, ideal_arm=False)
-    stopped = [sp for i, sp in enumerate(sps) if i >= 99]
-    assert all(np.linalg.norm(sp.velocity) == 0.0 for sp in stopped)
-    assert c.reason == "end-effector state is stale"
-    c.update_measurement(sps[-1].position, np.zeros(3), 1.1)
-    sps = run(c, 5.0, t0=1.1)
-    assert np.linalg.norm(sps[-1].position - GOAL) < 0.003  # resumed and arrived
+    run(c, 0.5)
+    movement, phase, speed = c.movement_index, c.state.x, float(np.linalg.norm(c.velocity))
+    assert speed < 0.5  # the 100 ms promise: 50 ms to notice, then at most 50 ms braking at 10 m/s^2
+    # the measurement stops arriving at t = 0.5
+    sps = run(c, 0.3, t0=0.5, ideal_arm=False)
+    assert c.mode == "paused" and c.reason == "end-effector state is stale" and c.at_rest
+    rest = next(i for i, sp in enumerate(sps) if not sp.velocity.any())
+    assert rest <= 100  # ticks of 1 ms after the last state
+    assert rest >= 50 + speed / c.config.max_acceleration / 0.001 - 1  # braked, not stopped dead
+    assert max(np.linalg.norm(sp.acceleration) for sp in sps) <= c.config.max_acceleration + 1e-9
+    assert all(np.array_equal(sp.position, sps[-1].position) for sp in sps[rest:])
+    # the DMP was frozen from the pause on (it ran 50 ticks before noticing): phase constant
+    paused = [sp.phase for sp in sps[51:]]
+    assert paused[0] < phase and all(x == paused[0] for x in paused) and c.state.x == paused[0]
+    held = sps[-1].position
+    c.update_measurement(held, np.zeros(3), 0.8)
+    sps = run(c, 5.0, t0=0.8)
+    assert c.movement_index == movement and c.pauses == 1  # the same movement, resumed
+    assert np.linalg.norm(sps[0].position - held) < 1e-4  # from the held setpoint, no jump
+    acc = np.array([sp.acceleration for sp in sps])
+    assert np.abs(np.diff(acc, axis=0)).max() < 0.5  # and smoothly: no acceleration step at the resume
+    assert np.linalg.norm(sps[-1].position - GOAL) < 0.003  # arrived
 
 
 def test_limits_act_and_are_reported():

@@ -8,12 +8,12 @@ import pytest
 from conftest import minimum_jerk
 from dmp_obstacle_avoidance.obstacles import Box, Sphere
 from dmp_obstacle_avoidance.sim.robot_model import ArmModel, iiwa_urdf_path
-from dmp_obstacle_avoidance.sim.simulator import ArmSimulator
+from dmp_obstacle_avoidance.sim.simulator import ArmSimulator, SimConfig
 
 
 @pytest.fixture(scope="module")
 def sim():
-    simulator = ArmSimulator()
+    simulator = ArmSimulator(SimConfig(tool_offset=[0.0, 0.0, 0.0]))  # the link-7 frame, as PyBullet reports it
     yield simulator
     simulator.close()
 
@@ -117,7 +117,7 @@ def read_binary_stl(path):
 
 
 def test_clearance_equals_analytic_distance():
-    simulator = ArmSimulator()
+    simulator = ArmSimulator(SimConfig(tool_offset=[0.0, 0.0, 0.0]))  # placements in the link-7 frame
     try:
         # The flange face of link 7 is its mesh's top plane (z max in the link frame):
         # a sphere on the flange axis, beyond the face, is (gap - r) away from it.
@@ -140,6 +140,8 @@ def test_clearance_equals_analytic_distance():
         # obstacles are replaced, moved and removed by key
         simulator.set_obstacles({("b", 1): Box([0.5, 0.5, 0.3], [0.1, 0.1, 0.1])})
         assert list(simulator.world.bodies) == [("b", 1)]
+        # the search is bounded: an obstacle beyond it reads as the bound
+        assert simulator.clearance(max_distance=0.05)[0] == pytest.approx(0.05)
         simulator.set_obstacles({})
         assert simulator.clearance()[0] == np.inf
     finally:

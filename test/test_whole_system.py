@@ -60,8 +60,8 @@ def _killed_while_moving(tmp_path, node: str):
 def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_path):
     with _killed_while_moving(tmp_path, "iiwa_sim") as (system, killed):
         stale = _status_after(system, "/status", killed, lambda v: v["stale_ee_state"] == "true")
-        holding = _status_after(system, "/status", killed,
-                                lambda v: v["mode"] == "holding" and v["stale_ee_state"] == "true")
+        holding = _status_after(system, "/status", killed,  # the movement paused, the setpoint at rest
+                                lambda v: v["mode"] == "paused" and v["at_rest"] == "true")
         seen = [(round(t - killed * 1e-9, 3), v["mode"], v["reason"], v["ticks"]) for t, v in
                 ((t, {kv.key: kv.value for kv in m.values}) for t, m in system.recorder.decoded("/status"))
                 if t * 1e9 >= killed - 0.1e9][:12]
@@ -79,7 +79,12 @@ def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_pat
             return np.linalg.norm([p.x - goal[0], p.y - goal[1], p.z - goal[2]]) < 0.01
 
         assert system.spin_until(at_goal, 60.0), "the controller did not resume to the goal"
-        assert _status_after(system, "/status", restarted, lambda v: v["mode"] == "moving") is not None
+        resumed = [v for t, v in ((t, {kv.key: kv.value for kv in m.values})
+                                  for t, m in system.recorder.decoded("/status")) if t * 1e9 >= restarted]
+        assert any(v["mode"] == "moving" for v in resumed)
+        # the same movement resumed (not a new one from rest), after one pause
+        assert {v["movement"] for v in resumed} == {v["movement"] for v in resumed[:1]}
+        assert int(resumed[-1]["pauses"]) >= 1
 
 
 def test_killing_the_controller_makes_the_sim_hold(tmp_path):

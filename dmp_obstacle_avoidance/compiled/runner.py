@@ -59,7 +59,7 @@ class CompiledTick:
             self.dmp, self._dmp_object = PackedDMP(controller.dmp), controller.dmp
             self._cfg_key = None
             self._obstacle_list = None
-        config, safety = controller.config, self.coupling.safety
+        config, safety = controller.config, controller.coupling.safety
         key = (id(config), config._version, safety.max_norm, safety.project_orthogonal)
         if key != self._cfg_key:
             self._cfg_key = key

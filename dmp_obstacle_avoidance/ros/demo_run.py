@@ -303,8 +303,10 @@ class DemoResult:
                 "min_clearance_mm": round(1000 * self.min_clearance, 1) if np.isfinite(self.min_clearance) else None,
                 "contacts": self.contacts,
                 "reached_s": None if not np.isfinite(self.reached_at) else round(self.reached_at, 2),
-                "rate_hz": self.loop.get("achieved_rate_hz"), "period_p99_ms": self.loop.get("period_p99_ms"),
-                "missed_ticks": self.loop.get("missed_ticks"), "stale_events": self.stale_events}
+                # the loop statistics of the scenario's movement, from its start (controller status)
+                "rate_hz": self.loop.get("movement_rate_hz"), "period_p99_ms": self.loop.get("period_p99_ms"),
+                "missed_ticks": self.loop.get("missed_ticks"), "overruns": self.loop.get("overruns"),
+                "stale_events": self.stale_events}
 
 
 def nominal_path(scene: Scene, coupling: str, dt: float = 0.002) -> np.ndarray:
@@ -385,10 +387,11 @@ def write_outputs(result: DemoResult, system: DemoSystem, out: Path, bag: bool =
              f"reached the goal {row['reached_s']} s after the scenario started.", "",
              "| measure | value |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in row.items()]
-    lines += ["", "## Controller loop (last status)", "", "| key | value |", "|---|---|"]
+    lines += ["", "## Controller loop during the movement (from its start; last status)", "",
+              "| key | value |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in result.loop.items()
-              if k in ("achieved_rate_hz", "period_median_ms", "period_p99_ms", "missed_ticks", "overruns",
-                       "ticks", "limits_hit", "refused")]
+              if k in ("backend", "movement_rate_hz", "movement_ticks", "period_median_ms", "period_p99_ms",
+                       "missed_ticks", "overruns", "pauses", "total_missed_ticks", "limits_hit", "refused")]
     lines += ["", "![path](path.png)", "", "![clearance](clearance.png)", ""]
     if bag_path is not None:
         lines += [f"Recording: `{bag_path.name}/` (rosbag2, MCAP): `ros2 bag play {bag_path}`", ""]

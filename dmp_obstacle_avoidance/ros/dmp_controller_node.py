@@ -14,7 +14,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, Transform, Twist
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
@@ -22,45 +21,18 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..controller import ControllerConfig, ReactiveController
+from ..controller import STALE_REASON
 from ..coupling import CouplingModel, CouplingSafety
 from ..model_files import default_model_path, load_model
 from ..marker_conversion import apply_marker_array
-from .params import Param, declare_all
+from ..parameters import CONTROLLER
+from .params import declare_all
 from .runtime import run_node
 
-SPEC = {
-    "rate_hz": Param(1000.0, "control rate", (10.0, 2000.0)),
-    "executor": Param("single", "single | events", choices=("single", "events")),
-    "model_file": Param("", "learnt coupling model (.npz); empty = the default model (use_learnt_model)"),
-    "use_learnt_model": Param(True, "model_file empty: the default learnt model; false: hand-tuned only"),
-    "untrained_shapes": Param("hand_tuned", "obstacles of shapes the model was not trained on: hand_tuned | model",
-                              choices=("hand_tuned", "model")),
-    "movement_duration": Param(2.0, "tau of a new movement (s)", (0.1, 60.0)),
-    "default_goal": Param([0.5, 0.3, 0.5], "goal of ~/start (m, world)", (-2.0, 2.0), length=3),
-    "gamma": Param([4000.0, 4000.0, 40.0], "hand-tuned gamma_1..3 (eq. 5.1b)", (0.0, 1e6), length=3),
-    "k": Param(2.0, "hand-tuned distance decay k (1/m)", (0.0, 100.0)),
-    "beta": Param(20.0 / np.pi, "hand-tuned angular decay beta", (0.0, 100.0)),
-    "coupling_max": Param(100.0, "clamp on |C_t|; 0 = none", (0.0, 1e6)),
-    "project_orthogonal": Param(True, "project C_t orthogonal to ydot (ch. 6 convergence)"),
-    "feature_source": Param("dmp", "dmp | measured", choices=("dmp", "measured")),
-    "phase_stop_gain": Param(0.0, "phase stopping alpha (eq. 3.2); 0 = off", (0.0, 1e6)),
-    "max_velocity": Param(1.0, "setpoint speed limit (m/s)", (0.01, 10.0)),
-    "max_acceleration": Param(10.0, "setpoint acceleration limit (m/s^2)", (0.1, 200.0)),
-    "workspace_min": Param([-0.9, -0.9, 0.05], "workspace box lower corner (m)", (-5.0, 5.0), length=3),
-    "workspace_max": Param([0.9, 0.9, 1.2], "workspace box upper corner (m)", (-5.0, 5.0), length=3),
-    "ee_timeout": Param(0.03, "stop and hold when ee_state is older (s)", (0.001, 10.0)),
-    "obstacle_timeout": Param(0.0, "drop obstacles not refreshed within this (s); 0 = keep", (0.0, 3600.0)),
-    "retarget_radius": Param(0.1, "a new goal this close retargets the running movement; farther: a new movement (m)",
-                             (0.0, 10.0)),
-    "obstacle_inflation": Param(0.0, "grow obstacles by the tool's radius (m): the coupling avoids a point",
-                                (0.0, 0.5)),
-    "status_rate_hz": Param(10.0, "status rate", (0.1, 100.0)),
-    "markers_rate_hz": Param(5.0, "~/markers rate", (0.0, 100.0)),
-    "frame_id": Param("world", "frame of every message", read_only=True),
-}
+SPEC = CONTROLLER  # the parameter table (parameters.py): descriptors, defaults, live or restart-only
 
-LIVE = {"max_velocity", "max_acceleration", "ee_timeout", "phase_stop_gain", "movement_duration",
-        "default_goal", "workspace_min", "workspace_max", "feature_source", "obstacle_inflation", "retarget_radius"}
+#: Table names that are ControllerConfig fields of the same name and meaning.
+_CONFIG_FIELDS = tuple(name for name in SPEC if name in ControllerConfig.__dataclass_fields__)
 
 
 def _extra_check(values):
@@ -70,20 +42,48 @@ def _extra_check(values):
 
 
 def _config_from(values) -> ControllerConfig:
-    return ControllerConfig(movement_duration=values["movement_duration"],
-                            default_goal=list(values["default_goal"]), max_velocity=values["max_velocity"],
-                            max_acceleration=values["max_acceleration"],
-                            workspace_min=list(values["workspace_min"]), workspace_max=list(values["workspace_max"]),
-                            ee_timeout=values["ee_timeout"], obstacle_timeout=values["obstacle_timeout"],
-                            feature_source=values["feature_source"], phase_stop_gain=values["phase_stop_gain"],
-                            obstacle_inflation=values["obstacle_inflation"],
-                            retarget_radius=values["retarget_radius"])
+    return ControllerConfig(**{name: (list(values[name]) if isinstance(values[name], (list, tuple))
+                                      else values[name]) for name in _CONFIG_FIELDS})
+
+
+class LoopStatistics:
+    """Timer periods, missed ticks and overruns of one movement, from its start."""
+
+    def __init__(self, period: float, size: int = 4096):
+        self.period = period
+        self._periods = np.zeros(size)
+        self.reset(0.0)
+
+    def reset(self, now: float):
+        self.n = 0
+        self.ticks = 0
+        self.missed = 0
+        self.overruns = 0
+        self.started = now
+
+    def add(self, dt: float, overran: bool):
+        self._periods[self.n % len(self._periods)] = dt
+        self.n += 1
+        self.ticks += 1
+        if dt > 1.5 * self.period:
+            self.missed += int(dt / self.period + 0.5) - 1
+        self.overruns += int(overran)
+
+    def summary(self, now: float) -> dict:
+        n = min(self.n, len(self._periods))
+        periods = self._periods[:n] * 1e3 if n else np.zeros(1)
+        elapsed = now - self.started
+        return {"period_median_ms": f"{float(np.median(periods)):.4f}",
+                "period_p99_ms": f"{float(np.percentile(periods, 99)):.4f}",
+                "missed_ticks": str(self.missed), "overruns": str(self.overruns),
+                "movement_ticks": str(self.ticks),
+                "movement_rate_hz": f"{self.ticks / elapsed:.1f}" if elapsed > 0 and self.ticks else "0.0"}
 
 
 class DmpControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("dmp_controller", **kwargs)
-        self.values = declare_all(self, SPEC, _extra_check)
+        self.values = declare_all(self, SPEC, _extra_check, self._on_live)
         v = self.values
         self.executor_kind = v["executor"]
         self.frame_id = v["frame_id"]
@@ -98,7 +98,9 @@ class DmpControllerNode(Node):
         if coupling is None:
             coupling, source = hand, f"hand-tuned gamma={list(v['gamma'])}"
         self.controller = ReactiveController(dmp=dmp, coupling=coupling, config=_config_from(v))
-        self.add_on_set_parameters_callback(self._on_change)
+        started = time.monotonic()
+        backend = self.controller.warm_up()  # compile (or load the cached kernel) before the timer starts
+        self.warm_up_s = time.monotonic() - started
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
@@ -122,11 +124,10 @@ class DmpControllerNode(Node):
         self._msg.points = [self._point]
 
         self.period = 1.0 / v["rate_hz"]
-        self._periods = np.zeros(4096)
-        self._n_periods = 0
+        self.loop = LoopStatistics(self.period)       # the current movement's
+        self._movement_seen = self.controller.movement_index
         self.ticks = 0
-        self.missed = 0
-        self.overruns = 0
+        self.total_missed = 0
         self.refused = {}
         self._last_stamp = None  # header stamp of the last accepted ee_state
         self._last_tick = None
@@ -138,7 +139,7 @@ class DmpControllerNode(Node):
         self._status_key = None
         self.create_timer(self.period, self._on_timer)
         self.get_logger().info(f"dmp_controller ready: {v['rate_hz']:.0f} Hz, coupling {source}, "
-                               f"executor {self.executor_kind}")
+                               f"executor {self.executor_kind}, {backend} tick (ready in {self.warm_up_s:.2f} s)")
 
     # ------------------------------------------------------------ helpers
     def _now(self) -> float:
@@ -148,17 +149,19 @@ class DmpControllerNode(Node):
         self.refused[what] = self.refused.get(what, 0) + 1
         self.get_logger().warn(f"{what} refused: {reason}", throttle_duration_sec=1.0)
 
-    def _on_change(self, params):
-        changed = {p.name: p.value for p in params if p.name in LIVE}
-        if changed:
-            values = {**self.values, **changed}
-            try:
-                config = _config_from(values).validate()
-            except ValueError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-            self.values = values
-            self.controller.config = config  # takes effect on the next tick
-        return SetParametersResult(successful=True)
+    def _on_live(self, changed, values):
+        """A live parameter changed (already checked against the table)."""
+        try:
+            config = _config_from(values).validate()
+        except ValueError as exc:
+            return str(exc)
+        self.controller.config = config  # takes effect on the next tick
+        if "coupling_max" in changed or "project_orthogonal" in changed:
+            self.controller.coupling.safety = CouplingSafety(max_norm=values["coupling_max"],
+                                                             project_orthogonal=values["project_orthogonal"])
+        if "obstacle_timeout" in changed:
+            self.controller.registry.timeout = float(values["obstacle_timeout"])
+        return None
 
     # ------------------------------------------------------------- inputs
     def _frame_ok(self, header, what) -> bool:
@@ -216,27 +219,28 @@ class DmpControllerNode(Node):
     def _on_timer(self):
         start = self._now()
         dt = self.period if self._last_tick is None else start - self._last_tick
-        if self._last_tick is not None:
-            self._periods[self._n_periods % len(self._periods)] = dt
-            self._n_periods += 1
-            if dt > 1.5 * self.period:
-                self.missed += int(dt / self.period + 0.5) - 1
         self._last_tick = start
-        sp = self.controller.tick(start, dt)
+        c = self.controller
+        sp = c.tick(start, dt)
         if sp is not None:
             self._publish(sp)
         self.ticks += 1
         self._window_ticks += 1
-        key = (self.controller.mode, self.controller.reason, self.controller.registry.version)
-        if start >= self._next_status or key != self._status_key:  # a stop, a stale feed, a new obstacle: at once
+        if c.movement_index != self._movement_seen:  # a new movement: its statistics start now
+            self._movement_seen = c.movement_index
+            self.loop.reset(start)
+        elif c.mode in ("moving", "paused"):
+            self.loop.add(dt, self._now() - start > self.period)
+        if dt > 1.5 * self.period:
+            self.total_missed += int(dt / self.period + 0.5) - 1
+        key = (c.mode, c.reason, c.registry.version, c.at_rest)
+        if start >= self._next_status or key != self._status_key:  # a pause, a stop, a new obstacle: at once
             self._status_key = key
             self._next_status = start + 1.0 / self.values["status_rate_hz"]
             self._publish_status(sp, start)
         if self.values["markers_rate_hz"] > 0 and sp is not None and start >= self._next_markers:
             self._next_markers = start + 1.0 / self.values["markers_rate_hz"]
             self._publish_markers(sp)
-        if self._now() - start > self.period:
-            self.overruns += 1
 
     def _publish(self, sp):
         self._msg.header.stamp = self.get_clock().now().to_msg()
@@ -252,25 +256,24 @@ class DmpControllerNode(Node):
             self.achieved_rate = self._window_ticks / elapsed
         self._window_start, self._window_ticks = now, 0
         c = self.controller
-        n = min(self._n_periods, len(self._periods))
-        periods = self._periods[:n] * 1e3 if n else np.zeros(1)
         status = DiagnosticStatus()
         status.name = "dmp_controller"
         status.hardware_id = "dmp_controller"
-        stale = c.reason == "end-effector state is stale"
+        stale = c.reason == STALE_REASON
         status.level = DiagnosticStatus.WARN if (stale or c.mode == "waiting") else DiagnosticStatus.OK
         status.message = f"{c.mode}: {c.reason}"
         values = {
             "mode": c.mode, "reason": c.reason, "stale_ee_state": str(stale).lower(),
+            "at_rest": str(c.at_rest).lower(), "movement": str(c.movement_index), "pauses": str(c.pauses),
             "phase": f"{sp.phase:.4f}" if sp is not None else "nan",
             "active_obstacles": str(len(c.obstacles())),
             "coupling_norm": f"{float(np.linalg.norm(c.last_coupling)):.6g}",
             "limits_hit": ",".join(f"{k}={v}" for k, v in sorted(c.limit_counts.items())),
             "last_limits": ",".join(sp.limits) if sp is not None else "",
+            "backend": c.backend,
             "rate_hz": f"{self.values['rate_hz']:.1f}", "achieved_rate_hz": f"{self.achieved_rate:.1f}",
-            "period_median_ms": f"{float(np.median(periods)):.4f}",
-            "period_p99_ms": f"{float(np.percentile(periods, 99)):.4f}",
-            "missed_ticks": str(self.missed), "overruns": str(self.overruns), "ticks": str(self.ticks),
+            **self.loop.summary(now),
+            "ticks": str(self.ticks), "total_missed_ticks": str(self.total_missed),
             "refused": ",".join(f"{k}={v}" for k, v in sorted(self.refused.items())),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]

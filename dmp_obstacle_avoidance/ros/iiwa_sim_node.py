@@ -1,8 +1,8 @@
 """``iiwa_sim``: the PyBullet KUKA iiwa as a ROS 2 node (DESIGN.md section 4).
 
 In: ``setpoint`` (trajectory_msgs/MultiDOFJointTrajectory, one point),
-``obstacles`` (visualization_msgs/MarkerArray). Out: ``joint_states``,
-``ee_state`` (nav_msgs/Odometry), ``clearance`` (std_msgs/Float64, negative =
+``obstacles`` (visualization_msgs/MarkerArray). Out: ``joint_states`` (at
+``joint_states_rate_hz``), ``ee_state`` (nav_msgs/Odometry, at ``publish_rate_hz``), ``clearance`` (std_msgs/Float64, negative =
 penetration), ``contacts`` (std_msgs/Int32), ``~/status``
 (diagnostic_msgs/DiagnosticStatus: tracking or holding, at 10 Hz and on change).
 
@@ -27,30 +27,13 @@ from visualization_msgs.msg import MarkerArray
 
 from ..obstacle_registry import ObstacleRegistry
 from ..sim.ik import IKGains
-from ..sim.simulator import DEFAULT_Q, DOWN, ArmSimulator, SimConfig
+from ..parameters import IIWA_SIM
+from ..sim.simulator import ArmSimulator, SimConfig
 from ..marker_conversion import apply_marker_array
-from .params import Param, declare_all
+from .params import declare_all
 from .runtime import run_node
 
-SPEC = {
-    "physics_rate_hz": Param(1000.0, "physics steps per simulated second", (100.0, 5000.0)),
-    "publish_rate_hz": Param(1000.0, "joint_states / ee_state rate", (1.0, 5000.0)),
-    "clearance_rate_hz": Param(100.0, "clearance / contacts rate", (1.0, 1000.0)),
-    "realtime_factor": Param(1.0, "simulated seconds per wall second", (0.1, 20.0)),
-    "publish_clock": Param(False, "publish the simulated time on /clock (for use_sim_time)"),
-    "command_timeout": Param(0.1, "hold the last joint position when setpoints are older (s)", (0.001, 10.0)),
-    "obstacle_timeout": Param(0.0, "drop obstacles not refreshed within this (s); 0 = keep", (0.0, 3600.0)),
-    "kp": Param(400.0, "computed-torque position gain (1/s^2)", (1.0, 1e5)),
-    "kd": Param(40.0, "computed-torque velocity gain (1/s)", (0.1, 1e3)),
-    "ik_position_gain": Param(50.0, "IK task-space position gain (1/s)", (0.0, 1e3)),
-    "ik_posture_gain": Param(2.0, "IK null-space posture gain (1/s)", (0.0, 100.0)),
-    "ik_damping": Param(1e-3, "IK damped least squares lambda^2", (1e-9, 1.0)),
-    "q_init": Param(list(DEFAULT_Q), "initial joint configuration (rad)", (-3.1, 3.1), length=7),
-    "orientation": Param(list(DOWN), "end-effector orientation held by the IK (x, y, z, w)", (-1.0, 1.0), length=4),
-    "tool_offset": Param([0.0, 0.0, 0.0], "tool point in the lbr_iiwa_link_7 frame (m)", (-0.5, 0.5), length=3),
-    "reach": Param(0.95, "setpoints farther from the shoulder are refused (m)", (0.1, 1.3)),
-    "frame_id": Param("world", "frame of every message", read_only=True),
-}
+SPEC = IIWA_SIM  # the parameter table (parameters.py): descriptors, defaults, live or restart-only
 
 
 def _extra_check(values):
@@ -62,7 +45,7 @@ def _extra_check(values):
 class IiwaSimNode(Node):
     def __init__(self, **kwargs):
         super().__init__("iiwa_sim", **kwargs)
-        values = declare_all(self, SPEC, _extra_check)
+        values = declare_all(self, SPEC, _extra_check, self._on_live)
         self.values = values
         config = SimConfig(q_init=list(values["q_init"]), orientation=list(values["orientation"]),
                            tool_offset=list(values["tool_offset"]), time_step=1.0 / values["physics_rate_hz"],
@@ -74,7 +57,6 @@ class IiwaSimNode(Node):
         self.frame_id = values["frame_id"]
         self.registry = ObstacleRegistry(timeout=values["obstacle_timeout"])
         self._registry_version = -1
-        self.add_on_set_parameters_callback(self._on_change)
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         self.create_subscription(MultiDOFJointTrajectory, "setpoint", self._on_setpoint, reliable)
@@ -102,6 +84,7 @@ class IiwaSimNode(Node):
         self._wall_start = time.monotonic()
         self._sim_start = self.sim.t
         self._next_publish = 0.0
+        self._next_joints = 0.0
         self._next_clearance = 0.0
         self._next_status = 0.0
         self._was_holding = None
@@ -114,20 +97,27 @@ class IiwaSimNode(Node):
         self.sim.close()
 
     # ------------------------------------------------------------ inputs
-    def _on_change(self, params):
-        from rcl_interfaces.msg import SetParametersResult
-        for prm in params:
-            if prm.name == "kp":
-                self.sim.control.kp[:] = prm.value
-            elif prm.name == "kd":
-                self.sim.control.kd[:] = prm.value
-            elif prm.name == "command_timeout":
-                self.sim.config.command_timeout = prm.value
-            elif prm.name == "ik_position_gain":
-                self.sim.ik.gains.position_gain = prm.value
-            elif prm.name == "ik_posture_gain":
-                self.sim.ik.gains.posture_gain = prm.value
-        return SetParametersResult(successful=True)
+    def _on_live(self, changed, values):
+        """A live parameter changed (checked against the table); rates are read each tick."""
+        sim = self.sim
+        for name, value in changed.items():
+            if name == "kp":
+                sim.control.kp[:] = value
+            elif name == "kd":
+                sim.control.kd[:] = value
+            elif name == "command_timeout":
+                sim.config.command_timeout = value
+            elif name == "reach":
+                sim.config.reach = value
+            elif name == "obstacle_timeout":
+                self.registry.timeout = float(value)
+            elif name == "ik_position_gain":
+                sim.ik.gains.position_gain = value
+            elif name == "ik_posture_gain":
+                sim.ik.gains.posture_gain = value
+            elif name == "ik_damping":
+                sim.ik.gains.damping = value
+        return None
 
     def _refuse(self, reason: str):
         self.refused += 1
@@ -178,12 +168,16 @@ class IiwaSimNode(Node):
             self._clock_msg.clock.sec = int(now)
             self._clock_msg.clock.nanosec = int((now - int(now)) * 1e9)
             self.pub_clock.publish(self._clock_msg)
+        v = self.values
         if now >= self._next_publish:
-            self._next_publish = now + 1.0 / self.values["publish_rate_hz"]
-            self._publish_state()
+            self._next_publish = now + 1.0 / v["publish_rate_hz"]
+            self._publish_ee_state()
+        if v["joint_states_rate_hz"] > 0 and now >= self._next_joints:
+            self._next_joints = now + 1.0 / v["joint_states_rate_hz"]
+            self._publish_joints()
         if now >= self._next_clearance:
-            self._next_clearance = now + 1.0 / self.values["clearance_rate_hz"]
-            clearance, contacts = self.sim.clearance()
+            self._next_clearance = now + 1.0 / v["clearance_rate_hz"]
+            clearance, contacts = self.sim.clearance(v["clearance_max_distance"])
             self._clearance_msg.data = float(clearance) if np.isfinite(clearance) else float("inf")
             self._contacts_msg.data = int(contacts)
             self.pub_clearance.publish(self._clearance_msg)
@@ -204,16 +198,18 @@ class IiwaSimNode(Node):
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.pub_status.publish(status)
 
-    def _publish_state(self):
-        s = self.sim.state()
-        stamp = self.get_clock().now().to_msg()
-        self._joint_msg.header.stamp = stamp
-        self._joint_msg.position = s.q.tolist()
-        self._joint_msg.velocity = s.qd.tolist()
+    def _publish_joints(self):
+        q, qd = self.sim.world.joint_state()
+        self._joint_msg.header.stamp = self.get_clock().now().to_msg()
+        self._joint_msg.position = q.tolist()
+        self._joint_msg.velocity = qd.tolist()
         self._joint_msg.effort = self.sim.torque.tolist()
         self.pub_joints.publish(self._joint_msg)
+
+    def _publish_ee_state(self):
+        s = self.sim.state()
         o = self._odom
-        o.header.stamp = stamp
+        o.header.stamp = self.get_clock().now().to_msg()
         pose, twist = o.pose.pose, o.twist.twist
         pose.position.x, pose.position.y, pose.position.z = map(float, s.ee_position)
         (pose.orientation.x, pose.orientation.y, pose.orientation.z,

@@ -30,19 +30,11 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..scene import load_scene, scenario_path
 from .markers import obstacle_to_marker
-from .params import ConfigError, Param, declare_all
+from ..parameters import OBSTACLE_SCENARIO
+from .params import ConfigError, declare_all
 from .runtime import run_node
 
-SPEC = {
-    "scenario": Param("sphere_mid_motion", "scenario name (config/scenarios/<name>.yaml) or a YAML path"),
-    "approach_time": Param(10.0, "longest wait for the arm to reach the scenario start (s)", (0.0, 120.0)),
-    "start_tolerance": Param(0.01, "the scenario begins once ee_state is this close to the start, at rest (m)",
-                             (0.0001, 1.0)),
-    "rate_hz": Param(50.0, "republish rate while obstacles move", (1.0, 1000.0)),
-    "republish_period": Param(0.5, "re-send goal and scene this often (s): volatile subscribers that joined "
-                              "late get them too", (0.05, 60.0)),
-    "frame_id": Param("world", "frame of every message", read_only=True),
-}
+SPEC = OBSTACLE_SCENARIO  # the parameter table (parameters.py)
 
 
 def resolve_scenario(name: str) -> Path:

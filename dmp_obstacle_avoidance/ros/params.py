@@ -1,89 +1,98 @@
-"""Declaring node parameters with descriptors and ranges, and refusing bad ones.
+"""Declaring a node's parameters from its table (``parameters.py``) and
+checking every change.
 
 ``declare_parameter`` itself raises for a YAML value out of range or of the
 wrong type (DESIGN.md section 6); this turns that into a ``ConfigError`` with
-the reason, warns about keys in the file that no parameter has, and checks
-array lengths and custom rules on every later change as well.
+the reason, warns about keys in the file that no parameter has, checks every
+later change with the table's rules and the node's own ``extra_check``, and
+refuses a change of a restart-only parameter with that reason instead of
+answering ``successful=True`` and doing nothing. Live changes go to the node's
+``on_live(changed, values)``, which applies them (or returns a reason).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Callable, Dict, Optional, Sequence
+from typing import Callable, Dict, Optional
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+
+from ..parameters import Parameter
 
 
 class ConfigError(Exception):
     """A parameter problem that should stop the node with a clear reason."""
 
 
-@dataclass
-class Param:
-    default: Any
-    description: str
-    range: Optional[Sequence[float]] = None  # (lo, hi) for numbers
-    length: Optional[int] = None             # for arrays
-    choices: Optional[Sequence[str]] = None  # for strings
-    read_only: bool = False
-
-
-def _descriptor(name: str, p: Param) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=name, description=p.description, read_only=p.read_only)
-    if p.range is not None and isinstance(p.default, bool) is False:
+def _descriptor(p: Parameter) -> ParameterDescriptor:
+    live = "read-only" if p.read_only else ("live" if p.live else "restart-only")
+    unit = f" [{p.unit}]" if p.unit else ""
+    d = ParameterDescriptor(name=p.name, description=f"{p.description}{unit} ({live})", read_only=p.read_only)
+    if p.range is not None and not isinstance(p.default, (bool, list)):
         if isinstance(p.default, float):
             d.floating_point_range = [FloatingPointRange(from_value=float(p.range[0]), to_value=float(p.range[1]))]
         elif isinstance(p.default, int):
             d.integer_range = [IntegerRange(from_value=int(p.range[0]), to_value=int(p.range[1]), step=1)]
     if p.choices:
         d.additional_constraints = "one of: " + ", ".join(p.choices)
+    elif p.range is not None and isinstance(p.default, list):
+        d.additional_constraints = f"{p.length} elements in [{p.range[0]}, {p.range[1]}]"
     return d
 
 
-def check_value(name: str, p: Param, value) -> Optional[str]:
-    """A reason the value is refused, or None (range checks beyond rcl's own)."""
-    if p.length is not None and len(value) != p.length:
-        return f"{name} must have {p.length} elements, got {len(value)}"
-    if p.choices and value not in p.choices:
-        return f"{name} must be one of {list(p.choices)}, got {value!r}"
-    if p.range is not None and isinstance(p.default, list):
-        lo, hi = p.range
-        if any(not (lo <= v <= hi) for v in value):
-            return f"{name} elements must be in [{lo}, {hi}], got {list(value)}"
-    return None
+def _plain(p: Parameter, value):
+    """rclpy gives double arrays as array.array; compare and store them as lists."""
+    return [float(v) for v in value] if isinstance(p.default, list) else value
 
 
-def declare_all(node, spec: Dict[str, Param], extra_check: Callable[[dict], Optional[str]] = None) -> dict:
-    """Declare every parameter of ``spec``; return their values by name.
+def declare_all(node, table: Dict[str, Parameter], extra_check: Callable[[dict], Optional[str]] = None,
+                on_live: Callable[[dict, dict], Optional[str]] = None) -> dict:
+    """Declare every parameter of ``table``; return their values by name.
 
-    Raises ``ConfigError`` on any refused value; registers a callback so later
-    changes pass the same checks (and ``extra_check`` on the merged values)."""
+    Raises ``ConfigError`` on any refused value. Afterwards the values dict
+    is kept current: a refused change leaves it (and the node) as it was."""
+    values: dict = {}
+    started = []  # empty while declaring: YAML overrides are checked, not applied
+
     def on_set(params):
-        values = {n: node.get_parameter(n).value for n in spec if node.has_parameter(n)}
+        changed = {}
         for prm in params:
-            if prm.name in spec:
-                reason = check_value(prm.name, spec[prm.name], prm.value)
-                if reason:
-                    return SetParametersResult(successful=False, reason=reason)
-                values[prm.name] = prm.value
-        if extra_check is not None and len(values) == len(spec):
-            reason = extra_check(values)
+            p = table.get(prm.name)
+            if p is None:
+                continue
+            reason = p.check(prm.value)
+            value = _plain(p, prm.value) if reason is None else None
+            if reason is None and started:
+                if p.read_only:
+                    reason = f"{p.name} is read-only"
+                elif not p.live and value != values.get(p.name):
+                    reason = (f"{p.name} is restart-only: it takes effect when the node starts "
+                              f"(set it in the params file and restart)")
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
+            changed[p.name] = value
+        if not started:
+            return SetParametersResult(successful=True)
+        merged = {**values, **changed}
+        reason = extra_check(merged) if extra_check is not None else None
+        if reason is None and on_live is not None and changed:
+            reason = on_live(changed, merged)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+        values.update(changed)
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(on_set)  # before declaring: YAML values are checked too
-    values = {}
-    for name, p in spec.items():
+    for name, p in table.items():
         try:
-            values[name] = node.declare_parameter(name, p.default, _descriptor(name, p)).value
+            values[name] = _plain(p, node.declare_parameter(name, p.default, _descriptor(p)).value)
         except Exception as exc:  # rclpy raises several exception types here
             raise ConfigError(f"parameter {name!r}: {exc}") from None
     overrides = getattr(node, "_parameter_overrides", {}) or {}
-    unknown = sorted(set(overrides) - set(spec) - {"use_sim_time"})
+    unknown = sorted(set(overrides) - set(table) - {"use_sim_time"})
     if unknown:
         node.get_logger().warn(f"unknown parameters ignored (misspelt?): {', '.join(unknown)}")
     if extra_check is not None:
         reason = extra_check(values)
         if reason:
             raise ConfigError(reason)
+    started.append(True)
     return values

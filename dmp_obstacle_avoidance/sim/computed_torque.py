@@ -17,7 +17,7 @@ class ComputedTorqueController:
 
     def torque(self, q, qd, q_d, qd_d, qdd_d):
         qdd = qdd_d + self.kd * (qd_d - qd) + self.kp * (q_d - q)
-        tau = self.arm.mass_matrix(q) @ qdd + self.arm.nonlinear_effects(q, qd)
+        tau = self.arm.inverse_dynamics(q, qd, qdd)  # RNEA: M(q) qdd + h(q, qd) in one pass
         limit = self.arm.effort_limit
         saturated = bool(np.any(np.abs(tau) > limit))
         return np.clip(tau, -limit, limit), saturated

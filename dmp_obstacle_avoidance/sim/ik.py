@@ -39,6 +39,10 @@ class DifferentialIK:
         placement = arm.forward(self.q_ref)
         self.rotation_target = placement.rotation.copy() if orientation is None \
             else self._rotation_from_xyzw(orientation)
+        self._diagonal = np.diag_indices(6)
+        self._inverse_vmax = 1.0 / (self.gains.velocity_scale * arm.velocity_limit)
+        self._lower = arm.lower + self.gains.limit_margin
+        self._upper = arm.upper - self.gains.limit_margin
 
     @staticmethod
     def _rotation_from_xyzw(quat):
@@ -52,33 +56,32 @@ class DifferentialIK:
 
     def step(self, position, velocity, dt: float):
         """Advance the joint reference towards the Cartesian setpoint. Returns
-        ``(q_ref, qd_ref, qdd_ref, limited)``; ``limited`` names the limits that acted."""
+        ``(q_ref, qd_ref, qdd_ref, limited)``; ``limited`` names the limits that acted.
+
+        ``J# v + (I - J# J) z = z + J# (v - J z)``: one linear solve with the
+        damped ``J J^T``, no explicit pseudo-inverse or null-space projector."""
         g = self.gains
         arm = self.arm
-        placement = arm.forward(self.q_ref)
-        J = arm.jacobian(self.q_ref)
-        error = np.concatenate([g.position_gain * (np.asarray(position) - placement.translation),
-                                g.orientation_gain * pin.log3(self.rotation_target @ placement.rotation.T)])
-        twist = error
+        placement, J = arm.placement_and_jacobian(self.q_ref)
+        twist = np.empty(6)
+        twist[:3] = g.position_gain * (np.asarray(position) - placement.translation)
         twist[:3] += velocity
+        twist[3:] = g.orientation_gain * pin.log3(self.rotation_target @ placement.rotation.T)
+        posture = g.posture_gain * (self.q_rest - self.q_ref)
         JJt = J @ J.T
-        JJt[np.diag_indices(6)] += g.damping
-        J_pinv = J.T @ np.linalg.solve(JJt, np.eye(6))
-        qd = J_pinv @ twist
-        qd += (np.eye(arm.nq) - J_pinv @ J) @ (g.posture_gain * (self.q_rest - self.q_ref))
-        limited = []
-        vmax = g.velocity_scale * arm.velocity_limit
-        ratio = np.max(np.abs(qd) / vmax)
+        JJt[self._diagonal] += g.damping
+        qd = posture + J.T @ np.linalg.solve(JJt, twist - J @ posture)
+        limited = ()
+        ratio = np.max(np.abs(qd) * self._inverse_vmax)
         if ratio > 1.0:
             qd /= ratio
-            limited.append("joint_velocity")
+            limited = ("joint_velocity",)
         q_next = self.q_ref + dt * qd
-        lo, hi = arm.lower + g.limit_margin, arm.upper - g.limit_margin
-        clipped = np.clip(q_next, lo, hi)
+        clipped = np.clip(q_next, self._lower, self._upper)
         if np.any(clipped != q_next):
-            limited.append("joint_position")
+            limited += ("joint_position",)
             qd = (clipped - self.q_ref) / dt
         self.qdd_ref = (qd - self.qd_ref) / dt
         self.qd_ref = qd
         self.q_ref = clipped
-        return self.q_ref, self.qd_ref, self.qdd_ref, tuple(limited)
+        return self.q_ref, self.qd_ref, self.qdd_ref, limited

@@ -42,6 +42,7 @@ class PyBulletArm:
         # set; ArmSimulator.verify_dynamics checks its effect instead.
         pb.setJointMotorControlArray(self.robot, self.joints, pb.VELOCITY_CONTROL,
                                      forces=[0.0] * self.n_joints, physicsClientId=self.client)
+        self._joint_state = None
         self.reset(q_init)
         self.bodies: Dict[Hashable, tuple] = {}  # key -> (body id, obstacle)
 
@@ -54,17 +55,21 @@ class PyBulletArm:
         qd = np.zeros(self.n_joints) if qd is None else qd
         for j in self.joints:
             pb.resetJointState(self.robot, j, float(q[j]), float(qd[j]), physicsClientId=self.client)
+        self._joint_state = None
 
     def joint_state(self):
-        states = pb.getJointStates(self.robot, self.joints, physicsClientId=self.client)
-        q = np.array([s[0] for s in states])
-        qd = np.array([s[1] for s in states])
-        return q, qd
+        """``(q, qd)``, read from PyBullet once per step (the controller and the
+        publisher share the read); treat the arrays as read-only."""
+        if self._joint_state is None:
+            states = pb.getJointStates(self.robot, self.joints, physicsClientId=self.client)
+            self._joint_state = (np.array([s[0] for s in states]), np.array([s[1] for s in states]))
+        return self._joint_state
 
     def step(self, torque):
         pb.setJointMotorControlArray(self.robot, self.joints, pb.TORQUE_CONTROL,
                                      forces=np.asarray(torque, float).tolist(), physicsClientId=self.client)
         pb.stepSimulation(physicsClientId=self.client)
+        self._joint_state = None
 
     def ee_pose(self):
         """World position and (x, y, z, w) orientation of the end-effector link frame."""
@@ -116,8 +121,12 @@ class PyBulletArm:
 
     def clearance(self, max_distance: float = 2.0):
         """Minimum distance between any arm link and any obstacle (negative =
-        penetration; ``inf`` without obstacles) and the number of contact points."""
-        best = np.inf
+        penetration; ``inf`` without obstacles; ``max_distance`` when every
+        obstacle is at least that far: the search is bounded) and the number
+        of contact points."""
+        if not self.bodies:
+            return np.inf, 0
+        best = max_distance  # nothing nearer than the search bound
         contacts = 0
         for body, _ in self.bodies.values():
             for point in pb.getClosestPoints(self.robot, body, max_distance, physicsClientId=self.client):

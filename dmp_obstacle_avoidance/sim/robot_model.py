@@ -59,6 +59,15 @@ class ArmModel:
         pin.updateFramePlacements(self.model, self.data)
         return pin.getFrameJacobian(self.model, self.data, self.ee_frame, pin.LOCAL_WORLD_ALIGNED)
 
+    def placement_and_jacobian(self, q):
+        """End-effector placement and its 6 x nq LOCAL_WORLD_ALIGNED Jacobian
+        from one kinematics pass (``computeJointJacobians`` runs the forward
+        kinematics itself)."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        return self.data.oMf[self.ee_frame], pin.getFrameJacobian(self.model, self.data, self.ee_frame,
+                                                                  pin.LOCAL_WORLD_ALIGNED)
+
     def ee_velocity(self, q, qd) -> np.ndarray:
         return self.jacobian(q)[:3] @ qd
 

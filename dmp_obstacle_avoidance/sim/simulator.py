@@ -13,25 +13,23 @@ import pinocchio as pin
 
 from ..obstacles import Obstacle
 from .computed_torque import ComputedTorqueController
+from .defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFFSET  # noqa: F401 (re-exported)
 from .ik import DifferentialIK, IKGains
 from .physics import PyBulletArm
 from .robot_model import ArmModel
 
-#: A comfortable, non-singular start: elbow bent, flange pointing down.
-DEFAULT_Q = [0.0, 0.5, 0.0, -1.4, 0.0, 1.2, 0.0]
-DOWN = [0.0, 1.0, 0.0, 0.0]  # (x, y, z, w): flange z axis pointing down
 
 
 @dataclass
 class SimConfig:
     q_init: list = field(default_factory=lambda: list(DEFAULT_Q))
     orientation: Optional[list] = field(default_factory=lambda: list(DOWN))
-    tool_offset: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    tool_offset: list = field(default_factory=lambda: list(FLANGE_TOOL_OFFSET))
     time_step: float = 0.001
     kp: float = 400.0
     kd: float = 40.0
     ik: IKGains = field(default_factory=IKGains)
-    command_timeout: float = 0.1
+    command_timeout: float = 0.05
     shoulder: list = field(default_factory=lambda: [0.0, 0.0, 0.36])
     reach: float = 0.95  # metres from the shoulder a setpoint may be
     min_height: float = 0.02
@@ -156,5 +154,8 @@ class ArmSimulator:
         orientation = pin.Quaternion(placement.rotation).coeffs().copy()  # (x, y, z, w)
         return ArmState(self.t, q, qd, position, velocity, orientation, self.holding, tuple(self.limits))
 
-    def clearance(self):
-        return self.world.clearance()
+    def clearance(self, max_distance: float = 2.0):
+        """Arm-obstacle clearance searched up to ``max_distance`` (farther reads as that)."""
+        return self.world.clearance(max_distance)
+
+
