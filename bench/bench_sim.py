@@ -97,7 +97,7 @@ def node(seconds=10.0):
     proc.terminate()
     proc.wait()
     gaps = np.diff(stamps) * 1e3
-    emit("sim_node_ee_state_rate", configured_hz=1000, achieved_hz=round(len(stamps) / seconds, 1),
+    emit("sim_node_ee_state_rate", configured_hz=250, achieved_hz=round(len(stamps) / seconds, 1),
          gap_median_ms=round(float(np.median(gaps)), 3), gap_p99_ms=round(float(np.percentile(gaps, 99)), 3))
     emit("sim_node_cpu", wall_seconds=seconds, sim_seconds=round(sim_seconds, 3),
          cpu_seconds=round(cpu, 3), cpu_per_sim_second=round(cpu / max(sim_seconds, 1e-9), 3), target=0.35,

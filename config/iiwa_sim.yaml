@@ -2,7 +2,8 @@
 iiwa_sim:
   ros__parameters:
     physics_rate_hz: 1000.0
-    publish_rate_hz: 1000.0     # ee_state
+    executor: events            # single | events (the events executor costs far less per callback)
+    publish_rate_hz: 250.0      # ee_state; the timer runs at this rate, the physics in batches of 1 ms steps
     joint_states_rate_hz: 100.0 # visualisation only
     clearance_rate_hz: 100.0
     clearance_max_distance: 0.5 # m: the clearance search is bounded; farther reads as this

@@ -118,7 +118,10 @@ CONTROLLER = _table(
 #: ``iiwa_sim``.
 IIWA_SIM = _table(
     P("physics_rate_hz", 1000.0, "physics steps per simulated second", "Hz", (100.0, 5000.0)),
-    P("publish_rate_hz", 1000.0, "ee_state rate", "Hz", (1.0, 5000.0), live=True),
+    P("executor", "events", "rclpy executor: single | events (events: a third of the CPU of single here)",
+      choices=("single", "events")),
+    P("publish_rate_hz", 250.0, "ee_state rate; the node's timer runs at it and steps the physics in "
+      "batches (a callback per physics step costs most of the node's CPU)", "Hz", (1.0, 5000.0)),
     P("joint_states_rate_hz", 100.0, "joint_states rate (visualisation)", "Hz", (0.0, 5000.0), live=True),
     P("clearance_rate_hz", 100.0, "clearance / contacts rate", "Hz", (1.0, 1000.0), live=True),
     P("clearance_max_distance", 0.5, "clearance is searched this far; farther obstacles report this value",

@@ -43,7 +43,7 @@ def test_demo_runs_one_scenario_and_writes_report_plots_and_bag(tmp_path):
     from rosbags.rosbag2 import Reader
     with Reader(out / "bag") as bag:
         counts = {c.topic: c.msgcount for c in bag.connections}
-    assert counts["/ee_state"] > 2000 and counts["/setpoint"] > 2000  # about 1 kHz each for several seconds
+    assert counts["/ee_state"] > 1000 and counts["/setpoint"] > 4000  # 250 Hz and 1 kHz for several seconds
     assert counts["/obstacles"] >= 1 and counts["/goal"] >= 1 and counts["/clearance"] > 100
     assert _processes_on_domain(domain) == []  # no orphaned node
 

@@ -146,3 +146,22 @@ def test_clearance_equals_analytic_distance():
         assert simulator.clearance()[0] == np.inf
     finally:
         simulator.close()
+
+
+def test_one_solve_ik_equals_the_explicit_pseudo_inverse(sim):
+    """z + J^T (J J^T + l I)^-1 (v - J z) is J# v + (I - J# J) z, without forming J# or the projector."""
+    from dmp_obstacle_avoidance.sim.ik import damped_least_squares_step
+    rng = np.random.default_rng(4)
+    arm = sim.arm
+    for q in random_configurations(arm, 20, seed=3):
+        _, J = arm.placement_and_jacobian(q)
+        twist, q_rest = rng.normal(size=6) * 0.1, rng.uniform(arm.lower * 0.5, arm.upper * 0.5)
+        gain, damping = 2.0, 1e-3
+        J_pinv = J.T @ np.linalg.inv(J @ J.T + damping * np.eye(6))
+        expected = J_pinv @ twist + (np.eye(7) - J_pinv @ J) @ (gain * (q_rest - q))
+        out = [np.empty(7) for _ in range(3)]
+        flags = damped_least_squares_step(J, twist, gain, q_rest, damping, np.full(7, 1e-6), q, np.zeros(7),
+                                          np.full(7, -10.0), np.full(7, 10.0), 0.001, *out)
+        assert flags == 0
+        np.testing.assert_allclose(out[1], expected, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(out[0], q + 0.001 * expected, rtol=0, atol=1e-15)

@@ -54,6 +54,7 @@ class IiwaSimNode(Node):
                            ik=IKGains(position_gain=values["ik_position_gain"],
                                       posture_gain=values["ik_posture_gain"], damping=values["ik_damping"]))
         self.sim = ArmSimulator(config)
+        self.executor_kind = values["executor"]
         self.frame_id = values["frame_id"]
         self.registry = ObstacleRegistry(timeout=values["obstacle_timeout"])
         self._registry_version = -1
@@ -88,7 +89,10 @@ class IiwaSimNode(Node):
         self._next_clearance = 0.0
         self._next_status = 0.0
         self._was_holding = None
-        self.create_timer(1.0 / values["physics_rate_hz"], self._on_timer)
+        # The timer runs at the ee_state rate and steps the physics in batches of
+        # physics_rate / publish_rate (1 ms steps): a callback per physics step
+        # would cost most of the node's CPU in executor overhead.
+        self.create_timer(1.0 / min(values["publish_rate_hz"], values["physics_rate_hz"]), self._on_timer)
         self.get_logger().info(
             f"iiwa_sim ready: {values['physics_rate_hz']:.0f} Hz physics, command timeout "
             f"{values['command_timeout']} s, end effector at {np.round(self.sim.state().ee_position, 3).tolist()}")
@@ -170,7 +174,7 @@ class IiwaSimNode(Node):
             self.pub_clock.publish(self._clock_msg)
         v = self.values
         if now >= self._next_publish:
-            self._next_publish = now + 1.0 / v["publish_rate_hz"]
+            self._next_publish = now + 1.0 / v["publish_rate_hz"] - 0.5 * self.sim.config.time_step
             self._publish_ee_state()
         if v["joint_states_rate_hz"] > 0 and now >= self._next_joints:
             self._next_joints = now + 1.0 / v["joint_states_rate_hz"]

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from .robot_model import ArmModel
 
@@ -39,7 +40,7 @@ class DifferentialIK:
         placement = arm.forward(self.q_ref)
         self.rotation_target = placement.rotation.copy() if orientation is None \
             else self._rotation_from_xyzw(orientation)
-        self._diagonal = np.diag_indices(6)
+        self._twist = np.zeros(6)
         self._inverse_vmax = 1.0 / (self.gains.velocity_scale * arm.velocity_limit)
         self._lower = arm.lower + self.gains.limit_margin
         self._upper = arm.upper - self.gains.limit_margin
@@ -56,32 +57,51 @@ class DifferentialIK:
 
     def step(self, position, velocity, dt: float):
         """Advance the joint reference towards the Cartesian setpoint. Returns
-        ``(q_ref, qd_ref, qdd_ref, limited)``; ``limited`` names the limits that acted.
-
-        ``J# v + (I - J# J) z = z + J# (v - J z)``: one linear solve with the
-        damped ``J J^T``, no explicit pseudo-inverse or null-space projector."""
+        ``(q_ref, qd_ref, qdd_ref, limited)``; ``limited`` names the limits that acted."""
         g = self.gains
-        arm = self.arm
-        placement, J = arm.placement_and_jacobian(self.q_ref)
-        twist = np.empty(6)
-        twist[:3] = g.position_gain * (np.asarray(position) - placement.translation)
-        twist[:3] += velocity
+        placement, J = self.arm.placement_and_jacobian(self.q_ref)
+        twist = self._twist
+        twist[:3] = g.position_gain * (position - placement.translation) + velocity
         twist[3:] = g.orientation_gain * pin.log3(self.rotation_target @ placement.rotation.T)
-        posture = g.posture_gain * (self.q_rest - self.q_ref)
-        JJt = J @ J.T
-        JJt[self._diagonal] += g.damping
-        qd = posture + J.T @ np.linalg.solve(JJt, twist - J @ posture)
-        limited = ()
-        ratio = np.max(np.abs(qd) * self._inverse_vmax)
-        if ratio > 1.0:
-            qd /= ratio
-            limited = ("joint_velocity",)
-        q_next = self.q_ref + dt * qd
-        clipped = np.clip(q_next, self._lower, self._upper)
-        if np.any(clipped != q_next):
-            limited += ("joint_position",)
-            qd = (clipped - self.q_ref) / dt
-        self.qdd_ref = (qd - self.qd_ref) / dt
-        self.qd_ref = qd
-        self.q_ref = clipped
-        return self.q_ref, self.qd_ref, self.qdd_ref, limited
+        q, qd, qdd = np.empty(self.arm.nq), np.empty(self.arm.nq), np.empty(self.arm.nq)
+        flags = damped_least_squares_step(J, twist, g.posture_gain, self.q_rest, g.damping, self._inverse_vmax,
+                                          self.q_ref, self.qd_ref, self._lower, self._upper, dt, q, qd, qdd)
+        self.q_ref, self.qd_ref, self.qdd_ref = q, qd, qdd
+        return q, qd, qdd, _LIMIT_NAMES[flags]
+
+
+_LIMIT_NAMES = ((), ("joint_velocity",), ("joint_position",), ("joint_velocity", "joint_position"))
+
+
+@njit(cache=True)
+def damped_least_squares_step(J, twist, posture_gain, q_rest, damping, inverse_vmax, q_ref, qd_ref, lower, upper,
+                              dt, q_out, qd_out, qdd_out):
+    """``qd = J# v + (I - J# J) z = z + J^T (J J^T + lambda^2 I)^-1 (v - J z)``
+    with the posture velocity ``z = k (q_rest - q)``: one 6 x 6 solve (LAPACK),
+    no explicit pseudo-inverse or null-space projector. Then the joint velocity
+    limit (uniform scaling) and the joint position limits. Returns flags: 1
+    velocity limited, 2 position limited."""
+    n = q_ref.shape[0]
+    z = posture_gain * (q_rest - q_ref)
+    A = J @ J.T
+    for i in range(6):
+        A[i, i] += damping
+    x = np.linalg.solve(A, twist - J @ z)
+    qd = z + J.T @ x
+    flags = 0
+    ratio = 0.0
+    for i in range(n):
+        ratio = max(ratio, abs(qd[i]) * inverse_vmax[i])
+    if ratio > 1.0:
+        qd /= ratio
+        flags |= 1
+    for i in range(n):
+        target = q_ref[i] + dt * qd[i]
+        clipped = min(max(target, lower[i]), upper[i])
+        if clipped != target:
+            flags |= 2
+            qd[i] = (clipped - q_ref[i]) / dt
+        q_out[i] = clipped
+        qd_out[i] = qd[i]
+        qdd_out[i] = (qd[i] - qd_ref[i]) / dt
+    return flags

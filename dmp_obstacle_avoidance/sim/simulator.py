@@ -5,6 +5,7 @@ No rclpy here; the ``iiwa_sim`` node only converts messages and calls this.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Dict, Hashable, Optional
 
@@ -100,13 +101,16 @@ class ArmSimulator:
 
     # ------------------------------------------------------------ commands
     def check_setpoint(self, position, velocity=None, acceleration=None) -> Optional[str]:
-        """``None`` if the setpoint is acceptable, else the reason it is refused."""
+        """``None`` if the setpoint is acceptable, else the reason it is refused
+        (plain float arithmetic: it runs for every setpoint message)."""
         for name, value in (("position", position), ("velocity", velocity), ("acceleration", acceleration)):
-            if value is not None and not np.all(np.isfinite(value)):
+            if value is not None and not all(math.isfinite(v) for v in value):
                 return f"{name} is not finite"
-        offset = np.asarray(position, float) - self.config.shoulder
-        if np.linalg.norm(offset) > self.config.reach:
-            return f"position {np.round(position, 3).tolist()} is out of reach ({self.config.reach} m from the shoulder)"
+        sx, sy, sz = self.config.shoulder
+        if math.sqrt((position[0] - sx) ** 2 + (position[1] - sy) ** 2 + (position[2] - sz) ** 2) \
+                > self.config.reach:
+            return (f"position {np.round(np.asarray(position, float), 3).tolist()} is out of reach "
+                    f"({self.config.reach} m from the shoulder)")
         if position[2] < self.config.min_height:
             return f"position z = {position[2]:.3f} m is below the floor margin"
         return None
@@ -148,9 +152,9 @@ class ArmSimulator:
 
     def state(self) -> ArmState:
         q, qd = self.world.joint_state()
-        placement = self.arm.forward(q)
+        placement, J = self.arm.placement_and_jacobian(q)  # one kinematics pass for pose and velocity
         position = placement.translation.copy()
-        velocity = self.arm.ee_velocity(q, qd)
+        velocity = J[:3] @ qd
         orientation = pin.Quaternion(placement.rotation).coeffs().copy()  # (x, y, z, w)
         return ArmState(self.t, q, qd, position, velocity, orientation, self.holding, tuple(self.limits))
 
