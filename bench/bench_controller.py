@@ -1,5 +1,7 @@
 """ReactiveController.tick with the 615-regressor model (1 / 3 / 10 obstacles),
-and the dmp_controller node's 1 kHz loop period statistics (JSON lines)."""
+the cost of an obstacle update (marker -> registry -> packed arrays -> the next
+tick) with 1 and 200 obstacles, a fresh ellipsoid's first distance, and the
+dmp_controller node's 1 kHz loop period statistics during a movement (JSON lines)."""
 import os
 import subprocess
 import sys
@@ -39,6 +41,46 @@ def core():
         emit("controller_tick", obstacles=n, n_regressors=basis.n_regressors, **stats(time_call(tick, 3000)))
 
 
+def obstacle_update():
+    """An ellipsoid that moves (a new pose per update, as a 50 Hz stream sends it), with
+    0 or 199 other obstacles half a metre away: the upsert plus the tick after it."""
+    from dmp_obstacle_avoidance.model_files import load_model
+    dmp, model, _ = load_model("", True, None, fallback=CouplingModel.hand_tuned())
+    for others in (0, 199):
+        c = ReactiveController(dmp=dmp, coupling=model, config=ControllerConfig(movement_duration=1000.0))
+        c.warm_up()
+        c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
+        rng = np.random.default_rng(1)
+        for i in range(others):
+            c.upsert_obstacle(("crowd", i), Sphere([0.5, rng.uniform(-0.3, 0.3), 1.0], 0.015), 0.0)
+        c.set_goal([0.5, 0.3, 0.5], 0.0)
+        clock = {"t": 0.0, "i": 0}
+
+        def update_and_tick():
+            clock["t"] += 0.001
+            clock["i"] += 1
+            c.upsert_obstacle("moving", Ellipsoid([0.55, -0.2 + 1e-4 * clock["i"], 0.5], [0.04, 0.06, 0.03]),
+                              clock["t"])
+            sp = c.tick(clock["t"], 0.001)
+            c.update_measurement(sp.position, sp.velocity, clock["t"])
+
+        def tick_only():
+            clock["t"] += 0.001
+            sp = c.tick(clock["t"], 0.001)
+            c.update_measurement(sp.position, sp.velocity, clock["t"])
+
+        emit("obstacle_update", obstacles=others + 1, what="ellipsoid moved + next tick",
+             **stats(time_call(update_and_tick, 1000)), control_period_us=1000)
+        emit("obstacle_update", obstacles=others + 1, what="tick alone", **stats(time_call(tick_only, 1000)))
+    fresh = []
+    for i in range(200):
+        ob = Ellipsoid([0.5, 0.0, 0.5], [0.03 + 1e-4 * i, 0.06, 0.045])
+        start = time.perf_counter()
+        ob.signed_distance(np.array([0.6, 0.1, 0.55]))
+        fresh.append((time.perf_counter() - start) * 1e6)
+    emit("ellipsoid_first_distance", implementation="numpy reference (safeguarded Newton)", **stats(np.array(fresh)))
+
+
 def node(seconds=5.0, executor="single"):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticStatus
@@ -47,7 +89,7 @@ def node(seconds=5.0, executor="single"):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     exe = os.path.join(os.path.dirname(sys.executable), "dmp_controller")
     proc = subprocess.Popen([exe, "--ros-args", "--params-file", str(ROOT / "config" / "controller.yaml"),
-                             "-p", f"executor:={executor}"], env=env,
+                             "-p", f"executor:={executor}", "-p", "movement_duration:=60.0"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
@@ -59,16 +101,26 @@ def node(seconds=5.0, executor="single"):
     msg.header.frame_id = "world"
     msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = 0.5, -0.3, 0.5
     n.create_timer(0.002, lambda: pub.publish(msg))
+    from geometry_msgs.msg import PoseStamped
+    goal_pub = n.create_publisher(PoseStamped, "goal", 10)
+    goal = PoseStamped()
+    goal.header.frame_id = "world"
+    goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = 0.5, 0.3, 0.5
     ex = rclpy.executors.SingleThreadedExecutor(context=context)
     ex.add_node(n)
-    end = time.monotonic() + seconds + 3.0
+    end = time.monotonic() + 30.0
+    while time.monotonic() < end and not (statuses and goal_pub.get_subscription_count()):
+        ex.spin_once(timeout_sec=0.01)
+    goal_pub.publish(goal)  # a 60 s movement: the loop figures are the movement's
+    end = time.monotonic() + seconds
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.01)
     proc.terminate()
     proc.wait()
     values = {kv.key: kv.value for kv in statuses[-1].values}
     emit("controller_node_loop", executor=executor, rate_hz=float(values["rate_hz"]),
-         achieved_rate_hz=float(values["achieved_rate_hz"]),
+         achieved_rate_hz=float(values["achieved_rate_hz"]), movement_rate_hz=float(values["movement_rate_hz"]),
+         mode=values["mode"], backend=values["backend"],
          period_median_ms=float(values["period_median_ms"]), period_p99_ms=float(values["period_p99_ms"]),
          missed_ticks=int(values["missed_ticks"]), overruns=int(values["overruns"]), ticks=int(values["ticks"]))
     ex.shutdown()
@@ -77,5 +129,6 @@ def node(seconds=5.0, executor="single"):
 
 if __name__ == "__main__":
     core()
+    obstacle_update()
     node(executor="single")
     node(executor="events")

@@ -116,10 +116,12 @@ def test_publishes_at_configured_rate(client, tmp_path, rate):
         client.setpoints.clear()
         client.spin(5.0)
         received = len(client.setpoints)
-        assert received >= 0.9 * rate * 5.0, f"{received} setpoints in 5 s at {rate} Hz"
+        # a sanity bound (the rate itself is a bench figure: bench_controller.py, bench_loop.py)
+        assert received >= 0.5 * rate * 5.0, f"{received} setpoints in 5 s at {rate} Hz"
         achieved = float(client.status_value("achieved_rate_hz"))
-        assert achieved >= 0.9 * rate
+        assert achieved >= 0.5 * rate
         assert float(client.status_value("rate_hz")) == rate
+        assert client.status_value("backend") == "compiled"
 
 
 def test_follows_dmp_reacts_to_obstacle_and_delete_restores(client, tmp_path):

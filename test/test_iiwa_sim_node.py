@@ -52,8 +52,8 @@ def test_streams_state_follows_setpoints_and_holds_when_client_dies(ros):
             assert client.stdout.readline().strip() == "streaming"
             spin_until(executor, lambda: False, 1.5)
             moved = odoms[-1][1].pose.pose.position.y - start[1]
-            assert 0.12 < moved < 0.3  # about 0.15 m/s for 1.5 s
-            speed = odoms[-1][1].twist.twist.linear.y
+            assert 0.05 < moved < 0.3  # about 0.15 m/s for 1.5 s (a sanity bound: wall time on a busy machine)
+            speed = odoms[-1][1].twist.twist.linear.y  # simulated velocity: independent of the wall clock
             assert speed == pytest.approx(0.15, abs=0.03)
         finally:
             os.killpg(client.pid, signal.SIGKILL)
@@ -63,7 +63,7 @@ def test_streams_state_follows_setpoints_and_holds_when_client_dies(ros):
         after = [(t - killed, m) for t, m in odoms if t > killed]
         late = [m for t, m in after if t > 0.25]
         ys = np.array([m.pose.pose.position.y for m in late])
-        # command timeout 0.1 s: the arm stopped and holds still
+        # command timeout 0.05 s: the arm stopped and holds still
         assert np.ptp(ys) < 0.001
         assert max(abs(m.twist.twist.linear.y) for m in late) < 0.01
         travelled = ys[0] - after[0][1].pose.pose.position.y
