@@ -159,14 +159,14 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--seconds", type=float, default=8.0)
     parser.add_argument("--quick", action="store_true", help="the events executor only")
+    parser.add_argument("--traffic", choices=["toggle", "moving_ellipsoid", "crowd"], nargs="+",
+                        default=["toggle", "moving_ellipsoid", "crowd"])
     args = parser.parse_args()
     executors = ("events",) if args.quick else ("events", "single")
-    for executor in executors:
-        for load in ("idle", "hog"):
-            run(executor, args.seconds, load)
-    for traffic in ("moving_ellipsoid", "crowd"):
-        for load in ("idle", "hog"):
-            run("events", args.seconds, load, traffic)
+    for traffic in args.traffic:
+        for executor in (executors if traffic == "toggle" else ("events",)):
+            for load in ("idle", "hog"):
+                run(executor, args.seconds, load, traffic)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ iiwa_sim:
     publish_rate_hz: 250.0      # ee_state; the timer runs at this rate, the physics in batches of 1 ms steps
     joint_states_rate_hz: 100.0 # visualisation only
     clearance_rate_hz: 100.0
-    clearance_max_distance: 0.5 # m: the clearance search is bounded; farther reads as this
+    clearance_max_distance: 0.2 # m: the clearance search is bounded; farther reads as this
     realtime_factor: 1.0
     publish_clock: false        # true with realtime_factor != 1 and use_sim_time on the other nodes
     command_timeout: 0.05       # s: hold when setpoints stop (like MoveIt Servo), well within 100 ms of a dead controller

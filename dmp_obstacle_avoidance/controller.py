@@ -149,6 +149,7 @@ class ReactiveController:
             gamma=DEFAULT_GAMMA, safety=CouplingSafety(max_norm=100.0, project_orthogonal=True))
         self.registry = ObstacleRegistry(timeout=self._config.obstacle_timeout, estimate_velocity=True)
         self._obstacles = []
+        self._inflated = {}             # id(registry obstacle) -> (it, its inflated copy)
         self._obstacles_key = None
         self.mode = "waiting"
         self.reason = "no end-effector state yet"
@@ -167,6 +168,7 @@ class ReactiveController:
         self.movement_index = 0         # +1 for every new movement (not for a resume)
         self.pauses = 0                 # stale-state pauses of the current movement
         self._compiled = None           # compiled.runner.CompiledTick, built on first use
+        self._previous_tick = -math.inf
 
     # ------------------------------------------------------------- config
     @property
@@ -283,10 +285,20 @@ class ReactiveController:
             self.mode, self.reason = "moving", "moving to goal"
 
     def obstacles(self):
-        """The registry's obstacles grown by ``obstacle_inflation`` (cached per version)."""
+        """The registry's obstacles grown by ``obstacle_inflation`` (cached per
+        version; an unchanged obstacle keeps its inflated copy, so an update of
+        one marker among many re-inflates, and re-packs, one)."""
         key = (self.registry.version, self._config.obstacle_inflation)
         if key != self._obstacles_key:
-            self._obstacles = [ob.inflated(key[1]) for ob in self.registry.obstacles()]
+            margin = key[1]
+            previous = self._inflated if self._obstacles_key is not None and self._obstacles_key[1] == margin else {}
+            self._inflated = {}
+            for ob in self.registry.obstacles():
+                grown = previous.get(id(ob))
+                if grown is None or grown[0] is not ob:
+                    grown = (ob, ob.inflated(margin))
+                self._inflated[id(ob)] = grown
+            self._obstacles = [grown for _, grown in self._inflated.values()]
             self._obstacles_key = key
         return self._obstacles
 
@@ -309,7 +321,11 @@ class ReactiveController:
                 self.set_goal(goal, now, force=True)
 
         stale = now - self.measured_time > c.ee_timeout
-        if stale and self.mode == "moving":
+        # A tick after a stall of the controller itself longer than the timeout cannot
+        # tell a dead feed from states still queued behind the stall: it judges on the next.
+        late = now - self._previous_tick > c.ee_timeout
+        self._previous_tick = now
+        if stale and self.mode == "moving" and not late:
             self._pause()
         elif not stale and self.mode == "paused":
             self._resume()

@@ -65,12 +65,17 @@ def apply_marker_array(registry, msg, now: float, frame_id: str = "world"):
         elif marker.action == DELETE:
             registry.delete(marker_key(marker))
         elif marker.action == ADD:
+            key, lifetime = marker_key(marker), duration_seconds(marker.lifetime)
+            p, o, s = marker.pose.position, marker.pose.orientation, marker.scale
+            signature = (marker.type, marker.header.frame_id, p.x, p.y, p.z, o.x, o.y, o.z, o.w, s.x, s.y, s.z)
+            if registry.refresh(key, signature, now, lifetime):
+                continue  # re-sent unchanged (a heartbeat of a static scene): nothing to rebuild
             try:
                 ob = marker_to_obstacle(marker, frame_id)
             except ValueError as exc:
                 problems.append(str(exc))
                 continue
-            registry.upsert(marker_key(marker), ob, now, duration_seconds(marker.lifetime))
+            registry.upsert(key, ob, now, lifetime, signature)
         else:
             problems.append(f"marker {marker.ns}/{marker.id}: unknown action {marker.action}")
     return problems

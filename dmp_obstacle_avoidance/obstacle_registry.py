@@ -21,6 +21,7 @@ class _Entry:
     obstacle: Obstacle
     seen: float
     lifetime: float
+    signature: Optional[tuple] = None  # the raw message fields it was built from, when known
 
 
 class ObstacleRegistry:
@@ -38,7 +39,19 @@ class ObstacleRegistry:
     def __len__(self):
         return len(self._entries)
 
-    def upsert(self, key: Hashable, obstacle: Obstacle, now: float, lifetime: float = 0.0):
+    def refresh(self, key: Hashable, signature: tuple, now: float, lifetime: float = 0.0) -> bool:
+        """A re-sent message with exactly the fields of the entry's last one: refresh
+        its lifetime and return True (nothing to rebuild). False: build the obstacle
+        and ``upsert`` it (with ``signature``)."""
+        entry = self._entries.get(key)
+        if entry is None or entry.signature != signature or (self.estimate_velocity
+                                                             and entry.obstacle.velocity.any()):
+            return False  # new, changed, or still moving (its estimated velocity decays)
+        entry.seen, entry.lifetime = now, float(lifetime)
+        return True
+
+    def upsert(self, key: Hashable, obstacle: Obstacle, now: float, lifetime: float = 0.0,
+               signature: Optional[tuple] = None):
         previous = self._entries.get(key)
         if (self.estimate_velocity and previous is not None and not np.any(obstacle.velocity)
                 and now > previous.seen):
@@ -51,9 +64,9 @@ class ObstacleRegistry:
         if previous is not None and previous.obstacle.same_as(obstacle):
             # a re-sent, unchanged marker (a heartbeat): refresh its lifetime only, so
             # nothing derived from the obstacle set is rebuilt
-            previous.seen, previous.lifetime = now, float(lifetime)
+            previous.seen, previous.lifetime, previous.signature = now, float(lifetime), signature
             return
-        entry = self._entries[key] = _Entry(obstacle, now, float(lifetime))
+        entry = self._entries[key] = _Entry(obstacle, now, float(lifetime), signature)
         self._next_expiry = min(self._next_expiry, self._expiry(entry))
         self.version += 1
 

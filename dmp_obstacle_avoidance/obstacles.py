@@ -22,7 +22,6 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 _AXIS_ENDS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
 ELLIPSOID_MAX_ITERATIONS = 80  # safeguarded Newton; typically 5-12 are used
@@ -68,6 +67,16 @@ def _quaternion(value) -> np.ndarray:
     return quat / norm
 
 
+def quaternion_matrix(quat) -> np.ndarray:
+    """Rotation matrix of a unit quaternion ``(x, y, z, w)`` (as scipy's
+    ``Rotation.from_quat(q).as_matrix()``, without its per-call overhead: an
+    obstacle is built for every marker update)."""
+    x, y, z, w = (float(v) for v in quat)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
 def fibonacci_directions(n: int) -> np.ndarray:
     """``n`` unit vectors spread evenly over the sphere (golden-angle spiral)."""
     i = np.arange(n) + 0.5
@@ -86,7 +95,7 @@ class Obstacle:
         self.center = _vector(center, "center")
         self.orientation = _quaternion(orientation)
         self.velocity = _vector(velocity, "velocity")
-        self.rotation = Rotation.from_quat(self.orientation).as_matrix()
+        self.rotation = quaternion_matrix(self.orientation)
         self._surface_cache = {}
         self._distance_memo = (None, 0.0)
 

@@ -124,7 +124,7 @@ IIWA_SIM = _table(
       "batches (a callback per physics step costs most of the node's CPU)", "Hz", (1.0, 5000.0)),
     P("joint_states_rate_hz", 100.0, "joint_states rate (visualisation)", "Hz", (0.0, 5000.0), live=True),
     P("clearance_rate_hz", 100.0, "clearance / contacts rate", "Hz", (1.0, 1000.0), live=True),
-    P("clearance_max_distance", 0.5, "clearance is searched this far; farther obstacles report this value",
+    P("clearance_max_distance", 0.2, "clearance is searched this far; farther obstacles report this value",
       "m", (0.01, 5.0), live=True),
     P("realtime_factor", 1.0, "simulated seconds per wall second", "", (0.1, 20.0)),
     P("publish_clock", False, "publish the simulated time on /clock (for use_sim_time)"),

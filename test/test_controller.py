@@ -185,3 +185,21 @@ def test_far_new_goal_starts_a_fresh_movement_with_its_timing():
     # continuous velocity at the switch, and the primitive's slow start (not a bare spring)
     assert np.linalg.norm(sps[0].velocity) == pytest.approx(speed_before, abs=0.02)
     assert abs(sps[-1].position[1] - sps[0].position[1]) < 0.05
+
+
+def test_a_stall_of_the_controller_itself_is_not_taken_for_a_dead_feed():
+    c = fresh()
+    c.set_goal(GOAL, 0.0)
+    run(c, 0.5)
+    # the controller's own process stalls for 80 ms (longer than ee_timeout); the states the arm
+    # sent meanwhile are still queued when the next tick runs
+    sp = c.tick(0.58, 0.08)
+    assert c.mode == "moving" and c.pauses == 0
+    c.update_measurement(sp.position, sp.velocity, 0.58)  # the queue drains
+    run(c, 0.1, t0=0.58)
+    assert c.mode == "moving" and c.pauses == 0
+    # a feed that is really dead pauses on the first on-time tick after the stall
+    c.tick(0.76, 0.08)
+    assert c.mode == "moving"
+    c.tick(0.761, 0.001)
+    assert c.mode == "paused" and c.pauses == 1

@@ -72,3 +72,27 @@ def test_registry_estimates_velocity_and_ignores_jumps():
     assert np.allclose(reg.obstacles()[0].velocity, [1.0, 0, 0])
     reg.upsert("a", Sphere([5.0, 0, 0], 0.1), now=0.2)  # teleport: not a velocity
     assert np.allclose(reg.obstacles()[0].velocity, 0)
+
+
+def test_a_re_sent_unchanged_marker_rebuilds_nothing_and_a_changed_one_does():
+    from types import SimpleNamespace as NS
+    from dmp_obstacle_avoidance.marker_conversion import apply_marker_array
+    from dmp_obstacle_avoidance.obstacle_registry import ObstacleRegistry
+
+    def marker(x):
+        return NS(ns="scene", id=1, type=2, action=0, header=NS(frame_id="world"),
+                  pose=NS(position=NS(x=x, y=0.0, z=0.5), orientation=NS(x=0.0, y=0.0, z=0.0, w=1.0)),
+                  scale=NS(x=0.1, y=0.1, z=0.1), lifetime=NS(sec=1, nanosec=0))
+
+    registry = ObstacleRegistry(estimate_velocity=True)
+    apply_marker_array(registry, NS(markers=[marker(0.5)]), 0.0)
+    first, version = registry.obstacles()[0], registry.version
+    for k in range(1, 4):  # a static scene re-sent: the same object, the same version, a fresh lifetime
+        assert apply_marker_array(registry, NS(markers=[marker(0.5)]), 0.9 * k) == []
+        assert registry.version == version and registry.obstacles()[0] is first
+    assert not registry.prune(3.0)  # refreshed at 2.7 s with a 1 s lifetime: still there
+    apply_marker_array(registry, NS(markers=[marker(0.52)]), 3.0)  # moved: rebuilt, with a velocity
+    assert registry.version == version + 1 and registry.obstacles()[0].velocity[0] > 0
+    apply_marker_array(registry, NS(markers=[marker(0.52)]), 3.1)  # same pose again: the velocity decays
+    assert registry.version == version + 2
+    assert 0 < registry.obstacles()[0].velocity[0] < 0.1

@@ -119,3 +119,10 @@ def test_from_dict_round_trip_and_motion():
     again = obstacle_from_dict(ob.to_dict())
     assert again.kind == "cylinder" and np.allclose(again.center, [1, 2, 3])
     assert np.allclose(ob.at_time(2.0).center, [1.2, 2, 3])
+
+
+def test_quaternion_matrix_equals_scipy():
+    from scipy.spatial.transform import Rotation
+    from dmp_obstacle_avoidance.obstacles import quaternion_matrix
+    for q in Rotation.random(200, random_state=0).as_quat():
+        np.testing.assert_allclose(quaternion_matrix(q), Rotation.from_quat(q).as_matrix(), rtol=0, atol=1e-14)

@@ -115,26 +115,37 @@ def obstacle_row(ob) -> np.ndarray:
 
 
 class PackedObstacles:
-    """Rows for a list of obstacles under one coupling's routing. Rows of an
-    obstacle object are cached on it, so an update of one marker re-packs one row."""
+    """Rows for a list of obstacles under one coupling's routing. An obstacle
+    object never changes (a new pose is a new object), so its rows are cached
+    on it: re-packing after one marker update computes one row."""
 
     def __init__(self, obstacles, packed: PackedCoupling):
         n = len(obstacles)
         self.n = n
-        self.oi = np.zeros((max(n, 1), 3), np.int64)
-        self.of = np.zeros((max(n, 1), OB_WIDTH))
-        self.osurf = np.zeros((max(n, 1), max(packed.max_surface, 1), 3))
-        for i, ob in enumerate(obstacles):
-            code = KIND_CODES[ob.kind]
-            model = packed.routing[code]
-            n_surface = int(packed.n_surface[model])
-            self.oi[i] = (code, model, n_surface)
-            cached = getattr(ob, "_packed_row", None)
-            if cached is None:
-                cached = ob._packed_row = obstacle_row(ob)
-            self.of[i] = cached
-            if n_surface:
-                self.osurf[i, :n_surface] = ob.cached_surface_points(n_surface)
+        width = max(packed.max_surface, 1)
+        rows = [_rows(ob, packed, width) for ob in obstacles]
+        if rows:
+            self.oi = np.array([r[0] for r in rows], np.int64)
+            self.of = np.array([r[1] for r in rows])
+            self.osurf = np.array([r[2] for r in rows])
+        else:
+            self.oi = np.zeros((1, 3), np.int64)
+            self.of = np.zeros((1, OB_WIDTH))
+            self.osurf = np.zeros((1, width, 3))
+
+
+def _rows(ob, packed: PackedCoupling, width: int):
+    key = (id(packed), width)
+    cached = getattr(ob, "_packed_rows", None)
+    if cached is None or cached[0] != key:
+        code = KIND_CODES[ob.kind]
+        model = packed.routing[code]
+        n_surface = int(packed.n_surface[model])
+        surface = np.zeros((width, 3))
+        if n_surface:
+            surface[:n_surface] = ob.cached_surface_points(n_surface)
+        cached = ob._packed_rows = (key, ((code, model, n_surface), obstacle_row(ob), surface))
+    return cached[1]
 
 
 assert set(KIND_CODES) == set(SHAPES)

@@ -123,13 +123,24 @@ class PyBulletArm:
         """Minimum distance between any arm link and any obstacle (negative =
         penetration; ``inf`` without obstacles; ``max_distance`` when every
         obstacle is at least that far: the search is bounded) and the number
-        of contact points."""
+        of contact points. Only obstacles whose bounding boxes come within
+        ``max_distance`` of a link's are asked for closest points (one broad-phase
+        query per link), so a crowd of far obstacles costs little."""
         if not self.bodies:
             return np.inf, 0
+        c = self.client
+        ids = {body for body, _ in self.bodies.values()}
+        near = set()
+        for link in [-1] + self.joints:
+            lo, hi = pb.getAABB(self.robot, link, physicsClientId=c)
+            lo = [v - max_distance for v in lo]
+            hi = [v + max_distance for v in hi]
+            for body, _ in pb.getOverlappingObjects(lo, hi, physicsClientId=c) or ():
+                if body in ids:
+                    near.add(body)
         best = max_distance  # nothing nearer than the search bound
-        contacts = 0
-        for body, _ in self.bodies.values():
-            for point in pb.getClosestPoints(self.robot, body, max_distance, physicsClientId=self.client):
+        for body in near:
+            for point in pb.getClosestPoints(self.robot, body, max_distance, physicsClientId=c):
                 best = min(best, point[8])
-            contacts += len(pb.getContactPoints(self.robot, body, physicsClientId=self.client))
+        contacts = sum(1 for point in pb.getContactPoints(self.robot, physicsClientId=c) if point[2] in ids)
         return best, contacts
