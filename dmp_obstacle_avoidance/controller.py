@@ -385,13 +385,18 @@ class ReactiveController:
                 y, yd = state.y, state.yd
             weights = influence_weights(obstacles, y, c.influence_radius, c.influence_band)
             near = np.flatnonzero(weights > 0.0)
-            if len(near):
-                raw = self.coupling.raw(y, yd, [obstacles[i] for i in near], goal=state.goal_target,
-                                        tau=state.tau, weights=weights[near])
+            nearby = [obstacles[i] for i in near]
+            if not hasattr(self.coupling, "raw"):
+                # any callable C_t(t, y, yd, obstacles, goal, tau), e.g. a user's own term:
+                # the numpy tick only, with the obstacles inside the influence radius
+                if nearby:
+                    coupling = np.asarray(self.coupling(state.t, y, yd, nearby, goal=state.goal_target,
+                                                        tau=state.tau), float)
             else:
-                raw = coupling
-            coupling, safety_flags = self.coupling.safety.apply(raw, np.asarray(yd, float))
-            flags |= safety_flags
+                raw = self.coupling.raw(y, yd, nearby, goal=state.goal_target, tau=state.tau,
+                                        weights=weights[near]) if nearby else coupling
+                coupling, safety_flags = self.coupling.safety.apply(raw, np.asarray(yd, float))
+                flags |= safety_flags
         y_measured = self.measured_position if c.phase_stop_gain > 0 else None
         previous_velocity = self.velocity
         self.dmp.step(state, dt, coupling, y_measured=y_measured, alpha_phase=c.phase_stop_gain)

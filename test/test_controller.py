@@ -203,3 +203,22 @@ def test_a_stall_of_the_controller_itself_is_not_taken_for_a_dead_feed():
     assert c.mode == "moving"
     c.tick(0.761, 0.001)
     assert c.mode == "paused" and c.pauses == 1
+
+
+def test_a_coupling_of_the_users_own_runs_on_the_numpy_tick():
+    from dmp_obstacle_avoidance.coupling import steering_term
+    calls = []
+
+    def pastor(t, y, yd, obstacles, goal=None, tau=1.0):
+        calls.append(len(obstacles))
+        return sum(steering_term(y, yd, ob.center, gamma=3000.0) for ob in obstacles)
+
+    c = ReactiveController(coupling=pastor)
+    assert c.backend == "numpy"  # nothing to pack: the reference tick runs it
+    c.update_measurement(START, None, 0.0)
+    c.upsert_obstacle("s", Sphere([0.5, 0.0, 0.52], 0.05), 0.0)
+    c.upsert_obstacle("far", Sphere([0.5, 0.0, 1.5], 0.05), 0.0)  # beyond influence_radius: culled
+    c.set_goal(GOAL, 0.0)
+    sps = run(c, 3.0)
+    assert calls and set(calls) == {1}
+    assert max(np.linalg.norm(sp.coupling) for sp in sps) > 1.0
