@@ -4,6 +4,8 @@ dmp_controller:
     rate_hz: 1000.0
     executor: events            # single | events (events: 1 kHz with three nodes and a recorder on two cores)
     backend: compiled           # compiled (numba kernel, built before the timer starts) | numpy (the reference)
+    cpu_nice: -10               # niceness requested at start-up (root / CAP_SYS_NICE); a control loop
+                                # must not share the CPU equally with batch work
     model_file: ""              # learnt coupling model (.npz); empty = the default model (below)
     use_learnt_model: true      # false: the hand-tuned eq. 5.1b coupling (gamma, k, beta) only
     untrained_shapes: hand_tuned    # obstacles of shapes the model never saw: hand_tuned | model

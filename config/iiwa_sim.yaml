@@ -3,6 +3,8 @@ iiwa_sim:
   ros__parameters:
     physics_rate_hz: 1000.0
     executor: events            # single | events (the events executor costs far less per callback)
+    cpu_nice: -10               # niceness requested at start-up (root / CAP_SYS_NICE); a control loop
+                                # must not share the CPU equally with batch work
     publish_rate_hz: 250.0      # ee_state; the timer runs at this rate, the physics in batches of 1 ms steps
     joint_states_rate_hz: 100.0 # visualisation only
     clearance_rate_hz: 100.0

@@ -79,6 +79,9 @@ CONTROLLER = _table(
     P("rate_hz", 1000.0, "control rate", "Hz", (10.0, 2000.0)),
     P("executor", "events", "rclpy executor: single | events (events keeps 1 kHz beside other nodes)",
       choices=("single", "events")),
+    P("cpu_nice", -10, "process niceness requested at start-up: a control loop must not share the CPU "
+      "equally with batch work (as ros2_control raises its loop's priority); needs root or CAP_SYS_NICE, "
+      "else a warning and the inherited priority", "", (-20, 19)),
     P("backend", "compiled", "moving tick: compiled (numba kernel) | numpy (the reference)",
       choices=("compiled", "numpy")),
     P("model_file", "", "learnt coupling model (.npz); empty = the default model (use_learnt_model)"),
@@ -120,6 +123,9 @@ IIWA_SIM = _table(
     P("physics_rate_hz", 1000.0, "physics steps per simulated second", "Hz", (100.0, 5000.0)),
     P("executor", "events", "rclpy executor: single | events (events: a third of the CPU of single here)",
       choices=("single", "events")),
+    P("cpu_nice", -10, "process niceness requested at start-up: a control loop must not share the CPU "
+      "equally with batch work (as ros2_control raises its loop's priority); needs root or CAP_SYS_NICE, "
+      "else a warning and the inherited priority", "", (-20, 19)),
     P("publish_rate_hz", 250.0, "ee_state rate; the node's timer runs at it and steps the physics in "
       "batches (a callback per physics step costs most of the node's CPU)", "Hz", (1.0, 5000.0)),
     P("joint_states_rate_hz", 100.0, "joint_states rate (visualisation)", "Hz", (0.0, 5000.0), live=True),

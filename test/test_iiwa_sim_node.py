@@ -109,3 +109,14 @@ def test_bad_parameters_exit_with_reason(tmp_path):
     assert result.returncode == 2
     assert "configuration error" in result.stderr and "kp" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="a negative niceness needs root or CAP_SYS_NICE")
+def test_nodes_request_the_configured_cpu_priority(ros, tmp_path):
+    domain, node, executor, tmp = ros
+    for exe, config in (("iiwa_sim", CONFIG), ("dmp_controller", str(ROOT / "config" / "controller.yaml"))):
+        with node_process([exe, "--ros-args", "--params-file", config], domain, tmp_path / f"{exe}.log") as proc:
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and os.getpriority(os.PRIO_PROCESS, proc.pid) != -10:
+                time.sleep(0.1)
+            assert os.getpriority(os.PRIO_PROCESS, proc.pid) == -10, (tmp_path / f"{exe}.log").read_text()

@@ -12,6 +12,7 @@ rosbag2 (rosbags, MCAP) that replays the run.
 from __future__ import annotations
 
 import os
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,6 +107,15 @@ class Recorder:
         self.executor.add_node(self.node)
         self.topics = dict(topics)
         self.messages: Dict[str, List[tuple]] = {name: [] for name in topics}
+        # Ctrl-C sets a flag that spin() turns into KeyboardInterrupt: raised inside a subscription
+        # callback that the executor's C++ runs, the exception would be swallowed and the run go on
+        self.interrupted = False
+        self._spinning = False
+        self._previous_sigint = None
+        try:
+            self._previous_sigint = signal.signal(signal.SIGINT, self._on_sigint)
+        except ValueError:  # not the main thread
+            pass
         self._wall_offset = time.time_ns() - time.monotonic_ns()
         for name, (type_name, kind) in topics.items():
             store = self.messages[name]
@@ -116,9 +126,20 @@ class Recorder:
     def spin(self, seconds: float = 0.0):
         end = time.monotonic() + seconds
         while True:
-            self.executor.spin_once(timeout_sec=0.005)
+            self._spinning = True
+            try:
+                self.executor.spin_once(timeout_sec=0.005)
+            finally:
+                self._spinning = False
+            if self.interrupted:
+                raise KeyboardInterrupt
             if time.monotonic() >= end:
                 break
+
+    def _on_sigint(self, signum, frame):
+        self.interrupted = True
+        if not self._spinning:  # plain Python code: the usual KeyboardInterrupt, right here
+            raise KeyboardInterrupt
 
     def since(self, topic: str, t_ns: int) -> int:
         """How many messages arrived at or after ``t_ns`` (cheap: counts back from the newest)."""
@@ -165,6 +186,9 @@ class Recorder:
 
     def close(self):
         import rclpy
+        if self._previous_sigint is not None:
+            signal.signal(signal.SIGINT, self._previous_sigint)
+            self._previous_sigint = None
         self.executor.shutdown()
         self.node.destroy_node()
         if self.context.ok():
@@ -249,15 +273,25 @@ class DemoSystem:
         msg = self.recorder.latest("/obstacle_scenario/scenario_time")
         return -1.0 if msg is None else float(msg.data)
 
-    def run(self, settle: float = 2.0, timeout: float = 120.0, progress: Callable[[str], None] = None):
-        """Start the scenario and record until ``settle`` s after its movement should have ended."""
+    def movement_over(self) -> bool:
+        """The controller's latest status says its movement ended (not moving, not paused)."""
+        msg = self.recorder.latest("/status")
+        mode = next((kv.value for kv in msg.values if kv.key == "mode"), None) if msg is not None else None
+        return mode not in (None, "moving", "paused")
+
+    def run(self, settle: float = 2.0, timeout: float = 120.0, progress: Callable[[str], None] = None,
+            overtime: float = 20.0):
+        """Start the scenario and record until ``settle`` s after its movement should
+        have ended -- and, on a machine so busy that the movement took longer (a
+        slower loop, pauses for a stale state), until the controller reports it
+        over, at most ``overtime`` s more."""
         say = progress or (lambda message: None)
         self.wait_ready({"/ee_state": "iiwa_sim", "/status": "dmp_controller"})
         say("iiwa_sim and dmp_controller are up; starting obstacle_scenario")
         self.start_scenario()
         self.wait_ready({"/obstacle_scenario/scenario_time": "obstacle_scenario"})
         end_time = self.scene.duration + settle
-        started = {"said": False}
+        started = {"said": False, "late": False}
 
         def done():
             self.check_alive()
@@ -265,7 +299,14 @@ class DemoSystem:
             if t >= 0 and not started["said"]:
                 started["said"] = True
                 say(f"the arm is at the start: scenario {self.scene.name} runs for {end_time:.1f} s")
-            return t >= end_time
+            if t < end_time:
+                return False
+            if self.movement_over() or t >= end_time + overtime:
+                return True
+            if not started["late"]:
+                started["late"] = True
+                say("the movement is still running (a busy machine): waiting for it to end")
+            return False
 
         if not wait_for(done, timeout, poll=lambda: self.recorder.spin(0.02)):
             raise DemoError(f"scenario {self.scene.name} did not finish within {timeout:.0f} s "

@@ -3,12 +3,25 @@ configuration errors as a one-line reason and exit code 2."""
 from __future__ import annotations
 
 import gc
+import os
 import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from .params import ConfigError
+
+
+def _request_priority(node):
+    """Apply the node's ``cpu_nice`` parameter, if it has one (refused: a warning)."""
+    if not node.has_parameter("cpu_nice"):
+        return
+    nice = int(node.get_parameter("cpu_nice").value)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError as exc:
+        node.get_logger().warn(f"cpu_nice {nice} refused ({exc.strerror}): running at niceness "
+                               f"{os.getpriority(os.PRIO_PROCESS, 0)}")
 
 
 def run_node(factory, name: str, args=None, executor_kind: str = "single") -> int:
@@ -21,6 +34,7 @@ def run_node(factory, name: str, args=None, executor_kind: str = "single") -> in
     node = None
     try:
         node = factory()
+        _request_priority(node)
         kind = getattr(node, "executor_kind", executor_kind)
         if kind == "events":
             from rclpy.experimental import EventsExecutor
