@@ -47,7 +47,9 @@ def _config_from(values) -> ControllerConfig:
 
 
 class LoopStatistics:
-    """Timer periods, missed ticks and overruns of one movement, from its start."""
+    """Timer periods, missed ticks and overruns of one movement, from its start to
+    its last tick. A missed tick is one the loop did not run: the ticks the elapsed
+    time calls for less those that ran (jitter that catches up misses none)."""
 
     def __init__(self, period: float, size: int = 4096):
         self.period = period
@@ -57,27 +59,29 @@ class LoopStatistics:
     def reset(self, now: float):
         self.n = 0
         self.ticks = 0
-        self.missed = 0
         self.overruns = 0
-        self.started = now
+        self.started = self.last = now
 
-    def add(self, dt: float, overran: bool):
+    def add(self, now: float, dt: float, overran: bool):
         self._periods[self.n % len(self._periods)] = dt
         self.n += 1
         self.ticks += 1
-        if dt > 1.5 * self.period:
-            self.missed += int(dt / self.period + 0.5) - 1
+        self.last = now
         self.overruns += int(overran)
 
-    def summary(self, now: float) -> dict:
+    @property
+    def missed(self) -> int:
+        return max(0, int(round((self.last - self.started) / self.period)) - self.ticks)
+
+    def summary(self) -> dict:
         n = min(self.n, len(self._periods))
         periods = self._periods[:n] * 1e3 if n else np.zeros(1)
-        elapsed = now - self.started
+        elapsed = self.last - self.started
         return {"period_median_ms": f"{float(np.median(periods)):.4f}",
                 "period_p99_ms": f"{float(np.percentile(periods, 99)):.4f}",
                 "missed_ticks": str(self.missed), "overruns": str(self.overruns),
                 "movement_ticks": str(self.ticks),
-                "movement_rate_hz": f"{self.ticks / elapsed:.1f}" if elapsed > 0 and self.ticks else "0.0"}
+                "movement_rate_hz": f"{self.ticks / elapsed:.1f}" if elapsed > 0 else "0.0"}
 
 
 class DmpControllerNode(Node):
@@ -127,7 +131,7 @@ class DmpControllerNode(Node):
         self.loop = LoopStatistics(self.period)       # the current movement's
         self._movement_seen = self.controller.movement_index
         self.ticks = 0
-        self.total_missed = 0
+        self._started = None  # first tick
         self.refused = {}
         self._last_stamp = None  # header stamp of the last accepted ee_state
         self._last_tick = None
@@ -218,6 +222,8 @@ class DmpControllerNode(Node):
     # --------------------------------------------------------------- loop
     def _on_timer(self):
         start = self._now()
+        if self._started is None:
+            self._started = start - self.period  # the first tick completes one period
         dt = self.period if self._last_tick is None else start - self._last_tick
         self._last_tick = start
         c = self.controller
@@ -230,9 +236,7 @@ class DmpControllerNode(Node):
             self._movement_seen = c.movement_index
             self.loop.reset(start)
         elif c.mode in ("moving", "paused"):
-            self.loop.add(dt, self._now() - start > self.period)
-        if dt > 1.5 * self.period:
-            self.total_missed += int(dt / self.period + 0.5) - 1
+            self.loop.add(start, dt, self._now() - start > self.period)
         key = (c.mode, c.reason, c.registry.version, c.at_rest)
         if start >= self._next_status or key != self._status_key:  # a pause, a stop, a new obstacle: at once
             self._status_key = key
@@ -272,8 +276,9 @@ class DmpControllerNode(Node):
             "last_limits": ",".join(sp.limits) if sp is not None else "",
             "backend": c.backend,
             "rate_hz": f"{self.values['rate_hz']:.1f}", "achieved_rate_hz": f"{self.achieved_rate:.1f}",
-            **self.loop.summary(now),
-            "ticks": str(self.ticks), "total_missed_ticks": str(self.total_missed),
+            **self.loop.summary(),
+            "ticks": str(self.ticks),
+            "total_missed_ticks": str(max(0, int(round((now - self._started) / self.period)) - self.ticks)),
             "refused": ",".join(f"{k}={v}" for k, v in sorted(self.refused.items())),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
