@@ -120,3 +120,6 @@ def test_nodes_request_the_configured_cpu_priority(ros, tmp_path):
             while time.monotonic() < deadline and os.getpriority(os.PRIO_PROCESS, proc.pid) != -10:
                 time.sleep(0.1)
             assert os.getpriority(os.PRIO_PROCESS, proc.pid) == -10, (tmp_path / f"{exe}.log").read_text()
+            # every thread, the middleware's too (a niceness is per thread on Linux)
+            threads = [int(tid) for tid in os.listdir(f"/proc/{proc.pid}/task")]
+            assert len(threads) > 3 and all(os.getpriority(os.PRIO_PROCESS, tid) == -10 for tid in threads)

@@ -13,12 +13,21 @@ from .params import ConfigError
 
 
 def _request_priority(node):
-    """Apply the node's ``cpu_nice`` parameter, if it has one (refused: a warning)."""
+    """Apply the node's ``cpu_nice`` parameter, if it has one (refused: a warning).
+
+    On Linux a niceness belongs to a thread: the middleware's threads (Fast DDS
+    receive and event threads) exist already when the node is built, so each of
+    the process's threads gets it; threads started later inherit it."""
     if not node.has_parameter("cpu_nice"):
         return
     nice = int(node.get_parameter("cpu_nice").value)
     try:
-        os.setpriority(os.PRIO_PROCESS, 0, nice)
+        threads = [int(tid) for tid in os.listdir("/proc/self/task")]
+    except OSError:
+        threads = [0]
+    try:
+        for tid in threads:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
     except OSError as exc:
         node.get_logger().warn(f"cpu_nice {nice} refused ({exc.strerror}): running at niceness "
                                f"{os.getpriority(os.PRIO_PROCESS, 0)}")
