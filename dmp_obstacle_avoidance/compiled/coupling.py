@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from .geometry import OB_BOUND, OB_VELOCITY, closest_point, ray_point, signed_distance
