@@ -74,14 +74,18 @@ def _table(*parameters: Parameter) -> Dict[str, Parameter]:
 
 P = Parameter
 
+#: Shared by the two nodes with a fixed-rate loop.
+CPU_NICE = P("cpu_nice", -10, "process niceness requested at start-up: a control loop must not share the CPU "
+             "equally with batch work (as ros2_control raises its loop's priority); needs root or "
+             "CAP_SYS_NICE, else a warning and the inherited priority", "", (-20, 19))
+FRAME_ID = P("frame_id", "world", "frame of every message", read_only=True)
+
 #: ``dmp_controller``; the names shared with ``ControllerConfig`` have its defaults.
 CONTROLLER = _table(
     P("rate_hz", 1000.0, "control rate", "Hz", (10.0, 2000.0)),
     P("executor", "events", "rclpy executor: single | events (events keeps 1 kHz beside other nodes)",
       choices=("single", "events")),
-    P("cpu_nice", -10, "process niceness requested at start-up: a control loop must not share the CPU "
-      "equally with batch work (as ros2_control raises its loop's priority); needs root or CAP_SYS_NICE, "
-      "else a warning and the inherited priority", "", (-20, 19)),
+    CPU_NICE,
     P("backend", "compiled", "moving tick: compiled (numba kernel) | numpy (the reference)",
       choices=("compiled", "numpy")),
     P("model_file", "", "learnt coupling model (.npz); empty = the default model (use_learnt_model)"),
@@ -115,7 +119,7 @@ CONTROLLER = _table(
       (0.001, 10.0), live=True),
     P("status_rate_hz", 10.0, "status rate (also at once on a change of mode)", "Hz", (0.1, 100.0), live=True),
     P("markers_rate_hz", 5.0, "~/markers rate; 0 = off", "Hz", (0.0, 100.0), live=True),
-    P("frame_id", "world", "frame of every message", read_only=True),
+    FRAME_ID,
 )
 
 #: ``iiwa_sim``.
@@ -123,9 +127,7 @@ IIWA_SIM = _table(
     P("physics_rate_hz", 1000.0, "physics steps per simulated second", "Hz", (100.0, 5000.0)),
     P("executor", "events", "rclpy executor: single | events (events: a third of the CPU of single here)",
       choices=("single", "events")),
-    P("cpu_nice", -10, "process niceness requested at start-up: a control loop must not share the CPU "
-      "equally with batch work (as ros2_control raises its loop's priority); needs root or CAP_SYS_NICE, "
-      "else a warning and the inherited priority", "", (-20, 19)),
+    CPU_NICE,
     P("publish_rate_hz", 250.0, "ee_state rate; the node's timer runs at it and steps the physics in "
       "batches (a callback per physics step costs most of the node's CPU)", "Hz", (1.0, 5000.0)),
     P("joint_states_rate_hz", 100.0, "joint_states rate (visualisation)", "Hz", (0.0, 5000.0), live=True),
@@ -149,7 +151,7 @@ IIWA_SIM = _table(
     P("tool_offset", list(FLANGE_TOOL_OFFSET), "tool point in the lbr_iiwa_link_7 frame (the flange face: link 7 "
       "ends 4.8 cm past its frame)", "m", (-0.5, 0.5), length=3),
     P("reach", 0.95, "setpoints farther from the shoulder are refused", "m", (0.1, 1.3), live=True),
-    P("frame_id", "world", "frame of every message", read_only=True),
+    FRAME_ID,
 )
 
 #: ``obstacle_scenario``.
@@ -161,7 +163,7 @@ OBSTACLE_SCENARIO = _table(
     P("rate_hz", 50.0, "republish rate while obstacles move", "Hz", (1.0, 1000.0)),
     P("republish_period", 0.5, "re-send goal and scene this often: volatile subscribers that joined late get "
       "them too", "s", (0.05, 60.0), live=True),
-    P("frame_id", "world", "frame of every message", read_only=True),
+    FRAME_ID,
 )
 
 TABLES = {"dmp_controller": CONTROLLER, "iiwa_sim": IIWA_SIM, "obstacle_scenario": OBSTACLE_SCENARIO}
