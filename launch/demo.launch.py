@@ -29,6 +29,8 @@ def generate_launch_description():
                               description="Fast DDS builtin transports; UDPv4: a killed node cannot freeze the "
                                           "others' shared-memory traffic (README, Performance)"),
         SetEnvironmentVariable("FASTDDS_BUILTIN_TRANSPORTS", LaunchConfiguration("fastdds_transports")),
+        # a publish must never block a control loop when a peer dies (as dmp-oa demo runs the nodes)
+        SetEnvironmentVariable("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS"),
         Node(package=PACKAGE, executable="iiwa_sim", name="iiwa_sim", output="screen",
              parameters=[os.path.join(config, "iiwa_sim.yaml")]),
         Node(package=PACKAGE, executable="dmp_controller", name="dmp_controller", output="screen",

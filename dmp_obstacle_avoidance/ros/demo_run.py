@@ -72,6 +72,10 @@ def ros_environment(domain: Optional[int] = None) -> dict:
     # Fast DDS's shared-memory transport: a SIGKILLed peer froze the others' traffic within ~10 ms in
     # 2 of 5 runs here (the kill test); UDP alone survived 6 of 6. A node that dies must not stop the rest.
     env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
+    # A publish must never block the control loop: with synchronous publication a SIGKILLed peer
+    # left the controller's main thread blocked inside Publisher.publish (py-spy) for seconds.
+    # Asynchronous publication queues the sample and a Fast DDS thread sends it.
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
