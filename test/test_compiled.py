@@ -14,7 +14,6 @@ from dmp_obstacle_avoidance.compiled.packing import PackedObstacles, obstacle_ro
 from dmp_obstacle_avoidance.controller import ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
 from dmp_obstacle_avoidance.features import FeatureBasis, FeatureConfig
-from dmp_obstacle_avoidance.model_files import default_model_path
 from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
 
 TOL = 1e-12
@@ -203,12 +202,11 @@ def test_controller_backends_agree_with_moving_obstacles_and_the_default_model()
             return out
         return {}
 
-    runs = []
-    for coupling_model in (coupling,):
-        runs = _run_pair(coupling_model, updates, seconds=2.5, measured=True, phase_stop_gain=100.0,
-                         feature_source="measured")
+    assert isinstance(coupling, ShapeRoutedCoupling)  # the shipped model, cylinders routed to eq. 5.1b
+    runs = _run_pair(coupling, updates, seconds=2.5, measured=True, phase_stop_gain=100.0,
+                     feature_source="measured")
     _assert_runs_equal(runs)
-    assert default_model_path().is_file()
+    assert max(np.linalg.norm(r[3]) for r in runs[1]) > 1.0  # the coupling acted: the runs compare something
 
 
 def test_controller_backends_agree_in_the_influence_band_and_at_the_limits():
