@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
-from .tick import (CF_COUPLING_MAX, CF_DT, CF_GOAL_TOLERANCE, CF_HAS_GOAL_WEIGHT, CF_INFLUENCE_BAND,
+from .tick import (CF_COUPLING_MAX, CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
                    CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH, CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
                    ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD, moving_tick)
@@ -72,7 +72,6 @@ class CompiledTick:
             cfg[CF_PHASE_GAIN] = config.phase_stop_gain
             cfg[CF_INFLUENCE_RADIUS] = config.influence_radius
             cfg[CF_INFLUENCE_BAND] = config.influence_band
-            cfg[CF_HAS_GOAL_WEIGHT] = 1.0
             cfg[CF_GOAL_TOLERANCE] = config.goal_tolerance
             cfg[CF_SETTLE_SPEED] = config.settle_speed
             cfg[CF_WORKSPACE_MIN:CF_WORKSPACE_MIN + 3] = config.workspace_min

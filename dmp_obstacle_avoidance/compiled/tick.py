@@ -30,10 +30,9 @@ DP_ALPHA_Z, DP_BETA_Z, DP_ALPHA_X, DP_ALPHA_GOAL, DP_AMPLITUDE, DP_SUBSTEPS = ra
 DP_WIDTH = 6
 
 CF_DT, CF_MAX_VELOCITY, CF_MAX_ACCELERATION, CF_COUPLING_MAX, CF_PROJECT, CF_MEASURED_FEATURES, \
-    CF_PHASE_GAIN, CF_INFLUENCE_RADIUS, CF_INFLUENCE_BAND, CF_HAS_GOAL_WEIGHT, CF_GOAL_TOLERANCE, \
-    CF_SETTLE_SPEED = range(12)
-CF_WORKSPACE_MIN, CF_WORKSPACE_MAX = 12, 15
-CF_WIDTH = 18
+    CF_PHASE_GAIN, CF_INFLUENCE_RADIUS, CF_INFLUENCE_BAND, CF_GOAL_TOLERANCE, CF_SETTLE_SPEED = range(11)
+CF_WORKSPACE_MIN, CF_WORKSPACE_MAX = 11, 14
+CF_WIDTH = 17
 
 # limits.LimitFlag bit values, repeated here so the kernel needs no Python objects
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE, F_COUPLING_CLAMP, F_COUPLING_NONFINITE, \
@@ -122,7 +121,7 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
     coupling[:] = 0.0
     if n_obs > 0:
         coupling_raw(mi, mf, mk, mb, mk3, mW, oi, of, osurf, n_obs, y, yd,
-                     state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3], cfg[CF_HAS_GOAL_WEIGHT] != 0.0, state[ST_TAU],
+                     state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3], True, state[ST_TAU],
                      cfg[CF_INFLUENCE_RADIUS], cfg[CF_INFLUENCE_BAND], phi, scratch, coupling)
         flags |= safety_filter(coupling, yd, cfg[CF_COUPLING_MAX], cfg[CF_PROJECT] != 0.0)
     dmp_step(dmp_w, dmp_c, dmp_h, dmp_p, state, dt, coupling, cfg[CF_PHASE_GAIN], measured[0:3], psi)
