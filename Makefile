@@ -19,7 +19,7 @@ $(STAMP): requirements.txt requirements-test.txt setup.py package.xml
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -r requirements.txt -r requirements-test.txt
 	$(PY) -m pip install -q --no-deps -e .
-	$(PY) -m dmp_obstacle_avoidance.compiled
+	$(PY) -m dmp_obstacle_avoidance.control
 	$(PY) -m dmp_obstacle_avoidance.sim
 	@touch $(STAMP)
 

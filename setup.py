@@ -26,7 +26,7 @@ def data_tree(folder):
 
 
 CONSOLE_SCRIPTS = [
-    "dmp-oa = dmp_obstacle_avoidance.cli:main",
+    "dmp-oa = dmp_obstacle_avoidance.tools.cli:main",
     "iiwa_sim = dmp_obstacle_avoidance.ros.iiwa_sim_node:main",
     "dmp_controller = dmp_obstacle_avoidance.ros.dmp_controller_node:main",
     "obstacle_scenario = dmp_obstacle_avoidance.ros.obstacle_scenario_node:main",

@@ -28,9 +28,10 @@ import yaml
 from _common import emit
 
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety, steering_term
-from dmp_obstacle_avoidance.model_files import default_model_path, load_model_file, route_by_shape
-from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
-from dmp_obstacle_avoidance.scene import Scene, TimedObstacle, unroll_scene
+from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model_file, route_by_shape
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
+from dmp_obstacle_avoidance.coupling.unroll import unroll_scene
+from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
 
 SHAPES = ("sphere", "ellipsoid", "box", "cylinder")
 
@@ -161,7 +162,7 @@ def offline(n_scenes, seed, model_path=None, only_learnt=False):
 
 def through_simulator(n_scenes, seed):
     from dmp_obstacle_avoidance.dmp import DMP
-    from dmp_obstacle_avoidance.ros.demo_run import DemoSystem, analyse
+    from dmp_obstacle_avoidance.tools.system_run import DemoSystem, analyse
     dmp, _ = load_model_file(default_model_path())
     scenes = random_scenes(n_scenes, seed + 1, dmp, box=((0.45, -0.30, 0.42), (0.60, 0.30, 0.52)))
     rows = {c: [] for c in ("learnt", "hand_tuned", "none")}

@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 from _common import emit, stats, time_call
 
-from dmp_obstacle_avoidance.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
+from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety
-from dmp_obstacle_avoidance.features import FeatureBasis
-from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
+from dmp_obstacle_avoidance.coupling.features import FeatureBasis
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -44,8 +45,7 @@ def core():
 def obstacle_update():
     """An ellipsoid that moves (a new pose per update, as a 50 Hz stream sends it), with
     0 or 199 other obstacles half a metre away: the upsert plus the tick after it."""
-    from dmp_obstacle_avoidance.model_files import load_model
-    dmp, model, _ = load_model("", True, None, fallback=CouplingModel.hand_tuned())
+    dmp, model = build_coupling()[:2]  # the node's default: the learnt model, cylinders hand-tuned
     for others in (0, 199):
         c = ReactiveController(dmp=dmp, coupling=model, config=ControllerConfig(movement_duration=1000.0))
         c.warm_up()

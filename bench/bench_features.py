@@ -4,8 +4,8 @@ import numpy as np
 from _common import emit, stats, time_call
 
 from dmp_obstacle_avoidance.coupling import CouplingModel, steering_term
-from dmp_obstacle_avoidance.features import FeatureBasis
-from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
+from dmp_obstacle_avoidance.coupling.features import FeatureBasis
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
 
 
 def scene(n):

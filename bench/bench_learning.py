@@ -6,11 +6,11 @@ import time
 import numpy as np
 from _common import emit
 
-from dmp_obstacle_avoidance.coupling_learning import baseline_dmp, training_data
-from dmp_obstacle_avoidance.demo_generator import generate_trials
-from dmp_obstacle_avoidance.demonstrations import DemoSet
-from dmp_obstacle_avoidance.features import FeatureBasis
-from dmp_obstacle_avoidance.learning import GramStats, fit_ard, fit_ridge
+from dmp_obstacle_avoidance.learning.coupling_fit import baseline_dmp, training_data
+from dmp_obstacle_avoidance.learning.generator import generate_trials
+from dmp_obstacle_avoidance.learning.demonstrations import DemoSet
+from dmp_obstacle_avoidance.coupling.features import FeatureBasis
+from dmp_obstacle_avoidance.learning.regression import GramStats, fit_ard, fit_ridge
 
 
 def problem(n=30000, seed=0):

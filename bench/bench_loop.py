@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from _common import emit
 
-from dmp_obstacle_avoidance.ros.demo_run import DemoSystem
+from dmp_obstacle_avoidance.tools.system_run import DemoSystem
 
 SCENE = """description: bench -- a slow reach, obstacles come from the bench
 start: [0.55, -0.30, 0.45]

@@ -21,11 +21,12 @@ import math
 import numpy as np
 from _common import emit, stats, time_call
 
-from dmp_obstacle_avoidance.controller import ControllerConfig, ReactiveController
-from dmp_obstacle_avoidance.coupling import CouplingModel, steering_term
+from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
+from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.coupling import steering_term
 from dmp_obstacle_avoidance.dmp import DMP
-from dmp_obstacle_avoidance.model_files import default_model_path, load_model
-from dmp_obstacle_avoidance.obstacles import Sphere
+from dmp_obstacle_avoidance.coupling.model_files import default_model_path
+from dmp_obstacle_avoidance.geometry.shapes import Sphere
 
 START, GOAL = np.array([0.5, -0.3, 0.5]), np.array([0.5, 0.3, 0.5])
 DT = 0.001
@@ -38,7 +39,7 @@ def obstacles(n):
 
 def ours_controller(n, coupling="learnt", backend="compiled"):
     if coupling == "learnt":
-        dmp, model, _ = load_model("", True, None, fallback=CouplingModel.hand_tuned())
+        dmp, model = build_coupling()[:2]  # the node's default: the learnt model, cylinders hand-tuned
     else:
         dmp, model = None, None  # the controller's default: hand-tuned eq. 5.1b
     c = ReactiveController(dmp=dmp, coupling=model,

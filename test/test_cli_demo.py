@@ -6,6 +6,9 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 from ros_helpers import cpu_hog, unique_domain
 
 DEMO = Path(sys.executable).parent / "dmp-oa"
@@ -37,9 +40,23 @@ def test_demo_runs_one_scenario_and_writes_report_plots_and_bag(tmp_path):
     assert elapsed < 180  # generous: about 20 s here
     out = tmp_path / "sphere_mid_motion"
     report = (out / "report.md").read_text()
-    assert "**Success**" in report and "contacts 0" in report
-    for png in ("path.png", "clearance.png"):
-        assert (out / png).stat().st_size > 10_000
+    assert "**Success**" in report
+    rows = dict(line.strip("|").split("|")[:2] for line in report.splitlines()
+                if line.startswith("| ") and line.count("|") == 3)
+    rows = {k.strip(): v.strip() for k, v in rows.items()}
+    assert rows["success"] == "True" and rows["contacts"] == "0"
+    import matplotlib.image
+    assert matplotlib.image.imread(out / "path.png").shape[:2] == (660, 770)
+    assert matplotlib.image.imread(out / "clearance.png").shape[:2] == (704, 770)   # two panels
+    # the report's numbers are the plotted data's: minimum clearance and the end point's goal error
+    clearance = np.load(out / "clearance_data.npz", allow_pickle=False)["0:arm-obstacle clearance"]
+    assert float(rows["min_clearance_mm"]) == pytest.approx(clearance[:, 1].min(), abs=0.06)
+    assert clearance[:, 1].min() > 0
+    paths = np.load(out / "path_data.npz", allow_pickle=False)
+    executed = next(v for k, v in paths.items() if k.startswith("0:executed end effector"))
+    goal_error_mm = 1000 * np.linalg.norm(executed[-1] - [0.55, 0.30, 0.45])   # the scenario's goal
+    assert float(rows["goal_error_mm"]) == pytest.approx(goal_error_mm, abs=0.01)
+    assert float(rows["goal_error_mm"]) < 10.0
     from rosbags.rosbag2 import Reader
     with Reader(out / "bag") as bag:
         counts = {c.topic: c.msgcount for c in bag.connections}

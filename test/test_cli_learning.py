@@ -3,10 +3,11 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 
 def dmp_oa(*args):
-    result = subprocess.run([sys.executable, "-m", "dmp_obstacle_avoidance.cli", *map(str, args)],
+    result = subprocess.run([sys.executable, "-m", "dmp_obstacle_avoidance.tools.cli", *map(str, args)],
                             capture_output=True, text=True, timeout=600)
     return result
 
@@ -22,9 +23,29 @@ def test_learning_workflow(tmp_path):
     r = dmp_oa("evaluate", model, demos, "--out", report)
     assert r.returncode == 0, r.stderr
     text = (report / "report.md").read_text()
-    assert "| ard | z |" in text and "Held-out trials" in text and "0 diverge" in text
-    for png in ("fit_vs_target.png", "unrolled_vs_demos.png", "durations.png"):
-        assert (report / png).stat().st_size > 5000
+    assert "0 diverge" in text
+    table = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| ")]
+    fits = {(row[0], row[1]): row for row in table if row[0] in ("ridge", "ard", "bounded")}
+    assert set(fits) == {(m, a) for m in ("ridge", "ard", "bounded") for a in "xyz"}
+    assert all(int(fits["ridge", a][5]) == 615 for a in "xyz")        # ridge keeps every regressor
+    assert all(0 < int(fits["ard", a][5]) <= 615 for a in "xyz")
+    held = [row for row in table if row[0].endswith(".csv")]
+    assert held
+    # the report's numbers are the unrolled trials': recompute the first held-out one here
+    from dmp_obstacle_avoidance.coupling.model_files import load_model_file
+    from dmp_obstacle_avoidance.learning.coupling_fit import coupling_targets, evaluate_trial
+    from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
+    dmp, learnt = load_model_file(model)
+    trial = next(t for t in load_demo_set(demos).trials if t.file == held[0][0])
+    result = evaluate_trial(dmp, learnt, trial)
+    assert [float(v) for v in held[0][2:5]] == pytest.approx(np.round(result.nmse, 3), abs=1.5e-3)
+    assert float(held[0][5]) == pytest.approx(1000 * result.min_clearance, abs=0.06)
+    import matplotlib.image
+    assert matplotlib.image.imread(report / "fit_vs_target.png").shape[:2] == (320, 1200)
+    assert matplotlib.image.imread(report / "durations.png").shape[:2] == (500, 600)
+    # fig. 7.5's target curve is that trial's C_t target
+    target = np.load(report / "fit_vs_target_data.npz", allow_pickle=False)["0:target"]
+    assert np.allclose(target[:, 1], coupling_targets(dmp, trial).target[:, 0])
     scene = tmp_path / "scene.yaml"
     scene.write_text("start: [0.45, -0.35, 0.40]\ngoal: [0.55, 0.35, 0.50]\nduration: 1.3\nobstacles:\n"
                      "  - {shape: sphere, center: [0.5, 0.0, 0.42], radius: 0.06, appear: 0.3}\n")

@@ -11,10 +11,10 @@ from scipy.spatial.transform import Rotation
 from dmp_obstacle_avoidance.compiled import geometry
 from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
 from dmp_obstacle_avoidance.compiled.packing import PackedObstacles, obstacle_row, pack_coupling
-from dmp_obstacle_avoidance.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
-from dmp_obstacle_avoidance.features import FeatureBasis, FeatureConfig
-from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
+from dmp_obstacle_avoidance.coupling.features import FeatureBasis, FeatureConfig
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
 
 TOL = 1e-12
 
@@ -73,7 +73,7 @@ def test_ellipsoid_closest_point_is_exact_and_cheap():
         np.linalg.norm(n[off], axis=1) * np.linalg.norm(g[off], axis=1))
     assert sine.max() < 1e-9
     # no other surface point is nearer (dense sampling of the surface)
-    from dmp_obstacle_avoidance.obstacles import fibonacci_directions
+    from dmp_obstacle_avoidance.geometry.shapes import fibonacci_directions
     surface = ob.to_world(fibonacci_directions(20000) * ob.semi_axes)
     for point, d in zip(points[:50], np.abs(ob.signed_distance(points[:50]))):
         assert np.linalg.norm(surface - point, axis=1).min() >= d - 1e-9
@@ -188,7 +188,7 @@ def test_controller_backends_agree_on_every_shape(kind):
 
 
 def test_controller_backends_agree_with_moving_obstacles_and_the_default_model():
-    from dmp_obstacle_avoidance.model_files import load_model
+    from dmp_obstacle_avoidance.coupling.model_files import load_model
     dmp, coupling, _ = load_model("", True, None, CouplingModel.hand_tuned(gamma=(4000.0, 4000.0, 40.0)))
     rng = np.random.default_rng(9)
     moving = random_obstacle(rng, "ellipsoid", center=np.array([0.45, 0.0, 0.5]))

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.controller import ControllerConfig, ReactiveController
-from dmp_obstacle_avoidance.obstacles import Box, Sphere, min_signed_distance
+from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere, min_signed_distance
 
 START = np.array([0.5, -0.3, 0.5])
 GOAL = np.array([0.5, 0.3, 0.5])

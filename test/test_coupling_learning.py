@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.coupling_learning import coupling_targets, evaluate_trial, learn_coupling, unroll
-from dmp_obstacle_avoidance.demo_generator import generate_trials
-from dmp_obstacle_avoidance.demonstrations import DemoSet
-from dmp_obstacle_avoidance.obstacles import Sphere
+from dmp_obstacle_avoidance.learning.coupling_fit import coupling_targets, evaluate_trial, learn_coupling, unroll
+from dmp_obstacle_avoidance.learning.generator import generate_trials
+from dmp_obstacle_avoidance.learning.demonstrations import DemoSet
+from dmp_obstacle_avoidance.geometry.shapes import Sphere
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +87,7 @@ def test_shared_structure_is_rotation_equivariant(sphere_set):
 
 
 def test_bounded_model_does_not_diverge_on_50_random_unseen_scenes(sphere_set):
-    from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid
+    from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid
     train, _ = sphere_set
     dmp, model, reports, _ = learn_coupling(train, method="bounded", corrective_iterations=1)
     assert model.metadata["method"] == "bounded"

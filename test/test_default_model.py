@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety, ShapeRoutedCoupling
-from dmp_obstacle_avoidance.coupling_learning import evaluate_trial
-from dmp_obstacle_avoidance.default_model import DEMO_OPTIONS, HELD_OUT_EVERY, build_default_model
-from dmp_obstacle_avoidance.demo_generator import generate_trials
-from dmp_obstacle_avoidance.demonstrations import DemoSet
-from dmp_obstacle_avoidance.model_files import default_model_path, load_model, load_model_file, route_by_shape
-from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Sphere
+from dmp_obstacle_avoidance.learning.coupling_fit import evaluate_trial
+from dmp_obstacle_avoidance.learning.default_model import DEMO_OPTIONS, HELD_OUT_EVERY, build_default_model
+from dmp_obstacle_avoidance.learning.generator import generate_trials
+from dmp_obstacle_avoidance.learning.demonstrations import DemoSet
+from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model, load_model_file, route_by_shape
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Sphere
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +38,8 @@ def test_shipped_model_on_its_held_out_trials(shipped):
         assert result.min_clearance > 0, trial.file
         assert result.goal_error < 0.01, trial.file
         worst = np.maximum(worst, result.nmse)
-    assert np.all(worst < 0.5), worst
+    # README: unrolled NMSE per axis at most 0.115 / 0.044 / 0.454 (measured with dt 0.002; 0.004 gives the same)
+    assert np.all(worst <= [0.12, 0.05, 0.46]), worst
 
 
 def test_one_command_rebuilds_the_shipped_model(shipped, tmp_path):

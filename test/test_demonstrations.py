@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.demo_generator import generate_trials, minimum_jerk_via
-from dmp_obstacle_avoidance.demonstrations import DemoError, load_demo_set, write_demo_set
-from dmp_obstacle_avoidance.obstacles import min_signed_distance
+from dmp_obstacle_avoidance.learning.generator import generate_trials, minimum_jerk_via
+from dmp_obstacle_avoidance.learning.demonstrations import DemonstrationError, load_demo_set, write_demo_set
+from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
 
 
 def write(folder, manifest, files):
@@ -45,12 +45,12 @@ def test_loader_explains_every_problem(tmp_path, manifest, csv, message):
         demo_set = load_demo_set(folder)
         assert demo_set.trials[0].obstacles[0].radius == 0.1
         return
-    with pytest.raises(DemoError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(DemonstrationError, match=message.replace("(", r"\(").replace(")", r"\)")):
         load_demo_set(folder)
 
 
 def test_missing_manifest_and_irregular_rates(tmp_path):
-    with pytest.raises(DemoError, match="manifest not found"):
+    with pytest.raises(DemonstrationError, match="manifest not found"):
         load_demo_set(tmp_path)
     folder = write(tmp_path / "ok", BASE, {"a.csv": good_csv(80, irregular=True)})
     trial = load_demo_set(folder).trials[0]

@@ -9,8 +9,8 @@ from scipy.spatial.transform import Rotation
 from conftest import minimum_jerk
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety, steering_term
 from dmp_obstacle_avoidance.dmp import DMP
-from dmp_obstacle_avoidance.features import FeatureBasis
-from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere, min_signed_distance
+from dmp_obstacle_avoidance.coupling.features import FeatureBasis
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere, min_signed_distance
 
 coord = st.floats(-1.0, 1.0, allow_nan=False)
 vec = st.tuples(coord, coord, coord).map(np.array)

@@ -68,7 +68,8 @@ def test_streams_state_follows_setpoints_and_holds_when_client_dies(ros):
         assert max(abs(m.twist.twist.linear.y) for m in late) < 0.01
         travelled = ys[0] - after[0][1].pose.pose.position.y
         assert travelled < 0.15 * 0.1 + 0.02  # at most the timeout's worth of motion plus braking
-        assert all(np.isfinite(c) or c == float("inf") for c in clearances)
+        # no obstacle was ever published: the clearance is "none near" (inf) throughout, never NaN or a number
+        assert clearances and all(c == float("inf") for c in clearances)
 
 
 def test_obstacle_marker_sets_clearance(ros):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.learning import GramStats, fit_ard, fit_bounded, fit_ridge
+from dmp_obstacle_avoidance.learning.regression import GramStats, fit_ard, fit_bounded, fit_ridge
 
 
 def sparse_problem(seed=0, n=3000, m=100, noise=0.1):
@@ -62,7 +62,7 @@ def test_gram_statistics_give_the_same_residual():
 
 
 def test_ridge_towards_a_prior():
-    from dmp_obstacle_avoidance.coupling_learning import _fit_one
+    from dmp_obstacle_avoidance.learning.coupling_fit import _fit_one
     X, t, truth = sparse_problem(5, n=500, m=40)
     stats = GramStats.from_data(X, t)
     prior = np.full(40, 0.3)

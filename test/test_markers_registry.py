@@ -4,10 +4,10 @@ import pytest
 from builtin_interfaces.msg import Duration
 from visualization_msgs.msg import Marker, MarkerArray
 
-from dmp_obstacle_avoidance.obstacle_registry import ObstacleRegistry
-from dmp_obstacle_avoidance.obstacles import Box, Cylinder, Ellipsoid, Sphere
-from dmp_obstacle_avoidance.marker_conversion import apply_marker_array, marker_to_obstacle
-from dmp_obstacle_avoidance.ros.markers import obstacle_to_marker
+from dmp_obstacle_avoidance.geometry.registry import ObstacleRegistry
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
+from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, marker_to_obstacle
+from dmp_obstacle_avoidance.ros.conversions import obstacle_to_marker
 
 
 def marker(kind, scale, ns="scene", mid=0, frame="world", action=Marker.ADD, lifetime=0.0, x=0.5):
@@ -76,8 +76,8 @@ def test_registry_estimates_velocity_and_ignores_jumps():
 
 def test_a_re_sent_unchanged_marker_rebuilds_nothing_and_a_changed_one_does():
     from types import SimpleNamespace as NS
-    from dmp_obstacle_avoidance.marker_conversion import apply_marker_array
-    from dmp_obstacle_avoidance.obstacle_registry import ObstacleRegistry
+    from dmp_obstacle_avoidance.ros.conversions import apply_marker_array
+    from dmp_obstacle_avoidance.geometry.registry import ObstacleRegistry
 
     def marker(x):
         return NS(ns="scene", id=1, type=2, action=0, header=NS(frame_id="world"),

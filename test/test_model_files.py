@@ -4,9 +4,9 @@ import pytest
 
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety
 from dmp_obstacle_avoidance.dmp import DMP
-from dmp_obstacle_avoidance.features import FeatureBasis
-from dmp_obstacle_avoidance.model_files import ModelFileError, load_model_file, save_model
-from dmp_obstacle_avoidance.obstacles import Sphere
+from dmp_obstacle_avoidance.coupling.features import FeatureBasis
+from dmp_obstacle_avoidance.coupling.model_files import ModelFileError, load_model_file, save_model
+from dmp_obstacle_avoidance.geometry.shapes import Sphere
 
 
 @pytest.fixture

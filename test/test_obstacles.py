@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
-from dmp_obstacle_avoidance.obstacles import (Box, Cylinder, Ellipsoid, Sphere,
+from dmp_obstacle_avoidance.geometry.shapes import (Box, Cylinder, Ellipsoid, Sphere,
                                               obstacle_from_dict)
 
 QUAT = Rotation.from_euler("xyz", [0.3, -0.5, 1.1]).as_quat()
@@ -101,7 +101,7 @@ def test_surface_points_order_and_count():
     (lambda: Sphere([0, 0, 0], -0.1), "radius"),
     (lambda: Sphere([0, 0, 0], 0.0), "radius"),
     (lambda: Box([0, 0, 0], [0.1, 0.0, 0.1]), "size"),
-    (lambda: Ellipsoid([0, 0, 0], [0.1, 0.1]), "3 elements"),
+    (lambda: Ellipsoid([0, 0, 0], [0.1, 0.1]), "3 finite numbers"),
     (lambda: Cylinder([0, 0, 0], 0.1, np.inf), "height"),
     (lambda: Box([0, 0, 0], [0.1] * 3, orientation=(0, 0, 0, 2)), "unit"),
     (lambda: Box([0, 0, 0], [0.1] * 3, orientation=(0, 0, 0, 0)), "zero"),
@@ -123,6 +123,6 @@ def test_from_dict_round_trip_and_motion():
 
 def test_quaternion_matrix_equals_scipy():
     from scipy.spatial.transform import Rotation
-    from dmp_obstacle_avoidance.obstacles import quaternion_matrix
+    from dmp_obstacle_avoidance.geometry.shapes import quaternion_matrix
     for q in Rotation.random(200, random_state=0).as_quat():
         np.testing.assert_allclose(quaternion_matrix(q), Rotation.from_quat(q).as_matrix(), rtol=0, atol=1e-14)

@@ -70,7 +70,7 @@ def test_colcon_build_installs_executables_and_share(tmp_path):
     assert Path(out.stdout.strip()) == prefix / "share" / PACKAGE
     # the installed share copy is what the package itself then resolves
     out = subprocess.run([sys.executable, "-c",
-                          "from dmp_obstacle_avoidance.paths import share_dir; print(share_dir())"],
+                          "from dmp_obstacle_avoidance.common.paths import share_dir; print(share_dir())"],
                          env={**env, "PYTHONPATH": str(next((prefix / "lib").glob("python3*/site-packages")))},
                          capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 0, out.stderr

@@ -5,9 +5,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from dmp_obstacle_avoidance.cli import main as cli_main
-from dmp_obstacle_avoidance.controller import ControllerConfig
-from dmp_obstacle_avoidance.parameters import CONTROLLER, IIWA_SIM, TABLES, defaults
+from dmp_obstacle_avoidance.tools.cli import main as cli_main
+from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, IIWA_SIM, TABLES, defaults
 from dmp_obstacle_avoidance.sim.ik import IKGains
 
 ROOT = Path(__file__).resolve().parent.parent

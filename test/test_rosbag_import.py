@@ -4,8 +4,8 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from dmp_obstacle_avoidance.demonstrations import DemoError, load_demo_set
-from dmp_obstacle_avoidance.rosbag_import import import_bag, read_bag_trial
+from dmp_obstacle_avoidance.learning.demonstrations import DemonstrationError, load_demo_set
+from dmp_obstacle_avoidance.tools.bag_import import import_bag, read_bag_trial
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
@@ -68,19 +68,19 @@ def test_bag_becomes_a_trial(tmp_path, storage):
     import_bag(tmp_path / "base01", tmp_path / "demos", subject="s01")
     demo_set = load_demo_set(tmp_path / "demos")
     assert [tr.kind for tr in demo_set.trials] == ["obstacle", "baseline"]
-    with pytest.raises(DemoError, match="already holds"):
+    with pytest.raises(DemonstrationError, match="already holds"):
         import_bag(tmp_path / "trial01", tmp_path / "demos")
 
 
 def test_bad_bags_are_explained(tmp_path):
-    with pytest.raises(DemoError, match="no such bag"):
+    with pytest.raises(DemonstrationError, match="no such bag"):
         read_bag_trial(tmp_path / "missing")
     write_bag(tmp_path / "wrongframe", StoragePlugin.SQLITE3, frame="map")
-    with pytest.raises(DemoError, match="frame 'map'"):
+    with pytest.raises(DemonstrationError, match="frame 'map'"):
         read_bag_trial(tmp_path / "wrongframe")
     write_bag(tmp_path / "short", StoragePlugin.SQLITE3, n=5)
-    with pytest.raises(DemoError, match="at least 20"):
+    with pytest.raises(DemonstrationError, match="at least 20"):
         read_bag_trial(tmp_path / "short")
     write_bag(tmp_path / "ok", StoragePlugin.SQLITE3)
-    with pytest.raises(DemoError, match="no topic '/wrist'"):
+    with pytest.raises(DemonstrationError, match="no topic '/wrist'"):
         read_bag_trial(tmp_path / "ok", hand_topic="/wrist")

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.paths import config_path
-from dmp_obstacle_avoidance.scene import load_scene, scene_from_dict
+from dmp_obstacle_avoidance.common.paths import config_path
+from dmp_obstacle_avoidance.geometry.scenes import load_scene, scene_from_dict
 
 SHIPPED = sorted(config_path("scenarios").glob("*.yaml"))
 

@@ -6,7 +6,7 @@ import pybullet as pb
 import pytest
 
 from conftest import minimum_jerk
-from dmp_obstacle_avoidance.obstacles import Box, Sphere
+from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere
 from dmp_obstacle_avoidance.sim.robot_model import ArmModel, iiwa_urdf_path
 from dmp_obstacle_avoidance.sim.simulator import ArmSimulator, SimConfig
 

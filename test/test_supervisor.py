@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-from dmp_obstacle_avoidance.ros.supervisor import ProcessSupervisor, wait_for
+from dmp_obstacle_avoidance.tools.supervisor import ProcessSupervisor, wait_for
 
 # a child that starts a grandchild, prints the grandchild's pid, and ignores SIGINT
 PARENT = textwrap.dedent("""
@@ -61,7 +61,7 @@ def test_kill_is_immediate_and_restart_runs_the_same_command(tmp_path):
 def test_sigterm_to_the_supervising_process_stops_its_children(tmp_path):
     script = textwrap.dedent(f"""
         import sys, time
-        from dmp_obstacle_avoidance.ros.supervisor import ProcessSupervisor
+        from dmp_obstacle_avoidance.tools.supervisor import ProcessSupervisor
         supervisor = ProcessSupervisor(log_dir={str(tmp_path)!r}, grace=0.5)
         supervisor.start("parent", [sys.executable, "-c", {PARENT!r}])
         print("started", flush=True)
@@ -81,7 +81,7 @@ def test_sigterm_to_the_supervising_process_stops_its_children(tmp_path):
 
 
 def test_an_unknown_executable_is_a_clear_error():
-    from dmp_obstacle_avoidance.ros.supervisor import executable
+    from dmp_obstacle_avoidance.tools.supervisor import executable
     with pytest.raises(FileNotFoundError, match="no_such_node_here"):
         executable("no_such_node_here")
     assert executable("iiwa_sim").endswith("iiwa_sim")

@@ -5,7 +5,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from dmp_obstacle_avoidance.ros.demo_run import ANALYSED_TOPICS, DemoSystem, analyse
+from dmp_obstacle_avoidance.tools.system_run import ANALYSED_TOPICS, DemoSystem, analyse
 from ros_helpers import unique_domain
 
 

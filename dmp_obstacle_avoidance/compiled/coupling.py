@@ -17,7 +17,7 @@ import math
 
 from numba import njit
 
-from .geometry import OB_BOUND, OB_VELOCITY, closest_point, ray_point, signed_distance
+from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_VELOCITY, closest_point, ray_point, signed_distance
 
 MI_NK, MI_NB, MI_NK3, MI_CENTER, MI_NEAREST, MI_CLOSEST, MI_NSURF, MI_RADIAL3, MI_SQUARED, \
     MI_PI_MINUS, MI_TAU_SCALED, MI_RELATIVE = range(12)
@@ -30,7 +30,7 @@ _EPS = 1e-9
 
 @njit(cache=True)
 def unit_fallback(u, axis, out):
-    """``features._unit_fallback`` for one vector."""
+    """``common.vectors.orthogonal_unit`` for one vector."""
     un = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
     den = max(un, 1e-300)
     uh0, uh1, uh2 = u[0] / den, u[1] / den, u[2] / den

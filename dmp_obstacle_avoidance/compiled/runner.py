@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
-from .tick import (CF_COUPLING_MAX, CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
+from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
+from dmp_obstacle_avoidance.compiled.tick import (CF_COUPLING_MAX, CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
                    CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH, CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
                    ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD, moving_tick)
@@ -106,13 +106,13 @@ class CompiledTick:
                             c.mi, c.mf, c.mk, c.mb, c.mk3, c.mW, o.oi, o.of, o.osurf, o.n,
                             self.out, c.phi, self.scratch, d.psi)
         state.x, state.t = float(st[ST_X]), float(st[ST_T])
-        controller.last_coupling = state.coupling = self.out.copy()
+        controller.last_coupling = self.out.copy()
         return flags
 
     def warm_up(self):
         """Compile the kernel (or load it from numba's on-disk cache) on a
         throw-away state, with one obstacle of each shape."""
-        from ..obstacles import Box, Cylinder, Ellipsoid, Sphere
+        from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
         obstacles = [Sphere([0.5, 0.0, 0.5], 0.05), Ellipsoid([0.5, 0.1, 0.5], [0.03, 0.04, 0.05]),
                      Cylinder([0.4, 0.0, 0.5], 0.03, 0.2), Box([0.6, 0.0, 0.5], [0.05, 0.06, 0.07])]
         packed = PackedObstacles(obstacles, self.coupling)

@@ -20,7 +20,7 @@ import math
 
 from numba import njit
 
-from .coupling import coupling_raw
+from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
 
 ST_Y, ST_YD, ST_YDD, ST_GOAL, ST_GOAL_TARGET, ST_Y0 = 0, 3, 6, 9, 12, 15
 ST_X, ST_T, ST_TAU = 18, 19, 20

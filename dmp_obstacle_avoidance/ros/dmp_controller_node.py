@@ -20,16 +20,16 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..controller import ControllerConfig, ReactiveController
-from ..controller import STALE_REASON
-from ..coupling import CouplingModel, CouplingSafety
-from ..model_files import default_model_path, load_model
-from ..marker_conversion import apply_marker_array
-from ..parameters import CONTROLLER
-from .params import declare_all
-from .runtime import run_node
+from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
+from dmp_obstacle_avoidance.control.modes import Mode, Reason
+from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, frame_matches
+from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER
+from dmp_obstacle_avoidance.ros.params import declare_all
+from dmp_obstacle_avoidance.ros.refusals import Refusals
+from dmp_obstacle_avoidance.ros.runtime import run_node
 
-SPEC = CONTROLLER  # the parameter table (parameters.py): descriptors, defaults, live or restart-only
+SPEC = CONTROLLER  # the parameter table (parameter_tables.py): descriptors, defaults, live or restart-only
 
 #: Table names that are ControllerConfig fields of the same name and meaning.
 _CONFIG_FIELDS = tuple(name for name in SPEC if name in ControllerConfig.__dataclass_fields__)
@@ -91,17 +91,11 @@ class DmpControllerNode(Node):
         v = self.values
         self.executor_kind = v["executor"]
         self.frame_id = v["frame_id"]
-        safety = CouplingSafety(max_norm=v["coupling_max"], project_orthogonal=v["project_orthogonal"])
-        hand = CouplingModel.hand_tuned(gamma=tuple(v["gamma"]), k=v["k"], beta=v["beta"], safety=safety)
-        use_default = v["use_learnt_model"]
-        if use_default and not v["model_file"] and not default_model_path().is_file():
-            self.get_logger().warning(f"no default model at {default_model_path()} (make model); hand-tuned coupling")
-            use_default = False
-        fallback = hand if v["untrained_shapes"] == "hand_tuned" else None
-        dmp, coupling, source = load_model(v["model_file"], use_default, safety, fallback)
-        if coupling is None:
-            coupling, source = hand, f"hand-tuned gamma={list(v['gamma'])}"
-        self.controller = ReactiveController(dmp=dmp, coupling=coupling, config=_config_from(v))
+        choice = build_coupling(CouplingParameters.from_mapping(v))
+        for warning in choice.warnings:
+            self.get_logger().warning(warning)
+        source = choice.description
+        self.controller = ReactiveController(dmp=choice.dmp, coupling=choice.coupling, config=_config_from(v))
         started = time.monotonic()
         backend = self.controller.warm_up()  # compile (or load the cached kernel) before the timer starts
         self.warm_up_s = time.monotonic() - started
@@ -132,7 +126,7 @@ class DmpControllerNode(Node):
         self._movement_seen = self.controller.movement_index
         self.ticks = 0
         self._started = None  # first tick
-        self.refused = {}
+        self.refusals = Refusals(self.get_logger())
         self._last_stamp = None  # header stamp of the last accepted ee_state
         self._last_tick = None
         self._window_start = time.monotonic()
@@ -149,28 +143,21 @@ class DmpControllerNode(Node):
     def _now(self) -> float:
         return time.monotonic()
 
-    def _refuse(self, what: str, reason: str):
-        self.refused[what] = self.refused.get(what, 0) + 1
-        self.get_logger().warn(f"{what} refused: {reason}", throttle_duration_sec=1.0)
-
     def _on_live(self, changed, values):
         """A live parameter changed (already checked against the table)."""
         try:
             config = _config_from(values).validate()
         except ValueError as exc:
             return str(exc)
-        self.controller.config = config  # takes effect on the next tick
+        self.controller.config = config  # takes effect on the next tick (obstacle_timeout included)
         if "coupling_max" in changed or "project_orthogonal" in changed:
-            self.controller.coupling.safety = CouplingSafety(max_norm=values["coupling_max"],
-                                                             project_orthogonal=values["project_orthogonal"])
-        if "obstacle_timeout" in changed:
-            self.controller.registry.timeout = float(values["obstacle_timeout"])
+            self.controller.set_coupling_safety(CouplingParameters.from_mapping(values).safety())
         return None
 
     # ------------------------------------------------------------- inputs
     def _frame_ok(self, header, what) -> bool:
-        if header.frame_id not in (self.frame_id, "/" + self.frame_id):
-            self._refuse(what, f"frame {header.frame_id!r} is not {self.frame_id!r} (no TF here)")
+        if not frame_matches(header, self.frame_id):
+            self.refusals.refuse(what, f"frame {header.frame_id!r} is not {self.frame_id!r} (no TF here)")
             return False
         return True
 
@@ -180,10 +167,10 @@ class DmpControllerNode(Node):
         p, v = msg.pose.pose.position, msg.twist.twist.linear
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if self._last_stamp is not None and stamp < self._last_stamp:
-            return self._refuse("ee_state", "stamp older than the previous one (out of order)")
+            return self.refusals.refuse("ee_state", "stamp older than the previous one (out of order)")
         reason = self.controller.update_measurement([p.x, p.y, p.z], [v.x, v.y, v.z], self._now())
         if reason:
-            return self._refuse("ee_state", reason)
+            return self.refusals.refuse("ee_state", reason)
         self._last_stamp = stamp
 
     def _on_goal(self, msg: PoseStamped):
@@ -193,15 +180,15 @@ class DmpControllerNode(Node):
         before = self.controller.goal
         reason = self.controller.set_goal([p.x, p.y, p.z], self._now())
         if reason:
-            self._refuse("goal", reason)
+            self.refusals.refuse("goal", reason)
         elif self.controller.goal is not before:
             self.get_logger().info(f"new goal {[round(p.x, 4), round(p.y, 4), round(p.z, 4)]} "
                                    f"({self.controller.mode})")
 
     def _on_obstacles(self, msg: MarkerArray):
-        problems = apply_marker_array(self.controller.registry, msg, self._now(), self.frame_id)
+        problems = apply_marker_array(self.controller, msg, self._now(), self.frame_id)
         if problems:
-            self._refuse("obstacle", f"{problems[0]} ({len(problems)} in this message)")
+            self.refusals.refuse("obstacle", f"{problems[0]} ({len(problems)} in this message)")
 
     def _on_start(self, request, response):
         reason = self.controller.start(self._now())
@@ -235,9 +222,9 @@ class DmpControllerNode(Node):
         if c.movement_index != self._movement_seen:  # a new movement: its statistics start now
             self._movement_seen = c.movement_index
             self.loop.reset(start)
-        elif c.mode in ("moving", "paused"):
+        elif c.mode in (Mode.MOVING, Mode.PAUSED):
             self.loop.add(start, dt, self._now() - start > self.period)
-        key = (c.mode, c.reason, c.registry.version, c.at_rest)
+        key = (c.mode, c.reason, c.obstacles_version, c.at_rest)
         if start >= self._next_status or key != self._status_key:  # a pause, a stop, a new obstacle: at once
             self._status_key = key
             self._next_status = start + 1.0 / self.values["status_rate_hz"]
@@ -263,8 +250,8 @@ class DmpControllerNode(Node):
         status = DiagnosticStatus()
         status.name = "dmp_controller"
         status.hardware_id = "dmp_controller"
-        stale = c.reason == STALE_REASON
-        status.level = DiagnosticStatus.WARN if (stale or c.mode == "waiting") else DiagnosticStatus.OK
+        stale = c.reason is Reason.STALE
+        status.level = DiagnosticStatus.WARN if c.reason.is_warning else DiagnosticStatus.OK
         status.message = f"{c.mode}: {c.reason}"
         values = {
             "mode": c.mode, "reason": c.reason, "stale_ee_state": str(stale).lower(),
@@ -272,6 +259,7 @@ class DmpControllerNode(Node):
             "phase": f"{sp.phase:.4f}" if sp is not None else "nan",
             "active_obstacles": str(len(c.obstacles())),
             "coupling_norm": f"{float(np.linalg.norm(c.last_coupling)):.6g}",
+            "coupling": ",".join(f"{float(v):.6g}" for v in c.last_coupling),
             "limits_hit": ",".join(f"{k}={v}" for k, v in sorted(c.limit_counts.items())),
             "last_limits": ",".join(sp.limits) if sp is not None else "",
             "backend": c.backend,
@@ -279,7 +267,7 @@ class DmpControllerNode(Node):
             **self.loop.summary(),
             "ticks": str(self.ticks),
             "total_missed_ticks": str(max(0, int(round((now - self._started) / self.period)) - self.ticks)),
-            "refused": ",".join(f"{k}={v}" for k, v in sorted(self.refused.items())),
+            "refused": self.refusals.summary(),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.pub_status.publish(status)
@@ -293,8 +281,7 @@ class DmpControllerNode(Node):
         path.scale.x = 0.005
         path.color.g, path.color.a = 0.8, 1.0
         path.pose.orientation.w = 1.0
-        if c.state is not None:
-            path.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in self._preview(c)]
+        path.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in c.planned_path()]
         arrow = Marker()
         arrow.header.frame_id, arrow.header.stamp = self.frame_id, stamp
         arrow.ns, arrow.id, arrow.type, arrow.action = "coupling", 0, Marker.ARROW, Marker.ADD
@@ -305,18 +292,6 @@ class DmpControllerNode(Node):
         arrow.points = [Point(x=float(sp.position[0]), y=float(sp.position[1]), z=float(sp.position[2])),
                         Point(x=float(tip[0]), y=float(tip[1]), z=float(tip[2]))]
         self.pub_markers.publish(MarkerArray(markers=[path, arrow]))
-
-    @staticmethod
-    def _preview(c, points: int = 40):
-        """The rest of the nominal movement (no coupling), for RViz."""
-        state = c.state.copy()
-        remaining = max(state.tau * 1.2 - state.t, 0.0)
-        dt = max(remaining / points, 1e-3)
-        out = [state.y.copy()]
-        for _ in range(points):
-            c.dmp.step(state, dt)
-            out.append(state.y.copy())
-        return out
 
 
 def main(args=None):

@@ -25,15 +25,16 @@ from std_msgs.msg import Float64, Int32
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from ..obstacle_registry import ObstacleRegistry
-from ..sim.ik import IKGains
-from ..parameters import IIWA_SIM
-from ..sim.simulator import ArmSimulator, SimConfig
-from ..marker_conversion import apply_marker_array
-from .params import declare_all
-from .runtime import run_node
+from dmp_obstacle_avoidance.geometry.registry import ObstacleRegistry
+from dmp_obstacle_avoidance.sim.ik import IKGains
+from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM
+from dmp_obstacle_avoidance.sim.simulator import ArmSimulator, SimConfig
+from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, frame_matches
+from dmp_obstacle_avoidance.ros.refusals import Refusals
+from dmp_obstacle_avoidance.ros.params import declare_all
+from dmp_obstacle_avoidance.ros.runtime import run_node
 
-SPEC = IIWA_SIM  # the parameter table (parameters.py): descriptors, defaults, live or restart-only
+SPEC = IIWA_SIM  # the parameter table (parameter_tables.py): descriptors, defaults, live or restart-only
 
 
 def _extra_check(values):
@@ -80,7 +81,7 @@ class IiwaSimNode(Node):
             self.pub_clock = self.create_publisher(Clock, "/clock", 10)
             self._clock_msg = Clock()
 
-        self.refused = 0
+        self.refusals = Refusals(self.get_logger())
         self.capped_steps = 0
         self._wall_start = time.monotonic()
         self._sim_start = self.sim.t
@@ -124,11 +125,10 @@ class IiwaSimNode(Node):
         return None
 
     def _refuse(self, reason: str):
-        self.refused += 1
-        self.get_logger().warn(f"setpoint refused, holding: {reason}", throttle_duration_sec=1.0)
+        self.refusals.refuse("setpoint", f"{reason} (holding)")
 
     def _on_setpoint(self, msg: MultiDOFJointTrajectory):
-        if msg.header.frame_id not in (self.frame_id, "/" + self.frame_id):
+        if not frame_matches(msg.header, self.frame_id):
             return self._refuse(f"frame {msg.header.frame_id!r} is not {self.frame_id!r}")
         if not msg.points or not msg.points[0].transforms:
             return self._refuse("no point / transform in the trajectory")
@@ -149,8 +149,8 @@ class IiwaSimNode(Node):
 
     def _on_obstacles(self, msg: MarkerArray):
         problems = apply_marker_array(self.registry, msg, self.sim.t, self.frame_id)
-        for problem in problems[:3]:
-            self.get_logger().warn(f"obstacle refused: {problem}", throttle_duration_sec=1.0)
+        if problems:
+            self.refusals.refuse("obstacle", f"{problems[0]} ({len(problems)} in this message)")
 
     # -------------------------------------------------------------- loop
     def _on_timer(self):
@@ -198,7 +198,7 @@ class IiwaSimNode(Node):
         status.level = DiagnosticStatus.WARN if holding else DiagnosticStatus.OK
         status.message = "holding: no fresh setpoint" if holding else "tracking setpoints"
         values = {"mode": "holding" if holding else "tracking", "sim_time": f"{self.sim.t:.4f}",
-                  "refused": str(self.refused), "capped_steps": str(self.capped_steps)}
+                  "refused": str(self.refusals.total), "capped_steps": str(self.capped_steps)}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.pub_status.publish(status)
 

@@ -28,13 +28,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..scene import load_scene, scenario_path
-from .markers import obstacle_to_marker
-from ..parameters import OBSTACLE_SCENARIO
-from .params import ConfigError, declare_all
-from .runtime import run_node
+from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
+from dmp_obstacle_avoidance.ros.conversions import obstacle_to_marker
+from dmp_obstacle_avoidance.ros.parameter_tables import OBSTACLE_SCENARIO
+from dmp_obstacle_avoidance.ros.params import ConfigError, declare_all
+from dmp_obstacle_avoidance.ros.runtime import run_node
 
-SPEC = OBSTACLE_SCENARIO  # the parameter table (parameters.py)
+SPEC = OBSTACLE_SCENARIO  # the parameter table (parameter_tables.py)
 
 
 def resolve_scenario(name: str) -> Path:

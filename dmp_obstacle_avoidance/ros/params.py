@@ -1,4 +1,4 @@
-"""Declaring a node's parameters from its table (``parameters.py``) and
+"""Declaring a node's parameters from its table (``parameter_tables.py``) and
 checking every change.
 
 ``declare_parameter`` itself raises for a YAML value out of range or of the
@@ -15,7 +15,7 @@ from typing import Callable, Dict, Optional
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 
-from ..parameters import Parameter
+from dmp_obstacle_avoidance.ros.parameter_tables import Parameter
 
 
 class ConfigError(Exception):

@@ -9,7 +9,7 @@ import sys
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-from .params import ConfigError
+from dmp_obstacle_avoidance.ros.params import ConfigError
 
 
 def _request_priority(node):

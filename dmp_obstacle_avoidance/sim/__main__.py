@@ -2,7 +2,7 @@
 (IK step, torque saturation) into numba's on-disk cache; ``make`` runs it once."""
 import time
 
-from .simulator import ArmSimulator
+from dmp_obstacle_avoidance.sim.simulator import ArmSimulator
 
 
 def main() -> int:

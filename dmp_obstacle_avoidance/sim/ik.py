@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .robot_model import ArmModel
+from dmp_obstacle_avoidance.sim.robot_model import ArmModel
 
 
 @dataclass

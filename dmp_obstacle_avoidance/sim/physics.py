@@ -7,8 +7,8 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
-from ..obstacles import Box, Cylinder, Ellipsoid, Obstacle, Sphere
-from .robot_model import END_EFFECTOR, iiwa_urdf_path
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Obstacle, Sphere
+from dmp_obstacle_avoidance.sim.robot_model import END_EFFECTOR, iiwa_urdf_path
 
 
 class PyBulletArm:
@@ -84,7 +84,7 @@ class PyBulletArm:
             return pb.createCollisionShape(pb.GEOM_SPHERE, radius=ob.radius, physicsClientId=c)
         if isinstance(ob, Ellipsoid):
             # convex hull of the scaled unit sphere (PyBullet has no ellipsoid primitive)
-            from ..obstacles import fibonacci_directions
+            from dmp_obstacle_avoidance.geometry.shapes import fibonacci_directions
             vertices = fibonacci_directions(200) * ob.semi_axes
             return pb.createCollisionShape(pb.GEOM_MESH, vertices=vertices.tolist(), physicsClientId=c)
         if isinstance(ob, Cylinder):

@@ -12,12 +12,12 @@ from typing import Dict, Hashable, Optional
 import numpy as np
 import pinocchio as pin
 
-from ..obstacles import Obstacle
-from .computed_torque import ComputedTorqueController
-from .defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFFSET  # noqa: F401 (re-exported)
-from .ik import DifferentialIK, IKGains
-from .physics import PyBulletArm
-from .robot_model import ArmModel
+from dmp_obstacle_avoidance.geometry.shapes import Obstacle
+from dmp_obstacle_avoidance.sim.computed_torque import ComputedTorqueController
+from dmp_obstacle_avoidance.sim.defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFFSET  # noqa: F401 (re-exported)
+from dmp_obstacle_avoidance.sim.ik import DifferentialIK, IKGains
+from dmp_obstacle_avoidance.sim.physics import PyBulletArm
+from dmp_obstacle_avoidance.sim.robot_model import ArmModel
 
 
 

@@ -1,0 +1,1 @@
+"""Shared vocabulary with no dependencies: data paths, limit flags, vectors."""

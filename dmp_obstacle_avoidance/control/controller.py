@@ -1,0 +1,491 @@
+"""The reactive controller: one DMP step with the obstacle coupling term per
+control tick, wrapped in a small state machine and safety limits.
+
+Pure numpy (and numba for the compiled tick); the ``dmp_controller`` node
+converts messages and calls ``tick``.
+
+Modes: ``waiting`` (no end-effector state yet), ``holding`` (at rest at the
+held position: before any goal, after a movement, after a stop), ``moving``
+(DMP running), ``stopping`` (decelerating at ``max_acceleration`` after
+``stop()``; the movement is dropped), ``paused`` (the end-effector state is
+stale: the DMP is frozen -- phase and transformation system, as eq. 3.2's
+phase stopping does for a lagging arm -- and the setpoint brakes to rest at
+``max_acceleration``, within 50 ms from 0.5 m/s; fresh states resume the
+*same* movement from the held setpoint with its phase and goal).
+
+The moving tick -- features, coupling model, its safety filter, the DMP step,
+the velocity / acceleration / workspace limits -- has two implementations
+behind ``MOVING_STEP``: ``numpy`` (the reference, readable) and ``compiled``
+(one numba kernel over packed arrays, ``compiled/``), held equal by a test.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Hashable, Optional
+
+import numpy as np
+
+from dmp_obstacle_avoidance.common.limits import LimitFlag
+from dmp_obstacle_avoidance.common.vectors import finite_vector3, is_finite_vector3
+from dmp_obstacle_avoidance.control.coupling_factory import DEFAULT_GAMMA, CouplingParameters  # noqa: F401
+from dmp_obstacle_avoidance.control.modes import Mode, Reason
+from dmp_obstacle_avoidance.coupling.models import CouplingModel
+from dmp_obstacle_avoidance.dmp import DMP
+from dmp_obstacle_avoidance.geometry.registry import ObstacleRegistry
+from dmp_obstacle_avoidance.geometry.shapes import Obstacle
+
+MODES = tuple(Mode)
+STALE_REASON = Reason.STALE   # compatibility: the reason of a stale-state pause
+_NONFINITE, _GOAL_REACHED = int(LimitFlag.NONFINITE), int(LimitFlag.GOAL_REACHED)
+
+
+@dataclass
+class ControllerConfig:
+    """The controller core's settings. The node's parameter table
+    (``ros.parameter_tables.CONTROLLER``) holds the same defaults; a test compares them."""
+
+    movement_duration: float = 2.0      # s: tau of a new movement
+    default_goal: list = field(default_factory=lambda: [0.5, 0.3, 0.5])
+    max_velocity: float = 1.0           # m/s
+    max_acceleration: float = 10.0      # m/s^2
+    workspace_min: list = field(default_factory=lambda: [-0.9, -0.9, 0.05])
+    workspace_max: list = field(default_factory=lambda: [0.9, 0.9, 1.2])
+    ee_timeout: float = 0.05            # s: older measured state -> pause the movement
+    obstacle_timeout: float = 0.0       # s: 0 = obstacles stay until deleted
+    feature_source: str = "dmp"         # dmp | measured
+    phase_stop_gain: float = 0.0        # alpha_phase of eq. 3.2 (needs measured feedback)
+    goal_tolerance: float = 0.002       # m: movement done when this close and slow
+    settle_speed: float = 0.005         # m/s
+    max_dt: float = 0.02                # s: a longer gap between ticks is integrated as this
+    obstacle_inflation: float = 0.04    # m: obstacles grown by the tool's radius (the coupling avoids a point)
+    retarget_radius: float = 0.1        # m: a new goal this close retargets the running movement
+    influence_radius: float = 0.4       # m: obstacles farther (bounding sphere) are culled; 0 = never
+    influence_band: float = 0.1         # m: their features fade out smoothly over this band
+    backend: str = "compiled"           # compiled | numpy (the reference)
+
+    def __setattr__(self, name, value):
+        # a version the controller compares to know when to re-pack its arrays
+        object.__setattr__(self, name, value)
+        object.__setattr__(self, "_version", getattr(self, "_version", 0) + 1)
+
+    def validate(self) -> "ControllerConfig":
+        for name in ("movement_duration", "max_velocity", "max_acceleration", "ee_timeout", "max_dt",
+                     "goal_tolerance", "settle_speed", "influence_band"):
+            value = float(getattr(self, name))
+            if not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+            setattr(self, name, value)
+        for name in ("obstacle_timeout", "phase_stop_gain", "obstacle_inflation", "retarget_radius",
+                     "influence_radius"):
+            value = float(getattr(self, name))
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+            setattr(self, name, value)
+        if 0 < self.influence_radius < self.influence_band:
+            raise ValueError("influence_band must not exceed influence_radius")
+        lo, hi = np.asarray(self.workspace_min, float), np.asarray(self.workspace_max, float)
+        if lo.shape != (3,) or hi.shape != (3,) or not np.all(lo < hi):
+            raise ValueError("workspace_min must be below workspace_max on every axis")
+        finite_vector3(self.default_goal, "default_goal")
+        if self.feature_source not in ("dmp", "measured"):
+            raise ValueError(f"feature_source must be 'dmp' or 'measured', got {self.feature_source!r}")
+        if self.backend not in MOVING_STEP:
+            raise ValueError(f"backend must be one of {sorted(MOVING_STEP)}, got {self.backend!r}")
+        return self
+
+
+class Setpoint:
+    """One tick's command. ``limit_flags`` are ``LimitFlag`` bits; ``limits``
+    and ``status`` name them only when asked (not on every tick)."""
+
+    __slots__ = ("position", "velocity", "acceleration", "phase", "mode", "coupling", "limit_flags")
+
+    def __init__(self, position, velocity, acceleration, phase, mode, coupling, limit_flags=0):
+        self.position, self.velocity, self.acceleration = position, velocity, acceleration
+        self.phase, self.mode, self.coupling, self.limit_flags = phase, mode, coupling, limit_flags
+
+    @property
+    def limits(self) -> tuple:
+        return LimitFlag.names(self.limit_flags)
+
+    @property
+    def status(self) -> str:
+        names = self.limits
+        return self.mode if not names else f"{self.mode} (limited: {', '.join(names)})"
+
+
+def influence_weights(obstacles, y, radius: float, band: float) -> np.ndarray:
+    """Per obstacle: 1 within ``radius - band`` of its bounding sphere, 0 beyond
+    ``radius``, a cubic smoothstep between (``compiled.coupling.influence_weight``)."""
+    n = len(obstacles)
+    if radius <= 0.0:
+        return np.ones(n)
+    out = np.empty(n)
+    for i, ob in enumerate(obstacles):
+        d = math.sqrt(float(((y - ob.center) ** 2).sum())) - ob.bounding_radius
+        if d >= radius:
+            out[i] = 0.0
+        elif d <= radius - band:
+            out[i] = 1.0
+        else:
+            s = (radius - d) / band
+            out[i] = s * s * (3.0 - 2.0 * s)
+    return out
+
+
+class ReactiveController:
+    """DMP + coupling model + obstacle registry + measured end-effector state."""
+
+    def __init__(self, dmp: Optional[DMP] = None, coupling: Optional[CouplingModel] = None,
+                 config: Optional[ControllerConfig] = None):
+        self._config = (config or ControllerConfig()).validate()
+        self.dmp = dmp if dmp is not None else DMP.minimum_jerk(1.0)
+        self.coupling = coupling if coupling is not None else CouplingParameters().hand_tuned()
+        self.registry = ObstacleRegistry(timeout=self._config.obstacle_timeout, estimate_velocity=True)
+        self._obstacles = []
+        self._inflated = {}             # id(registry obstacle) -> (it, its inflated copy)
+        self._obstacles_key = None
+        self.mode = Mode.WAITING
+        self.reason = Reason.NO_STATE
+        self.state = None               # DMPState of the running (or paused) movement
+        self.goal = None
+        self.measured_position = None
+        self.measured_velocity = np.zeros(3)
+        self.measured_time = -math.inf
+        self.hold_position = None
+        self.position = None            # last commanded setpoint
+        self.velocity = np.zeros(3)
+        self.acceleration = np.zeros(3)
+        self._resume_goal = None        # goal to start once the first state arrives
+        self.last_coupling = np.zeros(3)
+        self.limit_counts = {}
+        self.movement_index = 0         # +1 for every new movement (not for a resume)
+        self.pauses = 0                 # stale-state pauses of the current movement
+        self._compiled = None           # compiled.runner.CompiledTick, built on first use
+        self._previous_tick = -math.inf
+
+    # ------------------------------------------------------------- config
+    @property
+    def config(self) -> ControllerConfig:
+        return self._config
+
+    @config.setter
+    def config(self, config: ControllerConfig):
+        self._config = config.validate()
+        self.registry.timeout = self._config.obstacle_timeout
+
+    def set_coupling_safety(self, safety):
+        """Replace the coupling's safety filter (clamp, projection); the next tick uses it."""
+        self.coupling.safety = safety
+
+    @property
+    def backend(self) -> str:
+        """The moving-step implementation in use: ``compiled`` or ``numpy``
+        (``compiled`` falls back to ``numpy`` for a coupling it cannot pack)."""
+        if self._config.backend == "compiled" and self._compiled_tick() is not None:
+            return "compiled"
+        return "numpy"
+
+    def _compiled_tick(self):
+        if self._compiled is None:
+            from dmp_obstacle_avoidance.compiled.runner import CompiledTick
+            self._compiled = CompiledTick.build(self) or False
+        return self._compiled or None
+
+    def warm_up(self):
+        """Compile (or load from numba's cache) the kernel now, not on the first
+        tick of a movement; the node calls this before its timer starts."""
+        runner = self._compiled_tick() if self._config.backend == "compiled" else None
+        if runner is not None:
+            runner.warm_up()
+        return self.backend
+
+    # ------------------------------------------------------------- inputs
+    def update_measurement(self, position, velocity, stamp: float) -> Optional[str]:
+        """The arm's measured end-effector state; refused (reason) if not finite
+        or older than the last one accepted."""
+        position = np.asarray(position, float)
+        velocity = np.zeros(3) if velocity is None else np.asarray(velocity, float)
+        if not (is_finite_vector3(position) and is_finite_vector3(velocity)):
+            return "end-effector state is not finite"
+        if stamp < self.measured_time:
+            return "end-effector state is older than the last one (out of order)"
+        self.measured_position, self.measured_velocity, self.measured_time = position, velocity, float(stamp)
+        return None
+
+    def set_goal(self, goal, now: float, force: bool = False) -> Optional[str]:
+        """Move to ``goal``. A goal equal to the current one is ignored (a
+        publisher's heartbeat; after ``stop`` it does not restart the arm)
+        unless ``force``."""
+        goal = np.asarray(goal, float)
+        if not is_finite_vector3(goal):
+            return "goal is not finite"
+        lo, hi = np.asarray(self._config.workspace_min), np.asarray(self._config.workspace_max)
+        if np.any(goal < lo) or np.any(goal > hi):
+            return f"goal {np.round(goal, 3).tolist()} is outside the workspace box"
+        if not force and self.goal is not None and np.allclose(goal, self.goal, rtol=0.0, atol=1e-9) \
+                and self.mode in (Mode.MOVING, Mode.HOLDING, Mode.WAITING, Mode.PAUSED):
+            return None  # a repeated goal (e.g. a publisher's heartbeat) changes nothing
+        previous, self.goal = self.goal, goal
+        nearby = previous is not None and float(np.linalg.norm(goal - previous)) <= self._config.retarget_radius
+        running = self.mode in (Mode.MOVING, Mode.PAUSED) and self.state is not None
+        if running and self.state.t < self.state.tau and nearby:
+            self.dmp.retarget(self.state, goal)  # smooth: through the goal filter
+        elif running or (self.mode in (Mode.HOLDING, Mode.STOPPING) and self.position is not None):
+            # A far goal, or a movement whose phase is over: retargeting would
+            # scale the running forcing term by the new amplitude (or leave a
+            # bare spring); a fresh movement from the current position and
+            # velocity keeps the primitive's shape and timing.
+            self._begin(goal)
+        else:
+            self._resume_goal = goal  # waiting: start once the arm is known
+        return None
+
+    def start(self, now: float) -> Optional[str]:
+        """Replay the default movement of the config from where the arm is."""
+        return self.set_goal(self._config.default_goal, now, force=True)
+
+    def stop(self):
+        """Decelerate at the acceleration limit and hold; the movement is dropped."""
+        self._resume_goal = None
+        if self.mode in (Mode.MOVING, Mode.PAUSED):
+            self.mode, self.reason = Mode.STOPPING, Reason.STOP_REQUESTED
+            self.state = None
+
+    def reset(self):
+        """Forget the movement and the goal; hold where the arm is now."""
+        self.state = None
+        self.goal = None
+        self._resume_goal = None
+        if self.measured_position is not None:
+            self._hold(self.measured_position, Reason.RESET)
+        else:
+            self.mode, self.reason = Mode.WAITING, Reason.NO_STATE
+
+    # The obstacle verbs of ``ObstacleRegistry``: a marker conversion (or any caller)
+    # updates the controller's obstacles through these, never its registry.
+    def upsert_obstacle(self, key: Hashable, obstacle: Obstacle, now: float, lifetime: float = 0.0,
+                        signature: Optional[tuple] = None):
+        self.registry.upsert(key, obstacle, now, lifetime, signature)
+
+    def refresh_obstacle(self, key: Hashable, signature: tuple, now: float, lifetime: float = 0.0) -> bool:
+        return self.registry.refresh(key, signature, now, lifetime)
+
+    def delete_obstacle(self, key: Hashable) -> bool:
+        return self.registry.delete(key)
+
+    def clear_obstacles(self, namespace: Optional[str] = None):
+        self.registry.clear(namespace)
+
+    @property
+    def obstacles_version(self) -> int:
+        """Changes whenever the obstacle set does."""
+        return self.registry.version
+
+    def planned_path(self, points: int = 40) -> np.ndarray:
+        """The rest of the running movement without coupling (``(points + 1, 3)``,
+        empty when not moving): the preview a visualisation shows."""
+        if self.state is None:
+            return np.zeros((0, 3))
+        return self.dmp.preview(self.state, horizon=max(self.state.tau * 1.2 - self.state.t, 0.0), points=points)
+
+    # ------------------------------------------------------------ helpers
+    def _hold(self, position, reason):
+        self.mode, self.reason = Mode.HOLDING, reason
+        self.hold_position = np.array(position, float)
+        self.position = self.hold_position.copy()
+        self.velocity = np.zeros(3)
+        self.acceleration = np.zeros(3)
+        self.state = None
+
+    def _begin(self, goal):
+        start = self.position if self.position is not None else self.measured_position
+        self.state = self.dmp.start(start, goal, self._config.movement_duration, yd0=self.velocity)
+        self.movement_index += 1
+        self.pauses = 0
+        if self.mode != Mode.PAUSED:  # a paused controller starts the new movement when states return
+            self.mode, self.reason = Mode.MOVING, Reason.MOVING
+
+    def obstacles(self):
+        """The registry's obstacles grown by ``obstacle_inflation`` (cached per
+        version; an unchanged obstacle keeps its inflated copy, so an update of
+        one marker among many re-inflates, and re-packs, one)."""
+        key = (self.registry.version, self._config.obstacle_inflation)
+        if key != self._obstacles_key:
+            margin = key[1]
+            previous = self._inflated if self._obstacles_key is not None and self._obstacles_key[1] == margin else {}
+            self._inflated = {}
+            for ob in self.registry.obstacles():
+                grown = previous.get(id(ob))
+                if grown is None or grown[0] is not ob:
+                    grown = (ob, ob.inflated(margin))
+                self._inflated[id(ob)] = grown
+            self._obstacles = [grown for _, grown in self._inflated.values()]
+            self._obstacles_key = key
+        return self._obstacles
+
+    def _count(self, flags: int):
+        for name in LimitFlag.names(flags):
+            self.limit_counts[name] = self.limit_counts.get(name, 0) + 1
+
+    # --------------------------------------------------------------- tick
+    def tick(self, now: float, dt: float) -> Optional[Setpoint]:
+        """One control step; ``None`` until an end-effector state has arrived."""
+        c = self._config
+        if self.measured_position is None:
+            return None
+        dt = min(max(float(dt), 0.0), c.max_dt) if math.isfinite(dt) else 0.0
+        self.registry.prune(now)
+        if self.mode == Mode.WAITING:
+            self._hold(self.measured_position, Reason.HOLDING)
+            if self._resume_goal is not None:
+                goal, self._resume_goal = self._resume_goal, None
+                self.set_goal(goal, now, force=True)
+
+        stale = now - self.measured_time > c.ee_timeout
+        # A tick after a stall of the controller itself longer than the timeout cannot
+        # tell a dead feed from states still queued behind the stall: it judges on the next.
+        late = now - self._previous_tick > c.ee_timeout
+        self._previous_tick = now
+        if stale and self.mode == Mode.MOVING and not late:
+            self._pause()
+        elif not stale and self.mode == Mode.PAUSED:
+            self._resume()
+
+        flags = 0
+        coupling = None
+        if self.mode == Mode.MOVING and dt > 0:
+            flags = MOVING_STEP[self.backend](self, dt)
+            coupling = self.last_coupling
+            if flags & _NONFINITE:
+                # cannot happen with finite inputs; if it does, hold the last measured position
+                self._hold(self.measured_position, Reason.NONFINITE)
+            elif flags & _GOAL_REACHED:
+                self._hold(self.position, Reason.GOAL_REACHED)
+        else:
+            if self.mode in (Mode.STOPPING, Mode.PAUSED) and dt > 0:
+                self._decelerate(dt, c.max_acceleration)
+            elif self.mode == Mode.HOLDING and stale != (self.reason == Reason.STALE):
+                self.reason = Reason.STALE if stale else Reason.HOLDING
+            flags = self._apply_limits()
+        if flags:
+            self._count(flags)
+        if coupling is None:
+            coupling = self.last_coupling = np.zeros(3)
+        return Setpoint(self.position.copy(), self.velocity.copy(), self.acceleration.copy(),
+                        self.state.x if self.state is not None else 0.0, self.mode, coupling,
+                        flags & ~_GOAL_REACHED)
+
+    def _pause(self):
+        """Freeze the movement; the setpoint brakes to rest at the acceleration limit."""
+        self.mode, self.reason = Mode.PAUSED, Reason.STALE
+        self.pauses += 1
+
+    def _resume(self):
+        """The same movement continues from where the setpoint is (same phase,
+        time and goal); the DMP state takes the setpoint's position and velocity."""
+        state = self.state
+        state.y, state.yd, state.ydd = self.position.copy(), self.velocity.copy(), self.acceleration.copy()
+        self.mode, self.reason = Mode.MOVING, Reason.MOVING
+
+    @property
+    def at_rest(self) -> bool:
+        """The setpoint is not moving (holding, waiting, or paused and braked)."""
+        return not self.velocity.any()
+
+    def _moving_step_numpy(self, dt: float) -> int:
+        """The reference moving tick; returns ``LimitFlag`` bits."""
+        c = self._config
+        state = self.state
+        obstacles = self.obstacles()
+        flags = 0
+        coupling = np.zeros(3)
+        if obstacles:
+            if c.feature_source == "measured":
+                y, yd = self.measured_position, self.measured_velocity
+            else:
+                y, yd = state.y, state.yd
+            weights = influence_weights(obstacles, y, c.influence_radius, c.influence_band)
+            near = np.flatnonzero(weights > 0.0)
+            nearby = [obstacles[i] for i in near]
+            if not hasattr(self.coupling, "raw"):
+                # any callable C_t(t, y, yd, obstacles, goal, tau), e.g. a user's own term:
+                # the numpy tick only, with the obstacles inside the influence radius
+                if nearby:
+                    coupling = np.asarray(self.coupling(state.t, y, yd, nearby, goal=state.goal_target,
+                                                        tau=state.tau), float)
+            else:
+                raw = self.coupling.raw(y, yd, nearby, goal=state.goal_target, tau=state.tau,
+                                        weights=weights[near]) if nearby else coupling
+                coupling, safety_flags = self.coupling.safety.apply(raw, np.asarray(yd, float))
+                flags |= safety_flags
+        y_measured = self.measured_position if c.phase_stop_gain > 0 else None
+        previous_velocity = self.velocity
+        self.dmp.step(state, dt, coupling, y_measured=y_measured, alpha_phase=c.phase_stop_gain)
+        # The limits act on the DMP state itself, so it continues from where the setpoint really is.
+        velocity = state.yd
+        acceleration = (velocity - previous_velocity) / dt
+        a_norm = float(np.sqrt(acceleration @ acceleration))
+        if a_norm > c.max_acceleration:
+            acceleration = acceleration * (c.max_acceleration / a_norm)
+            velocity = previous_velocity + acceleration * dt
+            flags |= LimitFlag.ACCELERATION
+        v_norm = float(np.sqrt(velocity @ velocity))
+        if v_norm > c.max_velocity:
+            velocity = velocity * (c.max_velocity / v_norm)
+            acceleration = (velocity - previous_velocity) / dt
+            flags |= LimitFlag.VELOCITY
+        self.position, self.velocity, self.acceleration = self.position + velocity * dt, velocity, acceleration
+        flags |= self._apply_limits()
+        self.last_coupling = coupling
+        if flags & _NONFINITE:
+            return flags
+        state.y, state.yd, state.ydd = self.position.copy(), self.velocity.copy(), self.acceleration.copy()
+        if state.t > state.tau and float(np.linalg.norm(self.position - state.goal_target)) < c.goal_tolerance \
+                and v_norm < c.settle_speed:
+            flags |= LimitFlag.GOAL_REACHED
+        return flags
+
+    def _moving_step_compiled(self, dt: float) -> int:
+        return self._compiled.step(self, dt)
+
+    def _decelerate(self, dt, deceleration):
+        speed = float(np.sqrt(self.velocity @ self.velocity))
+        if speed == 0.0:
+            self.acceleration = np.zeros(3)
+        elif speed <= deceleration * dt:
+            self.acceleration = -self.velocity / dt
+            self.position = self.position + 0.5 * self.velocity * dt
+            self.velocity = np.zeros(3)
+        else:
+            self.acceleration = -self.velocity * (deceleration / speed)
+            new_velocity = self.velocity + self.acceleration * dt
+            self.position = self.position + 0.5 * (self.velocity + new_velocity) * dt
+            self.velocity = new_velocity
+        if self.mode == Mode.STOPPING and speed <= deceleration * dt:
+            self._hold(self.position, self.reason)
+
+    def _apply_limits(self) -> int:
+        """Workspace box and finiteness of the setpoint; returns ``LimitFlag`` bits."""
+        c = self._config
+        flags = 0
+        lo, hi = np.asarray(c.workspace_min), np.asarray(c.workspace_max)
+        if np.any(self.position < lo) or np.any(self.position > hi):
+            clipped = np.clip(self.position, lo, hi)
+            outward = (self.position != clipped)
+            self.position = clipped
+            self.velocity = np.where(outward, 0.0, self.velocity)
+            self.acceleration = np.where(outward, 0.0, self.acceleration)
+            flags |= LimitFlag.WORKSPACE
+        if not (np.all(np.isfinite(self.position)) and np.all(np.isfinite(self.velocity))
+                and np.all(np.isfinite(self.acceleration))):
+            if self.mode != Mode.MOVING:
+                self._hold(self.measured_position, Reason.NONFINITE)
+            flags |= LimitFlag.NONFINITE
+        return flags
+
+
+#: The moving tick's implementations; ``ControllerConfig.backend`` picks one.
+MOVING_STEP = {"numpy": ReactiveController._moving_step_numpy,
+               "compiled": ReactiveController._moving_step_compiled}

@@ -1,0 +1,72 @@
+"""The controller's coupling, built from its parameters: the one place that
+decides between an explicit model file, the default learnt model (with
+untrained shapes routed to the hand-tuned term) and the hand-tuned eq. 5.1b
+term. Used by the ``dmp_controller`` node, the CLI and the benches."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import List, NamedTuple, Optional
+
+from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model
+from dmp_obstacle_avoidance.coupling.models import CouplingModel
+from dmp_obstacle_avoidance.coupling.safety import CouplingSafety
+from dmp_obstacle_avoidance.dmp import DMP
+
+#: Hand-tuned eq. 5.1b gains for 2 s movements; C_t acts as C_t / tau^2 on the
+#: acceleration, so slower movements need larger gains for the same detour.
+DEFAULT_GAMMA = (4000.0, 4000.0, 40.0)
+
+
+@dataclass
+class CouplingParameters:
+    """The coupling entries of the controller's parameter table (same names and defaults)."""
+
+    use_learnt_model: bool = True
+    model_file: str = ""
+    untrained_shapes: str = "hand_tuned"      # hand_tuned | model
+    gamma: list = field(default_factory=lambda: list(DEFAULT_GAMMA))
+    k: float = 2.0
+    beta: float = 20.0 / math.pi
+    coupling_max: float = 100.0
+    project_orthogonal: bool = True
+
+    @classmethod
+    def from_mapping(cls, values) -> "CouplingParameters":
+        """From a node's parameter values (or any mapping holding these names)."""
+        return cls(**{name: values[name] for name in cls.__dataclass_fields__ if name in values})
+
+    def safety(self) -> CouplingSafety:
+        return CouplingSafety(max_norm=self.coupling_max, project_orthogonal=self.project_orthogonal)
+
+    def hand_tuned(self) -> CouplingModel:
+        return CouplingModel.hand_tuned(gamma=tuple(self.gamma), k=self.k, beta=self.beta, safety=self.safety())
+
+
+class CouplingChoice(NamedTuple):
+    dmp: Optional[DMP]         # the model's DMP; None = the controller's default
+    coupling: object           # what ReactiveController(coupling=...) takes
+    description: str           # for logs and reports
+    warnings: List[str]
+
+
+def build_coupling(params: Optional[CouplingParameters] = None) -> CouplingChoice:
+    """The controller's coupling term.
+
+    An explicit ``model_file`` must load (``ModelFileError`` otherwise). With
+    ``use_learnt_model`` and no file, the default model is used if it exists;
+    a missing default falls back to the hand-tuned term with a warning.
+    ``untrained_shapes: hand_tuned`` routes obstacles of shapes the model was
+    not trained on to the hand-tuned term."""
+    p = params or CouplingParameters()
+    hand = p.hand_tuned()
+    warnings = []
+    use_default = p.use_learnt_model
+    if use_default and not p.model_file and not default_model_path().is_file():
+        warnings.append(f"no default model at {default_model_path()} (make model); hand-tuned coupling")
+        use_default = False
+    fallback = hand if p.untrained_shapes == "hand_tuned" else None
+    dmp, coupling, description = load_model(p.model_file, use_default, p.safety(), fallback)
+    if coupling is None:
+        coupling, description = hand, f"hand-tuned gamma={list(p.gamma)}"
+    return CouplingChoice(dmp, coupling, description, warnings)

@@ -1,0 +1,30 @@
+"""The controller's mode and the reason it is in it: enums, so nodes and
+tools test members, not strings. Both are ``StrEnum``s: a member equals its
+text (``Mode.MOVING == "moving"``), which is what status messages carry."""
+from __future__ import annotations
+
+import enum
+
+
+class Mode(enum.StrEnum):
+    WAITING = "waiting"     # no end-effector state yet
+    HOLDING = "holding"     # at rest at the held position
+    MOVING = "moving"       # the DMP runs
+    STOPPING = "stopping"   # braking at max_acceleration after stop(); the movement is dropped
+    PAUSED = "paused"       # the end-effector state is stale: DMP frozen, setpoint braking
+
+
+class Reason(enum.StrEnum):
+    NO_STATE = "no end-effector state yet"
+    HOLDING = "holding position"
+    MOVING = "moving to goal"
+    GOAL_REACHED = "goal reached"
+    STOP_REQUESTED = "stop requested"
+    RESET = "reset"
+    NONFINITE = "non-finite state: holding"
+    STALE = "end-effector state is stale"
+
+    @property
+    def is_warning(self) -> bool:
+        """A reason a status message reports as WARN."""
+        return self in (Reason.STALE, Reason.NO_STATE, Reason.NONFINITE)

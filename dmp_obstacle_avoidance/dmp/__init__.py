@@ -1,0 +1,6 @@
+"""Dynamic Movement Primitives (thesis ch. 3, eq. 3.1-3.4): ``primitive``
+(``DMP``, ``DMPState``, ``Trajectory``, ``derivatives``) and ``minimum_jerk``."""
+from dmp_obstacle_avoidance.dmp.primitive import (DMP, DMP_DICT_VERSION, CouplingFn, DMPState, Trajectory,
+                                                  derivatives)
+
+__all__ = ["DMP", "DMPState", "Trajectory", "derivatives", "CouplingFn", "DMP_DICT_VERSION"]

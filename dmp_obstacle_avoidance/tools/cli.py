@@ -1,0 +1,341 @@
+"""The ``dmp-oa`` command line.
+
+* ``demo``: the whole system (``make demo``): ensure the default model, start
+  ``iiwa_sim``, ``dmp_controller`` and ``obstacle_scenario`` as processes, run a
+  scenario (``--scenario``, ``--all``), record it, print the outcome, write
+  ``out/demo/<scenario>/`` (report.md, path.png, clearance.png, a rosbag2).
+  ``--offline``: no ROS, a DMP from the bundled demonstration unrolled past a
+  sphere (hand-tuned eq. 5.1b and the Pastor term), plots to ``out/demo/offline``.
+* ``generate-demos``: a human-like demonstration set (fig. 7.3 set-up).
+* ``learn``: baseline DMP + coupling model from a demonstration set -> ``.npz``.
+* ``make-model``: rebuild the default model (``config/models/default_model.npz``).
+* ``evaluate``: the Table 7.1 analogue, fit and unrolling plots, per-trial metrics.
+* ``rollout``: unroll a model through a scene YAML offline -> ``t,x,y,z`` CSV.
+* ``import-bag``: append a rosbag2 recording of a demonstration to a set.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dmp_obstacle_avoidance.common.paths import config_path
+
+
+class CliError(Exception):
+    """A user-facing error: printed without a traceback, exit code 2."""
+
+
+def load_trajectory_csv(path: Path):
+    """A ``t,x,y,z`` CSV (DESIGN.md section 3) as ``(t (T,), y (T, 3))``."""
+    path = Path(path)
+    if not path.is_file():
+        raise CliError(f"{path}: no such file")
+    with open(path) as fh:
+        header = fh.readline().strip().replace(" ", "")
+    if header != "t,x,y,z":
+        raise CliError(f"{path}:1: header must be 't,x,y,z', got {header!r}")
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:
+        raise CliError(f"{path}: {exc}") from None
+    if data.shape[1] != 4:
+        raise CliError(f"{path}: expected 4 columns, got {data.shape[1]}")
+    return data[:, 0], data[:, 1:]
+
+
+def cmd_demo(args) -> int:
+    """The whole system on one scenario (or ``--all``); ``--offline``: no ROS."""
+    if args.offline:
+        return cmd_offline_demo(args)
+    from dmp_obstacle_avoidance.learning.default_model import ensure_default_model
+    from dmp_obstacle_avoidance.geometry.scenes import scenario_path, shipped_scenarios
+    from dmp_obstacle_avoidance.tools.system_run import SystemRunError, run_scenario
+    names = shipped_scenarios() if args.all else [args.scenario]
+    for name in names:
+        scenario_path(name)  # an unknown name fails before anything starts
+    if args.coupling == "learnt":
+        print(f"Default model: {ensure_default_model(progress=_progress)}")
+    rows = []
+    for name in names:
+        out = Path(args.out or "out/demo") / Path(name).stem
+        try:
+            result = run_scenario(name, out, coupling=args.coupling, bag=not args.no_bag, progress=_progress,
+                                  timeout=args.timeout)
+        except SystemRunError as exc:
+            print(f"dmp-oa demo: {name}: {exc}", file=sys.stderr)
+            return 1
+        row = result.summary_row()
+        rows.append(row)
+        print(f"{row['scenario']}: {'reached the goal' if result.success else 'FAILED'} -- goal error "
+              f"{row['goal_error_mm']} mm, min arm clearance {row['min_clearance_mm']} mm, contacts "
+              f"{row['contacts']}, reached after {row['reached_s']} s; controller {row['rate_hz']} Hz, "
+              f"p99 period {row['period_p99_ms']} ms, {row['missed_ticks']} missed ticks, "
+              f"{row['stale_events']} stale-state pauses (during the movement)")
+        print(f"  wrote {out / 'report.md'}, path.png, clearance.png" + ("" if args.no_bag else ", bag/"))
+    if len(rows) > 1:
+        print(f"\n{'scenario':<20} {'ok':<4} {'goal err mm':>11} {'clearance mm':>12} {'contacts':>8} "
+              f"{'reached s':>9} {'p99 ms':>7}")
+        for r in rows:
+            print(f"{r['scenario']:<20} {'yes' if r['success'] else 'NO':<4} {r['goal_error_mm']:>11} "
+                  f"{str(r['min_clearance_mm']):>12} {r['contacts']:>8} {str(r['reached_s']):>9} "
+                  f"{str(r['period_p99_ms']):>7}")
+    return 0 if all(r["success"] for r in rows) else 1
+
+
+def cmd_offline_demo(args) -> int:
+    from dmp_obstacle_avoidance.coupling import CouplingModel, steering_term
+    from dmp_obstacle_avoidance.dmp import DMP
+    from dmp_obstacle_avoidance.geometry.shapes import Sphere, min_signed_distance
+    from dmp_obstacle_avoidance.tools import plotting
+
+    demo_file = Path(args.demo) if args.demo else config_path("demos", "reach_bump.csv")
+    t, y = load_trajectory_csv(demo_file)
+    dmp = DMP(n_dims=3, n_basis=50).fit(t, y)
+    nominal = dmp.rollout(dt=0.001)
+    demo_on_grid = np.column_stack([np.interp(nominal.t, t - t[0], y[:, j]) for j in range(3)])
+    amplitude = float(np.linalg.norm(y[-1] - y[0]))
+    rmse = float(np.sqrt(np.mean(np.sum((nominal.y - demo_on_grid) ** 2, axis=1))))
+    print(f"DMP learnt from {demo_file.name}: {len(t)} samples, {t[-1] - t[0]:.2f} s, amplitude {amplitude:.3f} m")
+    print(f"  reproduction RMSE {rmse * 1000:.2f} mm ({100 * rmse / amplitude:.2f} % of amplitude), "
+          f"final error {1000 * np.linalg.norm(nominal.y[-1] - y[-1]):.2f} mm")
+
+    # An obstacle half-way along the nominal path.
+    centre = nominal.y[len(nominal.y) // 2] + np.array([0.0, 0.0, 0.01])
+    sphere = Sphere(centre, args.radius)
+    goal = dmp.goal
+    duration = 3.0 * dmp.tau
+    hand = CouplingModel.hand_tuned()
+    runs = {
+        "no coupling": dmp.rollout(duration=duration),
+        "hand-tuned eq. 5.1b": dmp.rollout(duration=duration,
+                                           coupling=lambda tt, yy, vv: hand(tt, yy, vv, [sphere], goal=goal)),
+        "Pastor steering term": dmp.rollout(duration=duration,
+                                            coupling=lambda tt, yy, vv: steering_term(yy, vv, sphere.center)),
+    }
+    print(f"Sphere r = {sphere.radius:.3f} m on the path at {np.round(centre, 3).tolist()}:")
+    print(f"  {'coupling':<22} {'min clearance':>14} {'goal error':>11} {'peak |ydd|':>11}")
+    summary = {}
+    for name, traj in runs.items():
+        clearance = float(min_signed_distance([sphere], traj.y).min())
+        error = float(np.linalg.norm(traj.y[-1] - goal))
+        peak = float(np.linalg.norm(traj.ydd, axis=1).max())
+        summary[name] = (clearance, error, peak)
+        verdict = "collides" if clearance < 0 else "avoids"
+        print(f"  {name:<22} {clearance * 1000:>11.1f} mm {error * 1000:>8.2f} mm {peak:>7.2f} m/s2  {verdict}")
+
+    out = Path(args.out or "out/demo/offline")
+    out.mkdir(parents=True, exist_ok=True)
+    plotting.plot_paths(out / "path.png", demo=y, runs={k: v.y for k, v in runs.items()},
+                        obstacles=[sphere], title="DMP with obstacle-avoidance coupling (offline)")
+    plotting.plot_clearance(out / "clearance.png",
+                            {k: (v.t, min_signed_distance([sphere], v.y)) for k, v in runs.items()})
+    print(f"Wrote {out / 'path.png'} and {out / 'clearance.png'}")
+    failed = summary["hand-tuned eq. 5.1b"][0] <= 0 or summary["hand-tuned eq. 5.1b"][1] > 0.01
+    return 1 if failed else 0
+
+
+def _progress(message: str):
+    print(f"  {message}", flush=True)
+
+
+def cmd_generate_demos(args) -> int:
+    from dmp_obstacle_avoidance.learning.generator import SHAPES, generate_demo_set
+    from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
+    shapes = args.shapes or list(SHAPES)
+    folder = generate_demo_set(args.out, seed=args.seed, n_subjects=args.subjects, shapes=shapes,
+                               repetitions=args.repetitions, mixed_modes=args.mixed_modes)
+    demo_set = load_demo_set(folder)
+    print(f"Wrote {len(demo_set.trials)} trials ({len(demo_set.baseline())} baseline, "
+          f"{len(demo_set.with_obstacles())} with obstacles: {', '.join(shapes)}) to {folder}")
+    return 0
+
+
+def cmd_learn(args) -> int:
+    import time
+    from dmp_obstacle_avoidance.learning.coupling_fit import learn_coupling
+    from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
+    from dmp_obstacle_avoidance.coupling.features import FeatureBasis
+    from dmp_obstacle_avoidance.coupling.model_files import save_model
+    demo_set = load_demo_set(args.demos).select_shapes(args.shapes)
+    if args.held_out_every > 0:  # the trials `dmp-oa evaluate` scores are kept out of training
+        demo_set, held = demo_set.split(args.held_out_every)
+        print(f"Holding out {len(held.trials)} obstacle trials (every {args.held_out_every}th) for evaluation")
+    basis = FeatureBasis.from_config(args.basis) if args.basis else FeatureBasis.default()
+    start = time.perf_counter()
+    print(f"Learning ({args.method}, {args.structure}, {args.corrective} corrective iterations) "
+          f"from {args.demos}:")
+    dmp, model, reports, _ = learn_coupling(demo_set, basis, method=args.method, structure=args.structure,
+                                            corrective_iterations=args.corrective, prior=args.prior,
+                                            progress=_progress)
+    path = save_model(args.out, dmp, model, {"demos": str(args.demos), "shapes": args.shapes or "all",
+                                             "held_out_every": args.held_out_every})
+    print(f"{'axis':<5} {'w_min':>10} {'w_max':>10} {'MSE':>9} {'active':>7}")
+    for axis, r in zip("xyz", reports):
+        print(f"{axis:<5} {r.w_min:>10.3g} {r.w_max:>10.3g} {r.mse:>9.3g} {r.active:>7d}")
+    print(f"Wrote {path} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def cmd_make_model(args) -> int:
+    import time
+    from dmp_obstacle_avoidance.learning.default_model import build_default_model
+    start = time.perf_counter()
+    print("Building the default coupling model:")
+    path = build_default_model(args.out, args.demos, progress=_progress)
+    print(f"Wrote {path} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from dmp_obstacle_avoidance.tools.evaluation import write_report
+    report = write_report(args.model, args.demos, args.out, shapes=args.shapes, progress=_progress)
+    print(f"Wrote {report}")
+    return 0
+
+
+def cmd_rollout(args) -> int:
+    from dmp_obstacle_avoidance.learning.demonstrations import write_trial_csv
+    from dmp_obstacle_avoidance.coupling.model_files import load_model_file
+    from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
+    from dmp_obstacle_avoidance.coupling.unroll import unroll_scene
+    from dmp_obstacle_avoidance.geometry.scenes import load_scene
+    dmp, model = load_model_file(args.model)
+    scene = load_scene(args.scene)
+    traj = unroll_scene(dmp, model, scene, dt=args.dt)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_trial_csv(out, traj.t, traj.y)
+    clearance = min(float(min_signed_distance(scene.obstacles_at(t), y[None])[0])
+                    for t, y in zip(traj.t, traj.y)) if scene.obstacles else float("inf")
+    print(f"Unrolled {scene.name}: {len(traj.t)} samples, goal error "
+          f"{1000 * np.linalg.norm(traj.y[-1] - scene.goal):.2f} mm, min clearance {1000 * clearance:.1f} mm -> {out}")
+    return 0
+
+
+def cmd_import_bag(args) -> int:
+    from dmp_obstacle_avoidance.tools.bag_import import import_bag
+    trial = import_bag(args.bag, args.demos, args.hand_topic, args.obstacles_topic, args.subject, args.path,
+                       args.direction)
+    print(f"Imported {trial.file}: {len(trial.t)} samples over {trial.duration:.2f} s, {trial.kind}, "
+          f"{len(trial.obstacles)} obstacles -> {args.demos}")
+    return 0
+
+
+def cmd_params(args) -> int:
+    from dmp_obstacle_avoidance.ros.parameter_tables import TABLES, markdown
+    nodes = [args.node] if args.node else list(TABLES)
+    text = "\n".join(markdown(node) for node in nodes)
+    if args.markdown:
+        text = PARAMETERS_HEADER + "\n" + text
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f"Wrote {args.out}")
+    else:
+        print(text, end="")
+    return 0
+
+
+PARAMETERS_HEADER = """# Node parameters
+
+Generated from `dmp_obstacle_avoidance/ros/parameter_tables.py` by `dmp-oa params --markdown --out docs/parameters.md`;
+the shipped `config/<node>.yaml` files hold exactly these defaults. *live*: a change at run time
+(`ros2 param set`) takes effect on the next tick; *restart*: refused at run time with that reason.
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dmp-oa", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    demo = sub.add_parser("demo", help="run the nodes through an obstacle scenario, print the outcome, write "
+                                        "report, plots and a rosbag2")
+    demo.add_argument("--scenario", default="sphere_mid_motion", help="shipped scenario name or a YAML path")
+    demo.add_argument("--all", action="store_true", help="every shipped scenario, one table")
+    demo.add_argument("--coupling", choices=["learnt", "hand_tuned", "none"], default="learnt",
+                      help="learnt: the default model (learnt first when missing)")
+    demo.add_argument("--no-bag", action="store_true", help="do not write the rosbag2")
+    demo.add_argument("--timeout", type=float, default=120.0, help="longest run per scenario (s)")
+    demo.add_argument("--offline", action="store_true",
+                      help="no ROS: a DMP from --demo unrolled past a sphere (hand-tuned and Pastor terms)")
+    demo.add_argument("--demo", help="--offline: a t,x,y,z CSV demonstration (default: the bundled one)")
+    demo.add_argument("--radius", type=float, default=0.06, help="--offline: sphere radius in metres")
+    demo.add_argument("--out", default=None, help="output folder (default out/demo, offline: out/demo/offline)")
+    demo.set_defaults(func=cmd_demo)
+
+    gen = sub.add_parser("generate-demos", help="write a human-like demonstration set")
+    gen.add_argument("--out", required=True)
+    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("--subjects", type=int, default=4)
+    gen.add_argument("--shapes", nargs="+", choices=["sphere", "cylinder", "ellipsoid", "box"])
+    gen.add_argument("--repetitions", type=int, default=2)
+    gen.add_argument("--mixed-modes", action="store_true", help="subjects differ in going over/around ellipsoids")
+    gen.set_defaults(func=cmd_generate_demos)
+
+    learn = sub.add_parser("learn", help="learn a coupling model from a demonstration set")
+    learn.add_argument("demos")
+    learn.add_argument("--out", required=True)
+    learn.add_argument("--method", choices=["ridge", "ard", "bounded"], default="ridge")
+    learn.add_argument("--structure", choices=["per_axis", "shared"], default="per_axis")
+    learn.add_argument("--corrective", type=int, default=2, help="corrective (DAgger) iterations")
+    learn.add_argument("--basis", help="feature basis YAML")
+    learn.add_argument("--prior", choices=["none", "hand_tuned"], default="none",
+                       help="ridge shrinks towards this model (hand_tuned: eq. 5.1b, gamma 1000, 1000, 10)")
+    learn.add_argument("--shapes", nargs="+", help="learn from trials with these obstacle shapes only")
+    learn.add_argument("--held-out-every", type=int, default=5,
+                       help="keep every n-th obstacle trial out of training (0: train on all)")
+    learn.set_defaults(func=cmd_learn)
+
+    make = sub.add_parser("make-model", help="rebuild the default model from the default generated demo set")
+    make.add_argument("--out", help="model file (default: config/models/default_model.npz)")
+    make.add_argument("--demos", help="demo set folder (generated when missing; default: data/demos/default)")
+    make.set_defaults(func=cmd_make_model)
+
+    ev = sub.add_parser("evaluate", help="report: Table 7.1 analogue, fits, unrolled trials")
+    ev.add_argument("model")
+    ev.add_argument("demos")
+    ev.add_argument("--out", required=True)
+    ev.add_argument("--shapes", nargs="+")
+    ev.set_defaults(func=cmd_evaluate)
+
+    bag = sub.add_parser("import-bag", help="append a rosbag2 recording (sqlite3 or MCAP) to a demonstration set")
+    bag.add_argument("bag")
+    bag.add_argument("--demos", required=True)
+    bag.add_argument("--hand-topic", default="/hand")
+    bag.add_argument("--obstacles-topic", default="/obstacles")
+    bag.add_argument("--subject", default="")
+    bag.add_argument("--path", type=int, default=0)
+    bag.add_argument("--direction", default="forward", choices=["forward", "backward"])
+    bag.set_defaults(func=cmd_import_bag)
+
+    params = sub.add_parser("params", help="print the nodes' parameter tables (name, type, default, range, "
+                                           "unit, live or restart-only)")
+    params.add_argument("node", nargs="?", choices=["dmp_controller", "iiwa_sim", "obstacle_scenario"])
+    params.add_argument("--markdown", action="store_true", help="with the docs header")
+    params.add_argument("--out", help="write to this file")
+    params.set_defaults(func=cmd_params)
+
+    roll = sub.add_parser("rollout", help="unroll a model through a scene offline")
+    roll.add_argument("model")
+    roll.add_argument("--scene", required=True)
+    roll.add_argument("--out", required=True)
+    roll.add_argument("--dt", type=float, default=0.001)
+    roll.set_defaults(func=cmd_rollout)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (CliError, ValueError) as exc:
+        print(f"dmp-oa {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,462 @@
+"""The whole system on one scenario: ``iiwa_sim``, ``dmp_controller`` and
+``obstacle_scenario`` as separate processes, a recorder in this process.
+
+``DemoSystem`` starts the nodes with their YAML files (``ProcessSupervisor``),
+waits until each is up *on its topics* (ee_state from the sim, status from the
+controller, scenario_time from the scenario), records every topic as raw CDR
+(no deserialisation on the hot path: a 1 kHz recorder competes with the nodes
+for two cores), and stops them on exit. ``run_scenario`` drives one run and
+returns a ``DemoResult``; ``write_outputs`` writes the report, plots and a
+rosbag2 (rosbags, MCAP) that replays the run.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from dmp_obstacle_avoidance.common.paths import config_path
+from dmp_obstacle_avoidance.geometry.scenes import Scene, load_scene, scenario_path
+from dmp_obstacle_avoidance.tools.supervisor import ProcessSupervisor, executable, wait_for
+
+#: Recorded topics: name -> (message type as "pkg/msg/Name", QoS kind).
+TOPICS = {
+    "/ee_state": ("nav_msgs/msg/Odometry", "best_effort"),
+    "/setpoint": ("trajectory_msgs/msg/MultiDOFJointTrajectory", "reliable"),
+    "/joint_states": ("sensor_msgs/msg/JointState", "best_effort"),
+    "/status": ("diagnostic_msgs/msg/DiagnosticStatus", "reliable"),
+    "/clearance": ("std_msgs/msg/Float64", "reliable"),
+    "/contacts": ("std_msgs/msg/Int32", "reliable"),
+    "/obstacles": ("visualization_msgs/msg/MarkerArray", "latched"),
+    "/goal": ("geometry_msgs/msg/PoseStamped", "latched"),
+    "/obstacle_scenario/scenario_time": ("std_msgs/msg/Float64", "reliable"),
+    "/iiwa_sim/status": ("diagnostic_msgs/msg/DiagnosticStatus", "reliable"),
+}
+#: What ``analyse`` needs.
+ANALYSED_TOPICS = ("/ee_state", "/status", "/clearance", "/contacts", "/obstacle_scenario/scenario_time",
+                   "/iiwa_sim/status")
+COUPLINGS = ("learnt", "hand_tuned", "none")
+
+
+class SystemRunError(RuntimeError):
+    """The system did not come up or a node died: the message says which and shows its log."""
+
+
+DemoError = SystemRunError  # compatibility: the name before ``dmp-oa demo``'s error got its own
+
+
+def _message_class(type_name: str):
+    import importlib
+    package, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+def _qos(kind: str):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    if kind == "best_effort":
+        return QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+    durability = DurabilityPolicy.TRANSIENT_LOCAL if kind == "latched" else DurabilityPolicy.VOLATILE
+    return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      durability=durability)
+
+
+def ros_environment(domain: Optional[int] = None) -> dict:
+    """This environment on its own DDS domain, discovery limited to localhost."""
+    env = dict(os.environ)
+    if domain is None:
+        domain = int(env.get("ROS_DOMAIN_ID", 100 + os.getpid() % 100))
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # Fast DDS's shared-memory transport: a SIGKILLed peer froze the others' traffic within ~10 ms in
+    # 2 of 5 runs here (the kill test); UDP alone survived 6 of 6. A node that dies must not stop the rest.
+    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
+    # A publish must never block the control loop: with synchronous publication a SIGKILLed peer
+    # left the controller's main thread blocked inside Publisher.publish (py-spy) for seconds.
+    # Asynchronous publication queues the sample and a Fast DDS thread sends it.
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def controller_overrides(coupling: str, movement_duration: float) -> List[str]:
+    if coupling not in COUPLINGS:
+        raise ValueError(f"coupling must be one of {COUPLINGS}, got {coupling!r}")
+    params = {"movement_duration": movement_duration, "status_rate_hz": 50.0}
+    if coupling != "learnt":
+        params["use_learnt_model"] = False
+    if coupling == "none":
+        params["gamma"] = [0.0, 0.0, 0.0]
+    args = []
+    for key, value in params.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        args += ["-p", f"{key}:={text}"]
+    return args
+
+
+class Recorder:
+    """Raw subscriptions on every recorded topic, in a context of its own."""
+
+    def __init__(self, domain: int, topics: Dict[str, tuple] = TOPICS):
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        from rclpy.signals import SignalHandlerOptions
+        self.context = rclpy.Context()
+        # rclpy's own SIGINT handler would swallow Ctrl-C here: keep Python's, so the supervisor stops the nodes
+        rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("demo_recorder", context=self.context)
+        # the events executor costs far less per message than rebuilding a wait set per spin_once
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.topics = dict(topics)
+        self.messages: Dict[str, List[tuple]] = {name: [] for name in topics}
+        # Ctrl-C sets a flag that spin() turns into KeyboardInterrupt: raised inside a subscription
+        # callback that the executor's C++ runs, the exception would be swallowed and the run go on
+        self.interrupted = False
+        self._spinning = False
+        self._previous_sigint = None
+        try:
+            self._previous_sigint = signal.signal(signal.SIGINT, self._on_sigint)
+        except ValueError:  # not the main thread
+            pass
+        self._wall_offset = time.time_ns() - time.monotonic_ns()
+        for name, (type_name, kind) in topics.items():
+            store = self.messages[name]
+            self.node.create_subscription(_message_class(type_name), name,
+                                          lambda data, store=store: store.append((time.monotonic_ns(), data)),
+                                          _qos(kind), raw=True)
+
+    def spin(self, seconds: float = 0.0):
+        end = time.monotonic() + seconds
+        while True:
+            self._spinning = True
+            try:
+                self.executor.spin_once(timeout_sec=0.005)
+            finally:
+                self._spinning = False
+            if self.interrupted:
+                raise KeyboardInterrupt
+            if time.monotonic() >= end:
+                break
+
+    def _on_sigint(self, signum, frame):
+        self.interrupted = True
+        if not self._spinning:  # plain Python code: the usual KeyboardInterrupt, right here
+            raise KeyboardInterrupt
+
+    def since(self, topic: str, t_ns: int) -> int:
+        """How many messages arrived at or after ``t_ns`` (cheap: counts back from the newest)."""
+        count = 0
+        for stamp, _ in reversed(self.messages[topic]):
+            if stamp < t_ns:
+                break
+            count += 1
+        return count
+
+    def newest(self, topic: str) -> int:
+        """Receive time (monotonic ns) of the newest message; -1 when none."""
+        return self.messages[topic][-1][0] if self.messages[topic] else -1
+
+    def decoded(self, topic: str):
+        """``[(receive time s (monotonic), message)]``."""
+        from rclpy.serialization import deserialize_message
+        cls = _message_class(self.topics[topic][0])
+        return [(stamp * 1e-9, deserialize_message(data, cls)) for stamp, data in self.messages[topic]]
+
+    def latest(self, topic: str):
+        from rclpy.serialization import deserialize_message
+        if not self.messages[topic]:
+            return None
+        return deserialize_message(self.messages[topic][-1][1], _message_class(self.topics[topic][0]))
+
+    def write_bag(self, path: Path) -> Path:
+        """The recording as a rosbag2 (MCAP), replayable with ``ros2 bag play``."""
+        import shutil
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+        path = Path(path)
+        if path.exists():
+            shutil.rmtree(path)
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+        with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+            for name, (type_name, _) in self.topics.items():
+                if not self.messages[name]:
+                    continue
+                connection = writer.add_connection(name, type_name, typestore=typestore)
+                for stamp, data in self.messages[name]:
+                    writer.write(connection, stamp + self._wall_offset, data)
+        return path
+
+    def close(self):
+        import rclpy
+        if self._previous_sigint is not None:
+            signal.signal(signal.SIGINT, self._previous_sigint)
+            self._previous_sigint = None
+        self.executor.shutdown()
+        self.node.destroy_node()
+        if self.context.ok():
+            rclpy.shutdown(context=self.context)
+
+
+class DemoSystem:
+    """The three nodes as processes plus the recorder; a context manager."""
+
+    def __init__(self, scenario: str, coupling: str = "learnt", log_dir: Path = Path("out/demo/logs"),
+                 domain: Optional[int] = None, controller_args: Sequence[str] = (),
+                 sim_args: Sequence[str] = (), approach_time: float = 15.0,
+                 topics: Optional[Sequence[str]] = None):
+        self.scenario_file = scenario_path(scenario)
+        self.scene: Scene = load_scene(self.scenario_file)
+        self.coupling = coupling
+        self.env = ros_environment(domain)
+        self.domain = int(self.env["ROS_DOMAIN_ID"])
+        self.supervisor = ProcessSupervisor(self.env, log_dir)
+        self.commands = {
+            "iiwa_sim": [executable("iiwa_sim"), "--ros-args", "--params-file", str(config_path("iiwa_sim.yaml")),
+                         *sim_args],
+            "dmp_controller": [executable("dmp_controller"), "--ros-args", "--params-file",
+                               str(config_path("controller.yaml")),
+                               *controller_overrides(coupling, self.scene.duration), *controller_args],
+            "obstacle_scenario": [executable("obstacle_scenario"), "--ros-args", "--params-file",
+                                  str(config_path("obstacle_scenario.yaml")), "-p",
+                                  f"scenario:={self.scenario_file}", "-p", f"approach_time:={approach_time}"],
+        }
+        self.recorder: Optional[Recorder] = None
+        # fewer topics, less recorder load on the two cores the nodes share (tests need no joint_states)
+        self.topics = TOPICS if topics is None else {name: TOPICS[name] for name in topics}
+
+    # ------------------------------------------------------------ life cycle
+    def __enter__(self):
+        try:
+            self.recorder = Recorder(self.domain, self.topics)
+            for name in ("iiwa_sim", "dmp_controller"):
+                self.supervisor.start(name, self.commands[name])
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def close(self):
+        self.supervisor.close()
+        if self.recorder is not None:
+            self.recorder.close()
+            self.recorder = None
+
+    def start_scenario(self):
+        self.supervisor.start("obstacle_scenario", self.commands["obstacle_scenario"])
+
+    def check_alive(self):
+        for child in self.supervisor.children.values():
+            if not child.alive:
+                raise SystemRunError(f"{child.name} exited with code {child.process.returncode}; its log "
+                                f"({child.log_path}):\n{child.log_tail()}")
+
+    def wait_ready(self, topics: Dict[str, str], timeout: float = 60.0):
+        """Each ``topic`` (-> the node that publishes it) has a message within ``timeout`` s."""
+        start = time.monotonic_ns()
+
+        def ready():
+            self.check_alive()
+            return all(self.recorder.newest(topic) >= start for topic in topics)
+
+        if not wait_for(ready, timeout, poll=lambda: self.recorder.spin(0.02)):
+            missing = [f"{node} ({topic})" for topic, node in topics.items() if self.recorder.since(topic, start) == 0]
+            logs = "\n".join(f"--- {c.name}:\n{c.log_tail(8)}" for c in self.supervisor.children.values())
+            raise SystemRunError(f"not ready after {timeout:.0f} s: no message from {', '.join(missing)}\n{logs}")
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        """Record until ``predicate()`` (no liveness check: for runs that kill a node on purpose)."""
+        return wait_for(predicate, timeout, poll=lambda: self.recorder.spin(0.005))
+
+    def scenario_time(self) -> float:
+        msg = self.recorder.latest("/obstacle_scenario/scenario_time")
+        return -1.0 if msg is None else float(msg.data)
+
+    def movement_over(self) -> bool:
+        """The controller's latest status says its movement ended (not moving, not paused)."""
+        msg = self.recorder.latest("/status")
+        mode = next((kv.value for kv in msg.values if kv.key == "mode"), None) if msg is not None else None
+        return mode not in (None, "moving", "paused")
+
+    def run(self, settle: float = 2.0, timeout: float = 120.0, progress: Callable[[str], None] = None,
+            overtime: float = 20.0):
+        """Start the scenario and record until ``settle`` s after its movement should
+        have ended -- and, on a machine so busy that the movement took longer (a
+        slower loop, pauses for a stale state), until the controller reports it
+        over, at most ``overtime`` s more."""
+        say = progress or (lambda message: None)
+        self.wait_ready({"/ee_state": "iiwa_sim", "/status": "dmp_controller"})
+        say("iiwa_sim and dmp_controller are up; starting obstacle_scenario")
+        self.start_scenario()
+        self.wait_ready({"/obstacle_scenario/scenario_time": "obstacle_scenario"})
+        end_time = self.scene.duration + settle
+        started = {"said": False, "late": False}
+
+        def done():
+            self.check_alive()
+            t = self.scenario_time()
+            if t >= 0 and not started["said"]:
+                started["said"] = True
+                say(f"the arm is at the start: scenario {self.scene.name} runs for {end_time:.1f} s")
+            if t < end_time:
+                return False
+            if self.movement_over() or t >= end_time + overtime:
+                return True
+            if not started["late"]:
+                started["late"] = True
+                say("the movement is still running (a busy machine): waiting for it to end")
+            return False
+
+        if not wait_for(done, timeout, poll=lambda: self.recorder.spin(0.02)):
+            raise SystemRunError(f"scenario {self.scene.name} did not finish within {timeout:.0f} s "
+                            f"(scenario time {self.scenario_time():.2f} s)")
+
+
+# ------------------------------------------------------------------ analysis
+@dataclass
+class DemoResult:
+    scenario: str
+    coupling: str
+    goal: np.ndarray
+    t: np.ndarray                 # ee_state receive times, s, scenario time
+    ee: np.ndarray                # (T, 3)
+    clearance_t: np.ndarray
+    clearance: np.ndarray         # arm-obstacle clearance, m (finite samples only)
+    coupling_t: np.ndarray
+    coupling_norm: np.ndarray
+    nominal: np.ndarray           # (N, 3) the DMP's path without coupling
+    contacts: int
+    goal_error: float
+    min_clearance: float
+    reached_at: float             # s after scenario start; nan if never within 1 cm
+    loop: Dict[str, str] = field(default_factory=dict)
+    stale_events: int = 0
+    obstacles: list = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.contacts == 0 and self.goal_error < 0.01 and self.min_clearance > 0.0
+
+    def summary_row(self) -> dict:
+        return {"scenario": self.scenario, "coupling": self.coupling, "success": self.success,
+                "goal_error_mm": round(1000 * self.goal_error, 2),
+                "min_clearance_mm": round(1000 * self.min_clearance, 1) if np.isfinite(self.min_clearance) else None,
+                "contacts": self.contacts,
+                "reached_s": None if not np.isfinite(self.reached_at) else round(self.reached_at, 2),
+                # the loop statistics of the scenario's movement, from its start (controller status)
+                "rate_hz": self.loop.get("movement_rate_hz"), "period_p99_ms": self.loop.get("period_p99_ms"),
+                "missed_ticks": self.loop.get("missed_ticks"), "overruns": self.loop.get("overruns"),
+                "stale_events": self.stale_events}
+
+
+def nominal_path(scene: Scene, coupling: str, dt: float = 0.002) -> np.ndarray:
+    """What the controller's DMP does from start to goal without any coupling."""
+    from dmp_obstacle_avoidance.dmp import DMP
+    from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model_file
+    dmp = None
+    if coupling == "learnt" and default_model_path().is_file():
+        dmp, _ = load_model_file(default_model_path())
+    dmp = dmp or DMP.minimum_jerk(1.0)
+    return dmp.rollout(dt=dt, y0=scene.start, goal=scene.goal, tau=scene.duration,
+                       duration=1.5 * scene.duration).y
+
+
+def analyse(system: DemoSystem) -> DemoResult:
+    rec, scene = system.recorder, system.scene
+    times = rec.decoded("/obstacle_scenario/scenario_time")
+    started = [(t, m.data) for t, m in times if m.data >= 0]
+    t0 = started[0][0] - started[0][1] if started else (times[0][0] if times else 0.0)
+    ee = rec.decoded("/ee_state")
+    t = np.array([s for s, _ in ee]) - t0
+    y = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in ee])
+    clearance = [(s - t0, m.data) for s, m in rec.decoded("/clearance") if np.isfinite(m.data) and s >= t0]
+    status = [(s - t0, {kv.key: kv.value for kv in m.values}) for s, m in rec.decoded("/status")]
+    after = [(s, v) for s, v in status if s >= 0]
+    contacts = max([m.data for s, m in rec.decoded("/contacts") if s >= t0] or [0])
+    goal_error = float(np.linalg.norm(y[-1] - scene.goal)) if len(y) else float("inf")
+    moving = t >= 0
+    near = np.linalg.norm(y - scene.goal, axis=1) < 0.01
+    reached = float("nan")
+    if np.any(near & moving):
+        far_after = np.nonzero(moving & ~near)[0]
+        first = np.nonzero(near & moving & (np.arange(len(t)) > (far_after[-1] if len(far_after) else -1)))[0]
+        reached = float(t[first[0]]) if len(first) else float("nan")
+    stale = sum(1 for (_, a), (_, b) in zip(after, after[1:])
+                if b.get("stale_ee_state") == "true" and a.get("stale_ee_state") != "true")
+    # each obstacle drawn where it came closest to the executed path
+    obstacles = []
+    for timed in scene.obstacles:
+        best = None
+        for ti, yi in zip(t[moving][::20], y[moving][::20]):
+            ob = timed.at(ti)
+            if ob is not None:
+                d = float(ob.signed_distance(yi))
+                if best is None or d < best[0]:
+                    best = (d, ob)
+        if best is not None:
+            obstacles.append(best[1])
+    return DemoResult(
+        scenario=scene.name, coupling=system.coupling, goal=scene.goal, t=t, ee=y,
+        clearance_t=np.array([c[0] for c in clearance]), clearance=np.array([c[1] for c in clearance]),
+        coupling_t=np.array([s for s, _ in after]),
+        coupling_norm=np.array([float(v.get("coupling_norm", "nan")) for _, v in after]),
+        nominal=nominal_path(scene, system.coupling), contacts=int(contacts), goal_error=goal_error,
+        min_clearance=float(min((c[1] for c in clearance), default=float("inf"))), reached_at=reached,
+        loop=status[-1][1] if status else {}, stale_events=stale, obstacles=obstacles)
+
+
+def write_outputs(result: DemoResult, system: DemoSystem, out: Path, bag: bool = True) -> Path:
+    from dmp_obstacle_avoidance.tools import plotting
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    moving = result.t >= -0.5
+    plotting.plot_paths(out / "path.png", runs={"nominal DMP (no coupling)": result.nominal,
+                                                f"executed end effector ({result.coupling})": result.ee[moving]},
+                        obstacles=result.obstacles, title=f"{result.scenario}: executed path on the iiwa")
+    plotting.plot_clearance(out / "clearance.png", {"arm-obstacle clearance": (result.clearance_t, result.clearance)},
+                            extra={"|C_t|": (result.coupling_t, result.coupling_norm)},
+                            extra_label="coupling |C_t| [m/s^2]")
+    bag_path = system.recorder.write_bag(out / "bag") if bag else None
+    row = result.summary_row()
+    lines = [f"# Demo: {result.scenario}", "",
+             f"Scenario file: `{system.scenario_file}`  ",
+             f"Coupling: {result.coupling}; nodes: iiwa_sim, dmp_controller, obstacle_scenario "
+             f"(separate processes, ROS_DOMAIN_ID {system.domain})", "",
+             f"**{'Success' if result.success else 'FAILED'}**: goal error {row['goal_error_mm']} mm, "
+             f"minimum arm clearance {row['min_clearance_mm']} mm, contacts {result.contacts}, "
+             f"reached the goal {row['reached_s']} s after the scenario started.", "",
+             "| measure | value |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in row.items()]
+    lines += ["", "## Controller loop during the movement (from its start; last status)", "",
+              "| key | value |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in result.loop.items()
+              if k in ("backend", "movement_rate_hz", "movement_ticks", "period_median_ms", "period_p99_ms",
+                       "missed_ticks", "overruns", "pauses", "total_missed_ticks", "limits_hit", "refused")]
+    lines += ["", "![path](path.png)", "", "![clearance](clearance.png)", ""]
+    if bag_path is not None:
+        lines += [f"Recording: `{bag_path.name}/` (rosbag2, MCAP): `ros2 bag play {bag_path}`", ""]
+    (out / "report.md").write_text("\n".join(lines))
+    return out / "report.md"
+
+
+def run_scenario(scenario: str, out: Path, coupling: str = "learnt", bag: bool = True,
+                 domain: Optional[int] = None, progress: Callable[[str], None] = None,
+                 timeout: float = 120.0) -> DemoResult:
+    say = progress or (lambda message: None)
+    out = Path(out)
+    with DemoSystem(scenario, coupling, log_dir=out / "logs", domain=domain) as system:
+        say(f"{system.scene.name}: starting iiwa_sim and dmp_controller ({coupling} coupling, "
+            f"ROS_DOMAIN_ID {system.domain})")
+        system.run(timeout=timeout, progress=say)
+        system.supervisor.stop_all()
+        result = analyse(system)
+        write_outputs(result, system, out, bag=bag)
+    return result
