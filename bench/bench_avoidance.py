@@ -1,99 +1,53 @@
-"""Avoidance quality over seeded random scenes (JSON lines).
+"""Avoidance quality over seeded random scenes (JSON lines), through the node's tick.
 
-Every scene: a start and goal in the iiwa's workspace, a duration, one obstacle
-(sphere, ellipsoid, box or cylinder; 3-10 cm; appearing at 0-25 % of the
-movement, >= 5 cm from the hand then; a quarter of them moving across the
-path) placed so that the *nominal* path (no coupling) runs into it. Per coupling, over all scenes:
-success rate (no contact and goal within 1 cm), minimum clearance, path-length
-overhead over the nominal path, peak acceleration -- reported together,
-because a large enough steering gain always avoids; what matters is avoiding
-with a small detour and bounded acceleration.
+Scenes: ``control.random_scenes`` (4 posed shapes -- sphere radius 3-8 cm,
+ellipsoid semi-axes 3-9 cm, cylinder radius 2-5 cm and height 10-30 cm, box
+edges 4-14 cm; starts and goals 0.3-0.7 m apart in x 0.35-0.65, y -0.4-0.4,
+z 0.25-0.65; durations 1-2.5 s; appearing up to 35 % into the movement, 20 %
+moving up to 0.1 m/s; every nominal path hits its obstacle). Success is
+counted over the *fair* scenes (the nominal path at least 3 cm from the
+obstacle when it appears); the others are reported apart.
 
-Couplings: the shipped learnt model (cylinders routed to the hand-tuned term,
-as the controller does) and the learnt model alone; hand-tuned eq. 5.1b
-(thesis gammas 1000/1000/10 and the controller's 4000/4000/40); the Pastor
-steering term alone (eq. 4.1f, obstacle centre) at gains 500-4000.
+Every run is ``control.rollout.rollout_scene`` -- ``ReactiveController.tick`` at
+1 kHz with a perfect tracker, the shipped ``ControllerConfig`` (limits,
+inflation, coupling safety, barrier) -- so the figures are the node's.
+Configurations: the shipped default controller (learnt model, cylinders
+hand-tuned, barrier on); the learnt model alone and the hand-tuned eq. 5.1b
+alone (barrier off); the barrier alone (no coupling); the Pastor steering term
+at gamma 1,000 and 10,000 (barrier off).
 
-Offline with ``dmp-oa rollout``'s unroller (``--scenes``, default 200), then a
-smaller set through the simulator with all three nodes (``--sim-scenes``,
-default 5; learnt, hand-tuned, none).
-Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 200] [--sim-scenes 5]``.
+Per configuration and per shape: success (no contact of the controlled point
+with the obstacle and goal error < 1 cm), contacts, goal misses, minimum
+clearance, median / p90 path overhead (path length over the nominal path's),
+median / p90 peak acceleration, NaN runs. ``overhead_lower_bound`` is, per
+scene, the shortest path around the obstacle's inscribed sphere grown by the
+tool's inflation and the barrier margin (static, at its appearance pose):
+no avoidance that keeps the inflated tool clear can do better.
+
+Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--workers 2]``
+(the controller defaults were tuned on ``random_scenes.TUNING_SEED`` only).
 """
 import argparse
-import tempfile
-from pathlib import Path
+import math
+import multiprocessing
+import time
 
 import numpy as np
-import yaml
 from _common import emit
 
-from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety, steering_term
-from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model_file, route_by_shape
-from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
-from dmp_obstacle_avoidance.coupling.unroll import unroll_scene
-from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
+from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
+from dmp_obstacle_avoidance.control.random_scenes import SHAPES, TUNING_SEED, clearance_along, random_scenes
+from dmp_obstacle_avoidance.control.rollout import rollout_scene
+from dmp_obstacle_avoidance.coupling import CouplingModel, steering_term
+from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model_file
 
-SHAPES = ("sphere", "ellipsoid", "box", "cylinder")
-
-
-def make_obstacle(kind, centre, size, velocity):
-    if kind == "sphere":
-        return Sphere(centre, size, velocity=velocity)
-    if kind == "ellipsoid":
-        return Ellipsoid(centre, [size, 0.7 * size, 1.2 * size], velocity=velocity)
-    if kind == "box":
-        return Box(centre, [2 * size, 1.6 * size, 1.4 * size], velocity=velocity)
-    return Cylinder(centre, 0.7 * size, 0.5, velocity=velocity)
-
-
-def random_scenes(n, seed, dmp, box=((0.40, -0.35, 0.38), (0.65, 0.35, 0.58))):
-    """``n`` scenes whose nominal path runs into the obstacle."""
-    rng = np.random.default_rng(seed)
-    lo, hi = np.array(box[0]), np.array(box[1])
-    scenes = []
-    while len(scenes) < n:
-        start, goal = rng.uniform(lo, hi), rng.uniform(lo, hi)
-        if np.linalg.norm(goal - start) < 0.3:
-            continue
-        duration = float(rng.uniform(1.0, 3.0))
-        nominal = dmp.rollout(dt=0.004, y0=start, goal=goal, tau=duration, duration=duration)
-        kind = SHAPES[len(scenes) % 4]
-        size = float(rng.uniform(0.03, 0.10))
-        k = int(rng.uniform(0.35, 0.65) * len(nominal.t))
-        appear = float(rng.uniform(0.0, 0.25) * duration)
-        moving = rng.uniform() < 0.25
-        velocity = np.zeros(3)
-        centre = nominal.y[k] + rng.normal(0.0, 0.3 * size, 3)
-        if moving:  # crosses the path: starts off to one side, reaches the path at the nominal time
-            side = np.cross([0.0, 0.0, 1.0], goal - start)
-            side /= np.linalg.norm(side)
-            speed = float(rng.uniform(0.05, 0.15))
-            velocity = -speed * side
-            centre = centre + speed * (nominal.t[k] - appear) * side
-        timed = TimedObstacle(make_obstacle(kind, centre, size, velocity), appear)
-        scene = Scene(start, goal, duration, [timed], name=f"random_{len(scenes)}")
-        hits = clearance_along(timed, nominal.t, nominal.y).min() < 0
-        # reactive, not clairvoyant: at its appearance the obstacle is >= 5 cm from the hand
-        at_appear = nominal.y[np.searchsorted(nominal.t, appear).clip(max=len(nominal.t) - 1)]
-        if hits and timed.at(appear).signed_distance(at_appear) > 0.05 \
-                and timed.at(duration).signed_distance(goal) > 0.03:
-            scenes.append(scene)
-    return scenes
-
-
-def clearance_along(timed, t, y):
-    """Signed distance of each ``y[i]`` to ``timed`` at ``t[i]`` (inf while absent), in one batch:
-    a constant-velocity obstacle at ``t`` is the one at ``appear`` shifted by ``v (t - appear)``."""
-    present = (t >= timed.appear) & (t < timed.vanish)
-    out = np.full(len(t), np.inf)
-    if np.any(present):
-        shifted = y[present] - np.outer(t[present] - timed.appear, timed.obstacle.velocity)
-        out[present] = timed.obstacle.signed_distance(shifted)
-    return out
+CONFIGS = ("shipped default controller", "learnt alone", "hand-tuned alone", "barrier alone",
+           "Pastor gamma 1000", "Pastor gamma 10000")
 
 
 class Pastor:
-    """The steering term alone, at the obstacle centre (the baseline of ch. 4)."""
+    """The steering term alone, at the obstacle centre (eq. 4.1f)."""
 
     def __init__(self, gamma):
         self.gamma = gamma
@@ -105,107 +59,126 @@ class Pastor:
         return c
 
 
-def path_metrics(scene, traj, nominal_length):
-    finite = np.all(np.isfinite(traj.y))
-    clearance = min(float(clearance_along(timed, traj.t, traj.y).min()) for timed in scene.obstacles) \
-        if finite else -np.inf
-    goal_error = float(np.linalg.norm(traj.y[-1] - scene.goal)) if finite else np.inf
-    length = float(np.linalg.norm(np.diff(traj.y, axis=0), axis=1).sum()) if finite else np.inf
-    peak = float(np.linalg.norm(traj.ydd, axis=1).max()) if finite else np.inf
-    return {"success": bool(clearance > 0 and goal_error < 0.01), "clearance": clearance,
-            "overhead": length / nominal_length - 1.0, "peak_acc": peak}
-
-
-def summarise(rows):
-    ok = [r for r in rows if r["success"]]
-    return {"scenes": len(rows), "success_rate": round(len(ok) / len(rows), 3),
-            "min_clearance_mm_median": round(1000 * float(np.median([r["clearance"] for r in rows])), 1),
-            "min_clearance_mm_worst": round(1000 * float(min(r["clearance"] for r in rows)), 1),
-            "path_overhead_pct_median": round(100 * float(np.median([r["overhead"] for r in rows])), 2),
-            "path_overhead_pct_of_successes": round(100 * float(np.median([r["overhead"] for r in ok])), 2)
-            if ok else None,
-            "peak_acc_median": round(float(np.median([r["peak_acc"] for r in rows])), 2),
-            "peak_acc_p95": round(float(np.percentile([r["peak_acc"] for r in rows], 95)), 2)}
-
-
-def offline(n_scenes, seed, model_path=None, only_learnt=False):
-    dmp, learnt = load_model_file(model_path or default_model_path())
-    safety = CouplingSafety(max_norm=100.0, project_orthogonal=True)
-    hand = CouplingModel.hand_tuned(safety=safety)
-    couplings = {
-        "learnt (shipped: cylinders hand-tuned)": route_by_shape(learnt, hand),
-        "learnt alone": learnt,
-        "hand-tuned 5.1b gamma 1000": hand,
-        "hand-tuned 5.1b gamma 4000": CouplingModel.hand_tuned(gamma=(4000.0, 4000.0, 40.0), safety=safety),
-        **{f"Pastor gamma {g:g}": Pastor(g) for g in (500.0, 1000.0, 2000.0, 4000.0)},
-        "none": None,
+def configurations():
+    choice = build_coupling()
+    _, learnt = load_model_file(default_model_path(), choice.coupling.safety)
+    off = ControllerConfig(barrier=False)
+    return choice.dmp, {
+        "shipped default controller": (choice.coupling, ControllerConfig()),
+        "learnt alone": (learnt, off),
+        "hand-tuned alone": (CouplingParameters().hand_tuned(), off),
+        "barrier alone": (CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)), ControllerConfig()),
+        "Pastor gamma 1000": (Pastor(1000.0), ControllerConfig(barrier=False, backend="numpy")),
+        "Pastor gamma 10000": (Pastor(10000.0), ControllerConfig(barrier=False, backend="numpy")),
     }
-    if only_learnt:
-        couplings = {k: v for k, v in couplings.items() if k.startswith("learnt")}
-    scenes = random_scenes(n_scenes, seed, dmp)
-    rows = {name: [] for name in couplings}
-    for scene in scenes:
-        nominal = unroll_scene(dmp, None, scene, dt=0.002)
-        nominal_length = float(np.linalg.norm(np.diff(nominal.y, axis=0), axis=1).sum())
-        for name, model in couplings.items():
-            traj = unroll_scene(dmp, model, scene, dt=0.002, settle=1.0 + 0.5 * scene.duration)
-            row = path_metrics(scene, traj, nominal_length)
-            row["shape"] = scene.obstacles[0].obstacle.kind
-            rows[name].append(row)
-    for name, r in rows.items():
-        emit("avoidance_offline", coupling=name, seed=seed, **summarise(r))
-        for kind in SHAPES:
-            per = [x for x in r if x["shape"] == kind]
-            emit("avoidance_offline_by_shape", coupling=name, shape=kind,
-                 success_rate=round(sum(x["success"] for x in per) / len(per), 3), scenes=len(per))
 
 
-def through_simulator(n_scenes, seed):
-    from dmp_obstacle_avoidance.dmp import DMP
-    from dmp_obstacle_avoidance.tools.system_run import DemoSystem, analyse
-    dmp, _ = load_model_file(default_model_path())
-    scenes = random_scenes(n_scenes, seed + 1, dmp, box=((0.45, -0.30, 0.42), (0.60, 0.30, 0.52)))
-    rows = {c: [] for c in ("learnt", "hand_tuned", "none")}
-    with tempfile.TemporaryDirectory() as tmp:
-        for scene in scenes:
-            timed = scene.obstacles[0]
-            entry = {**timed.obstacle.to_dict(), "appear": timed.appear}
-            path = Path(tmp) / f"{scene.name}.yaml"
-            path.write_text(yaml.safe_dump({"start": scene.start.tolist(), "goal": scene.goal.tolist(),
-                                            "duration": scene.duration, "obstacles": [entry]}))
-            nominal = DMP.minimum_jerk(1.0).rollout(dt=0.002, y0=scene.start, goal=scene.goal, tau=scene.duration)
-            nominal_length = float(np.linalg.norm(np.diff(nominal.y, axis=0), axis=1).sum())
-            for coupling in rows:
-                with DemoSystem(str(path), coupling, log_dir=Path(tmp) / "logs") as system:
-                    system.run(timeout=90.0)
-                    system.supervisor.stop_all()
-                    result = analyse(system)
-                moving = result.t >= 0
-                ee = result.ee[moving]
-                length = float(np.linalg.norm(np.diff(ee, axis=0), axis=1).sum())
-                rows[coupling].append({"success": result.success, "clearance": result.min_clearance,
-                                       "overhead": length / nominal_length - 1.0, "peak_acc": float("nan"),
-                                       "contacts": result.contacts})
-    for coupling, r in rows.items():
-        s = summarise(r)
-        s.pop("peak_acc_median"), s.pop("peak_acc_p95")
-        emit("avoidance_simulator", coupling=coupling, seed=seed, arm_clearance=True,
-             contacts_total=sum(x["contacts"] for x in r), **s)
+def inscribed_radius(ob) -> float:
+    kind = ob.kind
+    if kind == "sphere":
+        return ob.radius
+    if kind == "ellipsoid":
+        return float(min(ob.semi_axes))
+    if kind == "cylinder":
+        return min(ob.radius, ob.height / 2)
+    return float(min(ob.half))
+
+
+def detour_lower_bound(start, goal, center, radius) -> float:
+    """Shortest path from start to goal around a ball, over the straight distance, minus 1."""
+    straight = float(np.linalg.norm(goal - start))
+    d = goal - start
+    s = float(np.clip((center - start) @ d / (d @ d), 0.0, 1.0))
+    if np.linalg.norm(start + s * d - center) >= radius:
+        return 0.0
+    a, b = np.linalg.norm(start - center), np.linalg.norm(goal - center)
+    if a <= radius or b <= radius:
+        return float("nan")
+    angle = math.acos(float(np.clip((start - center) @ (goal - center) / (a * b), -1.0, 1.0)))
+    arc = angle - math.acos(radius / a) - math.acos(radius / b)
+    length = math.sqrt(a * a - radius * radius) + math.sqrt(b * b - radius * radius) + radius * max(arc, 0.0)
+    return length / straight - 1.0
+
+
+_STATE = {}
+
+
+def _init():
+    _STATE["dmp"], _STATE["configs"] = configurations()
+
+
+def run_scene(item):
+    rs_index, rs = item
+    dmp, configs = _STATE["dmp"], _STATE["configs"]
+    timed = rs.scene.obstacles[0]
+    nominal_length = float(np.linalg.norm(np.diff(rs.nominal_y, axis=0), axis=1).sum())
+    inflation = ControllerConfig().obstacle_inflation + ControllerConfig().barrier_margin
+    rows = {}
+    for name, (coupling, config) in configs.items():
+        run = rollout_scene(rs.scene, coupling, dmp, config)
+        finite = bool(np.all(np.isfinite(run.y)))
+        clearance = float(clearance_along(timed, run.t, run.y).min()) if finite else -np.inf
+        goal_error = float(np.linalg.norm(run.y[-1] - rs.scene.goal)) if finite else np.inf
+        length = float(np.linalg.norm(np.diff(run.y, axis=0), axis=1).sum()) if finite else np.inf
+        rows[name] = {"success": clearance > 0 and goal_error < 0.01, "contact": clearance <= 0,
+                      "miss": goal_error >= 0.01, "clearance": clearance, "nan": not finite,
+                      "overhead": length / nominal_length - 1.0,
+                      "peak_acc": float(np.linalg.norm(run.ydd, axis=1).max()) if finite else np.inf,
+                      "barrier_ticks": int(run.limit_counts.get("barrier", 0))}
+    bound = detour_lower_bound(rs.scene.start, rs.scene.goal, timed.obstacle.center,
+                               inscribed_radius(timed.obstacle) + inflation)
+    return rs_index, rs.shape, rs.fair, bound, rows
+
+
+def summary(rows):
+    if not rows:
+        return {"scenes": 0}
+    ov = np.array([r["overhead"] for r in rows])
+    pk = np.array([r["peak_acc"] for r in rows])
+    return {"scenes": len(rows), "success_rate": round(sum(r["success"] for r in rows) / len(rows), 4),
+            "contacts": sum(r["contact"] for r in rows), "goal_misses": sum(r["miss"] for r in rows),
+            "nan_runs": sum(r["nan"] for r in rows),
+            "min_clearance_mm": round(1000 * min(r["clearance"] for r in rows), 1),
+            "overhead_pct_median": round(100 * float(np.median(ov)), 2),
+            "overhead_pct_p90": round(100 * float(np.percentile(ov, 90)), 2),
+            "peak_acc_median": round(float(np.median(pk)), 2), "peak_acc_p90": round(float(np.percentile(pk, 90)), 2)}
 
 
 def main():
     parser = argparse.ArgumentParser()
-    parser.add_argument("--scenes", type=int, default=200)
-    parser.add_argument("--sim-scenes", type=int, default=5)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--model", help="a learnt model file instead of the default one (offline only)")
-    parser.add_argument("--only-learnt", action="store_true", help="offline: the learnt couplings only")
+    parser.add_argument("--scenes", type=int, default=500)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
+    if args.seed == TUNING_SEED:
+        raise SystemExit(f"seed {TUNING_SEED} is the one the defaults were tuned on: judge on another")
     if not default_model_path().is_file():
         raise SystemExit(f"no default model at {default_model_path()}: run `make model`")
-    offline(args.scenes, args.seed, args.model, args.only_learnt)
-    if args.sim_scenes > 0:
-        through_simulator(args.sim_scenes, args.seed)
+    started = time.monotonic()
+    dmp, _ = configurations()
+    nominal_config = ControllerConfig(barrier=False)
+    zero = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
+
+    def nominal(scene):
+        run = rollout_scene(scene, zero, dmp, nominal_config, settle=0.0)
+        return run.t, run.y
+    scenes = random_scenes(args.scenes, args.seed, nominal)
+    with multiprocessing.Pool(args.workers, initializer=_init) as pool:
+        results = sorted(pool.imap_unordered(run_scene, list(enumerate(scenes)), chunksize=4))
+    fair = [r for r in results if r[2]]
+    bounds = np.array([r[3] for r in fair if np.isfinite(r[3])])
+    emit("avoidance_scenes", seed=args.seed, scenes=len(results), fair=len(fair), unfair=len(results) - len(fair),
+         moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
+         overhead_lower_bound_pct_median=round(100 * float(np.median(bounds)), 2),
+         overhead_lower_bound_pct_p90=round(100 * float(np.percentile(bounds, 90)), 2),
+         seconds=round(time.monotonic() - started, 1))
+    for name in CONFIGS:
+        emit("avoidance", configuration=name, seed=args.seed, **summary([r[4][name] for r in fair]))
+        for kind in SHAPES:
+            emit("avoidance_by_shape", configuration=name, shape=kind,
+                 **summary([r[4][name] for r in fair if r[1] == kind]))
+        unfair = [r[4][name] for r in results if not r[2]]
+        emit("avoidance_unfair", configuration=name, **summary(unfair))
 
 
 if __name__ == "__main__":

@@ -20,6 +20,12 @@ dmp_controller:
     phase_stop_gain: 0.0
     max_velocity: 1.0
     max_acceleration: 10.0
+    max_jerk: 1000.0            # m/s^3: no acceleration steps (an obstacle appearing); 0 = none
+    barrier: true               # collision barrier: the setpoint stays outside every inflated obstacle
+    barrier_margin: 0.005       # m beyond the inflated surface
+    barrier_k0: 100.0           # h'' + k1 h' + k0 h >= 0 (Nguyen & Sreenath 2016), lambda^2 ...
+    barrier_k1: 20.0            # ... and 2 lambda: a double pole at -10 /s
+    barrier_slide: 1.0          # blocked push -> sliding around the obstacle (no deadlock behind it)
     workspace_min: [-0.9, -0.9, 0.05]
     workspace_max: [0.9, 0.9, 1.2]
     ee_timeout: 0.05            # s: stale ee_state -> pause the movement (DMP frozen), brake the setpoint;

@@ -144,7 +144,10 @@ def _bound_for_weight(row, y, weight, radius=10.0, band=1.0):
 
 
 def _run_pair(coupling, obstacles_at, seconds=3.0, dt=0.001, measured=False, on_tick=None, **config):
-    """Tick both backends side by side on the same inputs; obstacles_at(i) -> {key: obstacle} updates."""
+    """Tick both backends side by side on the same inputs; obstacles_at(i) -> {key: obstacle} updates.
+    The collision barrier is off unless asked for: while it binds, the command slides along the
+    barrier condition, whose switching amplifies the last bits of C_t (see the barrier's own test)."""
+    config.setdefault("barrier", False)
     runs = []
     for backend in ("numpy", "compiled"):
         c = ReactiveController(coupling=coupling, config=ControllerConfig(backend=backend, **config))
@@ -220,3 +223,46 @@ def test_controller_backends_agree_in_the_influence_band_and_at_the_limits():
     _assert_runs_equal(runs)
     flags = {r[4] for r in runs[1]}
     assert len(flags) > 2  # acceleration, velocity and workspace limits acted on the way
+
+
+def test_barrier_filters_agree():
+    """control.barrier (numpy) and compiled.barrier on random states near every shape, with one to
+    four obstacles, moving or not: the same filtered acceleration and flags."""
+    from dmp_obstacle_avoidance.compiled.barrier import ACTIVATION as compiled_activation, barrier_filter
+    from dmp_obstacle_avoidance.control.barrier import ACTIVATION, BarrierConfig, filter_acceleration
+    assert compiled_activation == ACTIVATION
+    rng = np.random.default_rng(21)
+    config = BarrierConfig(margin=0.005, k0=100.0, k1=20.0)
+    acted = braked = 0
+    for trial in range(400):
+        obstacles = [random_obstacle(rng, kind, center=rng.uniform([0.4, -0.1, 0.4], [0.6, 0.1, 0.6]))
+                     for kind in rng.choice(["sphere", "ellipsoid", "cylinder", "box"], rng.integers(1, 5))]
+        obstacles = [ob.moved(velocity=rng.normal(0, 0.1, 3)) if rng.random() < 0.3 else ob for ob in obstacles]
+        target = obstacles[0]
+        y = target.closest_point(target.center + rng.normal(0, 1, 3)) + rng.normal(0, 0.03, 3)
+        yd = rng.normal(0, 0.5, 3) + 0.5 * (target.center - y) / np.linalg.norm(target.center - y)
+        a_nominal = rng.normal(0, 4, 3)
+        goal = rng.uniform([0.3, -0.3, 0.3], [0.7, 0.3, 0.7]) if trial % 4 else target.center + (target.center - y)
+        ref, ref_flags = filter_acceleration(a_nominal, y, yd, obstacles, config, 10.0, goal=goal)
+        pob = PackedObstacles(obstacles, pack_coupling(_models()["routed"]))
+        acc = a_nominal.copy()
+        flags = barrier_filter(acc, y, yd, goal, pob.oi, pob.of, pob.n, config.margin, config.k0, config.k1,
+                               config.slide, ACTIVATION, 10.0)
+        np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-9, err_msg=f"trial {trial}")
+        assert flags == int(ref_flags), trial
+        acted += bool(flags)
+        braked += bool(flags & 256)
+    assert acted > 100 and braked > 5  # both branches compared
+
+
+def test_controller_backends_agree_with_the_barrier():
+    rng = np.random.default_rng(1)
+    ob = random_obstacle(rng, "sphere", center=np.array([0.5, 0.0, 0.52]))
+    runs = _run_pair(_models()["routed"], lambda i: {("s", 0): ob} if i == 300 else {}, barrier=True)
+    a, b = runs
+    assert sum(bool(x[4] & 128) for x in a) > 100  # the barrier bound for a while
+    for i, (x, y) in enumerate(zip(a, b)):
+        # once the barrier binds, 1e-12 differences in C_t are amplified along its switching: 1e-8 m
+        np.testing.assert_allclose(x[0], y[0], rtol=0, atol=1e-8, err_msg=f"tick {i}")
+        np.testing.assert_allclose(x[1], y[1], rtol=0, atol=1e-7, err_msg=f"tick {i}")
+        assert x[5] == y[5]

@@ -105,8 +105,11 @@ def test_stale_measurement_pauses_within_100_ms_and_resumes_the_same_movement():
     sps = run(c, 5.0, t0=0.8)
     assert c.movement_index == movement and c.pauses == 1  # the same movement, resumed
     assert np.linalg.norm(sps[0].position - held) < 1e-4  # from the held setpoint, no jump
-    acc = np.array([sp.acceleration for sp in sps])
-    assert np.abs(np.diff(acc, axis=0)).max() < 0.5  # and smoothly: no acceleration step at the resume
+    # and smoothly: from rest (zero acceleration) the command ramps at most max_jerk * dt per tick
+    # (the DMP, stopped mid-movement, asks for 5 m/s^2 at once)
+    acc = np.array([np.zeros(3)] + [sp.acceleration for sp in sps])
+    steps = np.linalg.norm(np.diff(acc, axis=0), axis=1)
+    assert steps.max() <= c.config.max_jerk * 0.001 + 1e-9 and np.linalg.norm(acc, axis=1).max() > 4.0
     assert np.linalg.norm(sps[-1].position - GOAL) < 0.003  # arrived
 
 

@@ -15,6 +15,9 @@ class LimitFlag(enum.IntFlag):
     COUPLING_CLAMP = 16       # |C_t| clamped to coupling_max
     COUPLING_NONFINITE = 32   # a non-finite C_t component replaced by 0
     GOAL_REACHED = 64         # not a limit: the movement settled at its goal
+    BARRIER = 128             # the collision barrier changed the acceleration
+    BARRIER_BRAKE = 256       # ... and could not meet its condition within max_acceleration: braking
+    JERK = 512                # the acceleration's change clipped to max_jerk * dt
 
     def __contains__(self, other):
         """``"velocity" in flags`` as well as ``LimitFlag.VELOCITY in flags``."""

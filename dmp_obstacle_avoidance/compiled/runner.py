@@ -12,7 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
-from dmp_obstacle_avoidance.compiled.tick import (CF_COUPLING_MAX, CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
+from dmp_obstacle_avoidance.compiled.barrier import ACTIVATION
+from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_K0, CF_BARRIER_K1,
+                   CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_MAX_JERK, CF_COUPLING_MAX, CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
                    CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH, CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
                    ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD, moving_tick)
@@ -76,6 +78,13 @@ class CompiledTick:
             cfg[CF_SETTLE_SPEED] = config.settle_speed
             cfg[CF_WORKSPACE_MIN:CF_WORKSPACE_MIN + 3] = config.workspace_min
             cfg[CF_WORKSPACE_MAX:CF_WORKSPACE_MAX + 3] = config.workspace_max
+            cfg[CF_MAX_JERK] = config.max_jerk
+            cfg[CF_BARRIER] = float(config.barrier)
+            cfg[CF_BARRIER_MARGIN] = config.barrier_margin
+            cfg[CF_BARRIER_K0] = config.barrier_k0
+            cfg[CF_BARRIER_K1] = config.barrier_k1
+            cfg[CF_BARRIER_ACTIVATION] = ACTIVATION
+            cfg[CF_BARRIER_SLIDE] = config.barrier_slide
             self._needs_measured = config.feature_source == "measured" or config.phase_stop_gain > 0
         obstacles = controller.obstacles()
         if obstacles is not self._obstacle_list:

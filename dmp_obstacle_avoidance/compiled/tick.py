@@ -10,7 +10,8 @@ by ``test/test_compiled.py``. Arrays (all float64 unless noted):
 * ``measured`` (6): measured position and velocity;
 * ``cfg`` (``CF_*``): dt and the controller limits;
 * ``dmp_w`` (D, N), ``dmp_c`` (N), ``dmp_h`` (N), ``dmp_p`` (``DP_*``);
-* the packed coupling models and obstacles of ``compiled.coupling``.
+* the packed coupling models and obstacles of ``compiled.coupling``; the
+  collision barrier of ``compiled.barrier`` (``control.barrier``) on the obstacles.
 
 Returns the limit flags (``limits.LimitFlag`` bits).
 """
@@ -20,6 +21,7 @@ import math
 
 from numba import njit
 
+from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
 from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
 
 ST_Y, ST_YD, ST_YDD, ST_GOAL, ST_GOAL_TARGET, ST_Y0 = 0, 3, 6, 9, 12, 15
@@ -32,11 +34,13 @@ DP_WIDTH = 6
 CF_DT, CF_MAX_VELOCITY, CF_MAX_ACCELERATION, CF_COUPLING_MAX, CF_PROJECT, CF_MEASURED_FEATURES, \
     CF_PHASE_GAIN, CF_INFLUENCE_RADIUS, CF_INFLUENCE_BAND, CF_GOAL_TOLERANCE, CF_SETTLE_SPEED = range(11)
 CF_WORKSPACE_MIN, CF_WORKSPACE_MAX = 11, 14
-CF_WIDTH = 17
+CF_MAX_JERK, CF_BARRIER, CF_BARRIER_MARGIN, CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_ACTIVATION, \
+    CF_BARRIER_SLIDE = range(17, 24)
+CF_WIDTH = 24
 
 # limits.LimitFlag bit values, repeated here so the kernel needs no Python objects
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE, F_COUPLING_CLAMP, F_COUPLING_NONFINITE, \
-    F_GOAL_REACHED = 1, 2, 4, 8, 16, 32, 64
+    F_GOAL_REACHED, F_JERK = 1, 2, 4, 8, 16, 32, 64, 512
 
 
 @njit(cache=True)
@@ -126,22 +130,34 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
         flags |= safety_filter(coupling, yd, cfg[CF_COUPLING_MAX], cfg[CF_PROJECT] != 0.0)
     dmp_step(dmp_w, dmp_c, dmp_h, dmp_p, state, dt, coupling, cfg[CF_PHASE_GAIN], measured[0:3], psi)
 
-    # The limits act on the DMP state itself, so it continues from where the setpoint really is.
+    # The limits act on the DMP state itself, so it continues from where the setpoint really is:
+    # jerk, then acceleration, then the collision barrier (within the acceleration limit), then speed.
     acc = scratch[0:3]
     vel = scratch[3:6]
-    a2 = 0.0
     for j in range(3):
         acc[j] = (state[ST_YD + j] - setpoint[3 + j]) / dt
-        a2 += acc[j] * acc[j]
-    a_norm = math.sqrt(a2)
+    max_jerk = cfg[CF_MAX_JERK]
+    if max_jerk > 0.0:
+        c2 = 0.0
+        for j in range(3):
+            c2 += (acc[j] - setpoint[6 + j]) ** 2
+        size, allowed = math.sqrt(c2), max_jerk * dt
+        if size > allowed:
+            for j in range(3):
+                acc[j] = setpoint[6 + j] + (acc[j] - setpoint[6 + j]) * (allowed / size)
+            flags |= F_JERK
+    a_norm = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
     max_acc = cfg[CF_MAX_ACCELERATION]
-    for j in range(3):
-        vel[j] = state[ST_YD + j]
     if a_norm > max_acc:
         for j in range(3):
             acc[j] = acc[j] * (max_acc / a_norm)
-            vel[j] = setpoint[3 + j] + acc[j] * dt
         flags |= F_ACCELERATION
+    if cfg[CF_BARRIER] != 0.0 and n_obs > 0:
+        flags |= barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3], oi, of,
+                                n_obs, cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_K0], cfg[CF_BARRIER_K1],
+                                cfg[CF_BARRIER_SLIDE], cfg[CF_BARRIER_ACTIVATION], max_acc)
+    for j in range(3):
+        vel[j] = setpoint[3 + j] + acc[j] * dt
     v_norm = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     max_vel = cfg[CF_MAX_VELOCITY]
     if v_norm > max_vel:

@@ -27,6 +27,7 @@ from typing import Hashable, Optional
 import numpy as np
 
 from dmp_obstacle_avoidance.common.limits import LimitFlag
+from dmp_obstacle_avoidance.control.barrier import BarrierConfig, filter_acceleration
 from dmp_obstacle_avoidance.common.vectors import finite_vector3, is_finite_vector3
 from dmp_obstacle_avoidance.control.coupling_factory import DEFAULT_GAMMA, CouplingParameters  # noqa: F401
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
@@ -63,6 +64,12 @@ class ControllerConfig:
     influence_radius: float = 0.4       # m: obstacles farther (bounding sphere) are culled; 0 = never
     influence_band: float = 0.1         # m: their features fade out smoothly over this band
     backend: str = "compiled"           # compiled | numpy (the reference)
+    barrier: bool = True                # the collision barrier (control.barrier) on the acceleration
+    barrier_margin: float = 0.005       # m: kept beyond the inflated surface
+    barrier_k0: float = 100.0           # 1/s^2: h'' + k1 h' + k0 h >= 0 (lambda^2 of a double pole)
+    barrier_k1: float = 20.0            # 1/s (2 lambda)
+    barrier_slide: float = 1.0          # blocked push turned into sliding along the obstacle (no deadlock)
+    max_jerk: float = 1000.0            # m/s^3: clip on the acceleration's change per tick; 0 = none
 
     def __setattr__(self, name, value):
         # a version the controller compares to know when to re-pack its arrays
@@ -77,7 +84,7 @@ class ControllerConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
             setattr(self, name, value)
         for name in ("obstacle_timeout", "phase_stop_gain", "obstacle_inflation", "retarget_radius",
-                     "influence_radius"):
+                     "influence_radius", "barrier_margin", "barrier_k0", "barrier_k1", "barrier_slide", "max_jerk"):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
@@ -90,6 +97,7 @@ class ControllerConfig:
         finite_vector3(self.default_goal, "default_goal")
         if self.feature_source not in ("dmp", "measured"):
             raise ValueError(f"feature_source must be 'dmp' or 'measured', got {self.feature_source!r}")
+        self.barrier = bool(self.barrier)
         if self.backend not in MOVING_STEP:
             raise ValueError(f"backend must be one of {sorted(MOVING_STEP)}, got {self.backend!r}")
         return self
@@ -421,16 +429,28 @@ class ReactiveController:
                 coupling, safety_flags = self.coupling.safety.apply(raw, np.asarray(yd, float))
                 flags |= safety_flags
         y_measured = self.measured_position if c.phase_stop_gain > 0 else None
-        previous_velocity = self.velocity
+        previous_velocity, previous_acceleration = self.velocity, self.acceleration
         self.dmp.step(state, dt, coupling, y_measured=y_measured, alpha_phase=c.phase_stop_gain)
-        # The limits act on the DMP state itself, so it continues from where the setpoint really is.
+        # The limits act on the DMP state itself, so it continues from where the setpoint really is:
+        # jerk, then acceleration, then the collision barrier (within the acceleration limit), then speed.
         velocity = state.yd
         acceleration = (velocity - previous_velocity) / dt
+        if c.max_jerk > 0.0:
+            change = acceleration - previous_acceleration
+            size, allowed = float(np.sqrt(change @ change)), c.max_jerk * dt
+            if size > allowed:
+                acceleration = previous_acceleration + change * (allowed / size)
+                flags |= LimitFlag.JERK
         a_norm = float(np.sqrt(acceleration @ acceleration))
         if a_norm > c.max_acceleration:
             acceleration = acceleration * (c.max_acceleration / a_norm)
-            velocity = previous_velocity + acceleration * dt
             flags |= LimitFlag.ACCELERATION
+        if c.barrier and obstacles:
+            acceleration, barrier_flags = filter_acceleration(acceleration, self.position, previous_velocity,
+                                                              obstacles, self._barrier_config(), c.max_acceleration,
+                                                              goal=state.goal_target)
+            flags |= barrier_flags
+        velocity = previous_velocity + acceleration * dt
         v_norm = float(np.sqrt(velocity @ velocity))
         if v_norm > c.max_velocity:
             velocity = velocity * (c.max_velocity / v_norm)
@@ -446,6 +466,11 @@ class ReactiveController:
                 and v_norm < c.settle_speed:
             flags |= LimitFlag.GOAL_REACHED
         return flags
+
+    def _barrier_config(self) -> BarrierConfig:
+        c = self._config
+        return BarrierConfig(enabled=c.barrier, margin=c.barrier_margin, k0=c.barrier_k0, k1=c.barrier_k1,
+                             slide=c.barrier_slide)
 
     def _moving_step_compiled(self, dt: float) -> int:
         return self._compiled.step(self, dt)

@@ -20,30 +20,22 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.common.limits import LimitFlag
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, frame_matches
-from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER
+from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, controller_config
 from dmp_obstacle_avoidance.ros.params import declare_all
 from dmp_obstacle_avoidance.ros.refusals import Refusals
 from dmp_obstacle_avoidance.ros.runtime import run_node
 
 SPEC = CONTROLLER  # the parameter table (parameter_tables.py): descriptors, defaults, live or restart-only
 
-#: Table names that are ControllerConfig fields of the same name and meaning.
-_CONFIG_FIELDS = tuple(name for name in SPEC if name in ControllerConfig.__dataclass_fields__)
-
-
 def _extra_check(values):
     if any(lo >= hi for lo, hi in zip(values["workspace_min"], values["workspace_max"])):
         return "workspace_min must be below workspace_max on every axis"
     return None
-
-
-def _config_from(values) -> ControllerConfig:
-    return ControllerConfig(**{name: (list(values[name]) if isinstance(values[name], (list, tuple))
-                                      else values[name]) for name in _CONFIG_FIELDS})
 
 
 class LoopStatistics:
@@ -95,7 +87,7 @@ class DmpControllerNode(Node):
         for warning in choice.warnings:
             self.get_logger().warning(warning)
         source = choice.description
-        self.controller = ReactiveController(dmp=choice.dmp, coupling=choice.coupling, config=_config_from(v))
+        self.controller = ReactiveController(dmp=choice.dmp, coupling=choice.coupling, config=controller_config(v))
         started = time.monotonic()
         backend = self.controller.warm_up()  # compile (or load the cached kernel) before the timer starts
         self.warm_up_s = time.monotonic() - started
@@ -146,7 +138,7 @@ class DmpControllerNode(Node):
     def _on_live(self, changed, values):
         """A live parameter changed (already checked against the table)."""
         try:
-            config = _config_from(values).validate()
+            config = controller_config(values).validate()
         except ValueError as exc:
             return str(exc)
         self.controller.config = config  # takes effect on the next tick (obstacle_timeout included)
@@ -262,6 +254,7 @@ class DmpControllerNode(Node):
             "coupling": ",".join(f"{float(v):.6g}" for v in c.last_coupling),
             "limits_hit": ",".join(f"{k}={v}" for k, v in sorted(c.limit_counts.items())),
             "last_limits": ",".join(sp.limits) if sp is not None else "",
+            "barrier_active": str(sp is not None and bool(sp.limit_flags & LimitFlag.BARRIER)).lower(),
             "backend": c.backend,
             "rate_hz": f"{self.values['rate_hz']:.1f}", "achieved_rate_hz": f"{self.achieved_rate:.1f}",
             **self.loop.summary(),

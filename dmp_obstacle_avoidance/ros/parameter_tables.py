@@ -103,6 +103,17 @@ CONTROLLER = _table(
     P("phase_stop_gain", 0.0, "phase stopping alpha (eq. 3.2); 0 = off", "1/m^2", (0.0, 1e6), live=True),
     P("max_velocity", 1.0, "setpoint speed limit", "m/s", (0.01, 10.0), live=True),
     P("max_acceleration", 10.0, "setpoint acceleration limit", "m/s^2", (0.1, 200.0), live=True),
+    P("max_jerk", 1000.0, "limit on the setpoint acceleration's change (an obstacle appearing, the "
+      "coupling switching on); 0 = none", "m/s^3", (0.0, 1e6), live=True),
+    P("barrier", True, "collision barrier on the acceleration: the setpoint stays outside every inflated "
+      "obstacle whatever the coupling does (control/barrier.py)", live=True),
+    P("barrier_margin", 0.005, "distance the barrier keeps beyond the inflated surface", "m", (0.0, 0.5),
+      live=True),
+    P("barrier_k0", 100.0, "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (lambda^2)", "1/s^2", (0.0, 1e5),
+      live=True),
+    P("barrier_k1", 20.0, "barrier gain k1 (2 lambda)", "1/s", (0.0, 1e3), live=True),
+    P("barrier_slide", 1.0, "share of the push the barrier blocks that becomes sliding along the obstacle "
+      "(towards the goal; no deadlock behind an obstacle); 0 = the plain projection", "", (0.0, 10.0), live=True),
     P("workspace_min", [-0.9, -0.9, 0.05], "workspace box lower corner", "m", (-5.0, 5.0), length=3, live=True),
     P("workspace_max", [0.9, 0.9, 1.2], "workspace box upper corner", "m", (-5.0, 5.0), length=3, live=True),
     P("ee_timeout", 0.05, "pause the movement when ee_state is older (the setpoint brakes to rest at "
@@ -184,3 +195,39 @@ def markdown(node: str) -> str:
         text = p.description.replace("|", "\\|")
         rows.append(f"| `{p.name}` | {p.type_name} | `{default}` | {span} | {p.unit} | {live} | {text} |")
     return "\n".join(rows) + "\n"
+
+
+def load_parameter_file(path, node: str = "dmp_controller") -> dict:
+    """The values of ``node`` in a ROS parameter YAML (``<node>: ros__parameters:``),
+    over the table's defaults, each checked against the table; ``ValueError``
+    with the reason for an unknown name or a refused value."""
+    import yaml
+    from pathlib import Path
+    table = TABLES[node]
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read the parameter file ({exc})") from None
+    section = data.get(node, data.get("/" + node, {})) if isinstance(data, dict) else None
+    given = section.get("ros__parameters", {}) if isinstance(section, dict) else None
+    if not isinstance(given, dict):
+        raise ValueError(f"{path}: no '{node}: ros__parameters:' mapping")
+    values = defaults(table)
+    for name, value in given.items():
+        if name not in table:
+            raise ValueError(f"{path}: {node} has no parameter {name!r}")
+        if isinstance(table[name].default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        reason = table[name].check(value)
+        if reason:
+            raise ValueError(f"{path}: {reason}")
+        values[name] = list(value) if isinstance(value, (list, tuple)) else value
+    return values
+
+
+def controller_config(values: dict):
+    """The ``ControllerConfig`` of a controller parameter set (the table names it shares)."""
+    from dmp_obstacle_avoidance.control.controller import ControllerConfig
+    fields = ControllerConfig.__dataclass_fields__
+    return ControllerConfig(**{name: (list(v) if isinstance(v, (list, tuple)) else v)
+                               for name, v in values.items() if name in fields and name in CONTROLLER})

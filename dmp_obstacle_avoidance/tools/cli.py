@@ -10,7 +10,7 @@
 * ``learn``: baseline DMP + coupling model from a demonstration set -> ``.npz``.
 * ``make-model``: rebuild the default model (``config/models/default_model.npz``).
 * ``evaluate``: the Table 7.1 analogue, fit and unrolling plots, per-trial metrics.
-* ``rollout``: unroll a model through a scene YAML offline -> ``t,x,y,z`` CSV.
+* ``rollout``: scenes through ``ReactiveController.tick`` (the node's tick) -> ``DIR/<scene>.csv``.
 * ``import-bag``: append a rosbag2 recording of a demonstration to a set.
 """
 from __future__ import annotations
@@ -197,21 +197,44 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_rollout(args) -> int:
-    from dmp_obstacle_avoidance.learning.demonstrations import write_trial_csv
-    from dmp_obstacle_avoidance.coupling.model_files import load_model_file
-    from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
-    from dmp_obstacle_avoidance.coupling.unroll import unroll_scene
+    """Each scene through ``ReactiveController.tick`` (control.rollout), as the node runs it."""
+    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
+    from dmp_obstacle_avoidance.control.random_scenes import clearance_along
+    from dmp_obstacle_avoidance.control.rollout import rollout_scene
     from dmp_obstacle_avoidance.geometry.scenes import load_scene
-    dmp, model = load_model_file(args.model)
-    scene = load_scene(args.scene)
-    traj = unroll_scene(dmp, model, scene, dt=args.dt)
+    from dmp_obstacle_avoidance.learning.demonstrations import write_trial_csv
+    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, controller_config, defaults, \
+        load_parameter_file
+    try:
+        values = load_parameter_file(args.params) if args.params else defaults(CONTROLLER)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if args.model:
+        values["model_file"] = str(args.model)
+    choice = build_coupling(CouplingParameters.from_mapping(values))
+    for warning in choice.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    config = controller_config(values)
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_trial_csv(out, traj.t, traj.y)
-    clearance = min(float(min_signed_distance(scene.obstacles_at(t), y[None])[0])
-                    for t, y in zip(traj.t, traj.y)) if scene.obstacles else float("inf")
-    print(f"Unrolled {scene.name}: {len(traj.t)} samples, goal error "
-          f"{1000 * np.linalg.norm(traj.y[-1] - scene.goal):.2f} mm, min clearance {1000 * clearance:.1f} mm -> {out}")
+    single_file = out.suffix == ".csv"  # the form before several scenes: --out FILE.csv for one scene
+    if single_file and len(args.scene) > 1:
+        raise CliError("--out names one CSV file but several scenes were given: pass a directory")
+    print(f"Coupling: {choice.description}; {values['rate_hz']:g} Hz, barrier {'on' if config.barrier else 'off'}")
+    for scene_file in args.scene:
+        try:
+            scene = load_scene(scene_file)
+        except (OSError, ValueError) as exc:
+            raise CliError(str(exc)) from None
+        run = rollout_scene(scene, choice.coupling, choice.dmp, config, rate_hz=values["rate_hz"])
+        target = out if single_file else out / f"{scene.name}.csv"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_trial_csv(target, run.t, run.y)
+        clearance = min((float(clearance_along(timed, run.t, run.y).min()) for timed in scene.obstacles),
+                        default=float("inf"))
+        reached = f"settled at {run.reached_at:.2f} s" if np.isfinite(run.reached_at) else "did not settle"
+        print(f"{scene.name}: {len(run.t)} ticks, {reached}, goal error "
+              f"{1000 * np.linalg.norm(run.y[-1] - scene.goal):.2f} mm, min clearance {1000 * clearance:.1f} mm, "
+              f"peak |a| {np.linalg.norm(run.ydd, axis=1).max():.2f} m/s^2 -> {target}")
     return 0
 
 
@@ -276,7 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     learn = sub.add_parser("learn", help="learn a coupling model from a demonstration set")
     learn.add_argument("demos")
     learn.add_argument("--out", required=True)
-    learn.add_argument("--method", choices=["ridge", "ard", "bounded"], default="ridge")
+    learn.add_argument("--method", choices=["ridge", "ard", "ard_em", "bounded"], default="ridge",
+                       help="ard: sequential evidence maximisation (Tipping & Faul 2003); ard_em: the EM "
+                            "updates of eq. 5.12 (scikit-learn's); bounded: ARD selection + ridge refit")
     learn.add_argument("--structure", choices=["per_axis", "shared"], default="per_axis")
     learn.add_argument("--corrective", type=int, default=2, help="corrective (DAgger) iterations")
     learn.add_argument("--basis", help="feature basis YAML")
@@ -316,11 +341,12 @@ def build_parser() -> argparse.ArgumentParser:
     params.add_argument("--out", help="write to this file")
     params.set_defaults(func=cmd_params)
 
-    roll = sub.add_parser("rollout", help="unroll a model through a scene offline")
-    roll.add_argument("model")
-    roll.add_argument("--scene", required=True)
-    roll.add_argument("--out", required=True)
-    roll.add_argument("--dt", type=float, default=0.001)
+    roll = sub.add_parser("rollout", help="unroll scenes through the controller's tick (as the node runs it, "
+                                          "perfect tracker) -> DIR/<scene name>.csv with t,x,y,z per tick")
+    roll.add_argument("model", nargs="?", help="a model file (default: the controller's, from --params)")
+    roll.add_argument("--scene", required=True, nargs="+", help="scene YAML files")
+    roll.add_argument("--params", help="controller parameter YAML (default: the shipped defaults)")
+    roll.add_argument("--out", required=True, help="output directory (or one .csv for one scene)")
     roll.set_defaults(func=cmd_rollout)
     return parser
 

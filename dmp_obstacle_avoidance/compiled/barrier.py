@@ -1,0 +1,168 @@
+"""``control.barrier`` for the compiled tick: the same conditions (normals from
+the closest point, finite differences on the surface), the same Hildreth
+projection and the same acceleration-limit fallback, over packed obstacles."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from dmp_obstacle_avoidance.compiled.geometry import OB_CENTER, OB_VELOCITY, closest_point, signed_distance
+
+GRADIENT_STEP = 1e-6   # control.barrier.GRADIENT_STEP
+SWEEPS = 30            # control.barrier.SWEEPS
+ACTIVATION = 0.3       # control.barrier.ACTIVATION
+ESCAPE_MIN = 0.02         # control.barrier.ESCAPE_MIN
+F_BARRIER, F_BARRIER_BRAKE = 128, 256
+
+
+@njit(cache=True)
+def distance_and_normal(kind, row, y, n):
+    d = signed_distance(kind, row, y)
+    p = np.empty(3)
+    if d > 1e-9:
+        closest_point(kind, row, y, p)
+        norm = 0.0
+        for j in range(3):
+            n[j] = y[j] - p[j]
+            norm += n[j] * n[j]
+        norm = math.sqrt(norm)
+        if norm > 1e-12:
+            for j in range(3):
+                n[j] /= norm
+            return d
+    for j in range(3):
+        p[0], p[1], p[2] = y[0], y[1], y[2]
+        p[j] = y[j] + GRADIENT_STEP
+        plus = signed_distance(kind, row, p)
+        p[j] = y[j] - GRADIENT_STEP
+        n[j] = (plus - signed_distance(kind, row, p)) / (2 * GRADIENT_STEP)
+    norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    if norm < 1e-9:
+        for j in range(3):
+            n[j] = y[j] - row[OB_CENTER + j]
+        norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        if norm < 1e-12:
+            n[0], n[1], n[2] = 0.0, 0.0, 1.0
+            norm = 1.0
+    for j in range(3):
+        n[j] /= norm
+    return d
+
+
+@njit(cache=True)
+def _add_tangential(v, n, out):
+    size = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if size < 1e-12:
+        return
+    dot = (v[0] * n[0] + v[1] * n[1] + v[2] * n[2]) / size
+    for j in range(3):
+        out[j] += v[j] / size - dot * n[j]
+
+
+@njit(cache=True)
+def escape_tangent(n, y, center, goal, out):
+    """``control.barrier.escape_tangent``."""
+    out[0], out[1], out[2] = 0.0, 0.0, 0.0
+    v = np.empty(3)
+    for j in range(3):
+        v[j] = y[j] - center[j]
+    _add_tangential(v, n, out)
+    for j in range(3):
+        v[j] = goal[j] - y[j]
+    _add_tangential(v, n, out)
+    size = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
+    if size >= ESCAPE_MIN:
+        for j in range(3):
+            out[j] /= size
+        return
+    for axis in range(2):  # world z, then world x
+        e = 2 if axis == 0 else 0
+        size = 0.0
+        for j in range(3):
+            out[j] = (1.0 if j == e else 0.0) - n[e] * n[j]
+            size += out[j] * out[j]
+        size = math.sqrt(size)
+        if size > 1e-6:
+            for j in range(3):
+                out[j] /= size
+            return
+    out[0], out[1], out[2] = 0.0, 0.0, 0.0
+
+
+@njit(cache=True)
+def _project(acc, normals, bounds, m):
+    multipliers = np.zeros(m)
+    sweeps = SWEEPS if m > 1 else 1
+    for _ in range(sweeps):
+        for i in range(m):
+            na = normals[i, 0] * acc[0] + normals[i, 1] * acc[1] + normals[i, 2] * acc[2]
+            nn = normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2
+            new = max(0.0, multipliers[i] + (bounds[i] - na) / nn)
+            for j in range(3):
+                acc[j] += (new - multipliers[i]) * normals[i, j]
+            multipliers[i] = new
+
+
+@njit(cache=True)
+def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, activation, max_acc):
+    """Filter ``acc`` in place; returns the barrier flags."""
+    normals = np.empty((max(n_obs, 1), 3))
+    bounds = np.empty(max(n_obs, 1))
+    centers = np.empty((max(n_obs, 1), 3))
+    m = 0
+    violated = False
+    n = np.empty(3)
+    for i in range(n_obs):
+        d = distance_and_normal(oi[i, 0], of[i], y, n)
+        h = d - margin
+        if h > activation:
+            continue
+        hdot = 0.0
+        na = 0.0
+        for j in range(3):
+            hdot += n[j] * (yd[j] - of[i, OB_VELOCITY + j])
+            na += n[j] * acc[j]
+        b = -k1 * hdot - k0 * h
+        if na < b:
+            violated = True
+        for j in range(3):
+            normals[m, j] = n[j]
+            centers[m, j] = of[i, OB_CENTER + j]
+        bounds[m] = b
+        m += 1
+    if not violated:
+        return 0
+    nominal = acc.copy()
+    if slide > 0.0:
+        tangent = np.empty(3)
+        for i in range(m):
+            push = bounds[i] - (normals[i, 0] * nominal[0] + normals[i, 1] * nominal[1] + normals[i, 2] * nominal[2])
+            if push > 0.0:
+                escape_tangent(normals[i], y, centers[i], goal, tangent)
+                for j in range(3):
+                    acc[j] += slide * push * tangent[j]
+    _project(acc, normals, bounds, m)
+    if slide > 0.0 and acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2] > max_acc * max_acc:
+        for j in range(3):
+            acc[j] = nominal[j]
+        _project(acc, normals, bounds, m)
+    norm = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
+    if norm <= max_acc:
+        return F_BARRIER
+    scale = max_acc / norm
+    worst, worst_gap, feasible = 0, -math.inf, True
+    for i in range(m):
+        gap = bounds[i] - scale * (normals[i, 0] * acc[0] + normals[i, 1] * acc[1] + normals[i, 2] * acc[2])
+        if gap > 1e-9:
+            feasible = False
+        if gap > worst_gap:
+            worst, worst_gap = i, gap
+    if feasible:
+        for j in range(3):
+            acc[j] *= scale
+        return F_BARRIER
+    for j in range(3):
+        acc[j] = max_acc * normals[worst, j]
+    return F_BARRIER | F_BARRIER_BRAKE

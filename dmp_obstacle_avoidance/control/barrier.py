@@ -1,0 +1,185 @@
+"""The collision barrier: a safety filter on the commanded acceleration that
+keeps the controlled point outside every (inflated) obstacle, static or
+moving, whatever the coupling term does.
+
+Per obstacle ``i`` the barrier is ``h_i = d_i(y) - margin`` with ``d_i`` the
+signed distance to the obstacle (already grown by ``obstacle_inflation``, the
+tool's radius). The filter enforces the second-order (exponential) control
+barrier condition of Nguyen and Sreenath 2016 (see also Ames et al. 2019,
+"Control Barrier Functions: Theory and Applications")::
+
+    h_i'' + k1 h_i' + k0 h_i >= 0,   h_i' = n_i . (ydot - pdot_i),
+
+with ``n_i = grad d_i``. For a convex obstacle ``d_i`` is convex outside it,
+so ``h_i'' = n_i . a + u^T (Hess d_i) u >= n_i . a`` (obstacle acceleration
+zero): the linear condition ``n_i . a >= b_i = -k1 h_i' - k0 h_i`` is
+sufficient. With ``k1 = 2 lambda, k0 = lambda^2`` (a double pole at
+``-lambda``) and ``h' + lambda h >= 0`` at the start, ``h`` stays >= 0.
+
+The filtered acceleration is the closest to the nominal one that meets every
+condition: ``min |a - a_nom|^2 s.t. n_i . a >= b_i`` -- the closed-form
+half-space projection for one active obstacle, Hildreth's dual coordinate
+ascent (a few sweeps over the active set) for several. It must also respect
+``|a| <= max_acceleration``: if the projection is longer, it is shortened when
+that still meets the conditions, else the command brakes at the limit along
+the normal of the most violated condition. Far from obstacles the conditions
+are slack and the nominal acceleration (DMP plus learnt or hand-tuned
+coupling) passes unchanged; the steering coupling supplies the tangential
+motion, so a goal straight behind an obstacle does not deadlock.
+
+``compiled.barrier`` is the same filter for the compiled tick.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from dmp_obstacle_avoidance.common.limits import LimitFlag
+from dmp_obstacle_avoidance.geometry.shapes import Obstacle
+
+#: Finite-difference step of the distance gradient (m): exact enough for the normal, and the
+#: same recipe in the numpy and compiled filters for every shape.
+GRADIENT_STEP = 1e-6
+#: Hildreth sweeps over the active conditions (converges in 1 for one, a few for several)
+SWEEPS = 30
+#: Obstacles whose barrier is above this (m) get no condition: far away, it cannot bind.
+ACTIVATION = 0.3
+
+
+#: Below this size of the escape direction (dimensionless), the fallback axes are used.
+ESCAPE_MIN = 0.02
+#: World z (over the obstacle), then world x.
+FALLBACK_AXES = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0))
+
+
+@dataclass
+class BarrierConfig:
+    enabled: bool = True
+    margin: float = 0.005      # m beyond the inflated surface
+    k0: float = 100.0          # 1/s^2 (lambda^2)
+    k1: float = 20.0           # 1/s   (2 lambda)
+    slide: float = 1.0         # the blocked push turned into tangential acceleration (0 = pure projection)
+
+
+def distance_and_normal(obstacle: Obstacle, y: np.ndarray):
+    """Signed distance at ``y`` and its gradient (unit normal pointing away):
+    from the closest surface point outside, by central differences on or
+    inside the surface."""
+    d = float(obstacle.signed_distance(y))
+    if d > 1e-9:
+        n = y - obstacle.closest_point(y)
+        norm = float(np.sqrt(n @ n))
+        if norm > 1e-12:
+            return d, n / norm
+    n = np.empty(3)
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = GRADIENT_STEP
+        n[j] = (float(obstacle.signed_distance(y + e)) - float(obstacle.signed_distance(y - e))) / (2 * GRADIENT_STEP)
+    norm = float(np.sqrt(n @ n))
+    if norm < 1e-9:  # at a ridge of the distance (the centre): away from the centre, else up
+        n = y - obstacle.center
+        norm = float(np.sqrt(n @ n))
+        if norm < 1e-12:
+            n, norm = np.array([0.0, 0.0, 1.0]), 1.0
+    return d, n / norm
+
+
+def barrier_conditions(obstacles: Sequence[Obstacle], y, yd, config: BarrierConfig, centers=None):
+    """``(normals (m, 3), bounds (m,))`` of the conditions ``n . a >= b``; the
+    obstacles' centres are appended to ``centers`` when it is a list."""
+    normals, bounds = [], []
+    for ob in obstacles:
+        d, n = distance_and_normal(ob, y)
+        h = d - config.margin
+        if h > ACTIVATION:
+            continue
+        hdot = float(n @ (yd - ob.velocity))
+        normals.append(n)
+        bounds.append(-config.k1 * hdot - config.k0 * h)
+        if centers is not None:
+            centers.append(ob.center)
+    return np.array(normals).reshape(-1, 3), np.array(bounds)
+
+
+def project_onto_conditions(a_nominal, normals, bounds, sweeps: int = SWEEPS) -> np.ndarray:
+    """``argmin |a - a_nominal|^2`` subject to ``normals @ a >= bounds`` (Hildreth)."""
+    a = np.array(a_nominal, float)
+    m = len(bounds)
+    if m == 0:
+        return a
+    multipliers = np.zeros(m)
+    for _ in range(sweeps if m > 1 else 1):
+        for i in range(m):
+            n = normals[i]
+            step = (bounds[i] - n @ a) / (n @ n)
+            new = max(0.0, multipliers[i] + step)
+            a = a + (new - multipliers[i]) * n
+            multipliers[i] = new
+    return a
+
+
+def escape_tangent(n, y, center, goal) -> np.ndarray:
+    """Unit tangent of the barrier surface (``_|_ n``) to slide along: the sum
+    of the tangential parts of ``(y - centre) / |y - centre|`` (away from the
+    obstacle's middle, towards its nearest rim) and ``(goal - y) / |goal - y|``
+    (towards the goal); both vanish head-on, where world z (over the top),
+    else world x, is taken. It depends on the position only, never on the
+    velocity, so sliding cannot pump itself up."""
+    def tangential(v):
+        size = float(np.sqrt(v @ v))
+        if size < 1e-12:
+            return np.zeros(3)
+        v = v / size
+        return v - float(v @ n) * n
+    escape = tangential(y - center) + tangential(goal - y)
+    size = float(np.sqrt(escape @ escape))
+    if size >= ESCAPE_MIN:
+        return escape / size
+    for axis in FALLBACK_AXES:
+        axis = np.array(axis)
+        tangent = axis - float(axis @ n) * n
+        size = float(np.sqrt(tangent @ tangent))
+        if size > 1e-6:
+            return tangent / size
+    return np.zeros(3)  # unreachable: n cannot be parallel to both axes
+
+
+def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config: BarrierConfig,
+                        max_acceleration: float, goal=None):
+    """``(acceleration, LimitFlag)``: the barrier-filtered command.
+
+    Where a condition binds, the push it blocks (``b_i - n_i . a_nominal``)
+    is turned, times ``slide``, into acceleration along ``escape_tangent``:
+    a point pressed against an obstacle by the DMP's spring slides around it
+    instead of resting where the spring and the barrier cancel (the
+    deadlock of a goal straight behind an obstacle). The projection then
+    meets every condition as before."""
+    a_nominal = np.asarray(a_nominal, float)
+    if not config.enabled or not obstacles:
+        return a_nominal, LimitFlag.NONE
+    y, yd = np.asarray(y, float), np.asarray(yd, float)
+    centers = []
+    normals, bounds = barrier_conditions(obstacles, y, yd, config, centers)
+    if len(bounds) == 0 or np.all(normals @ a_nominal >= bounds):
+        return a_nominal, LimitFlag.NONE
+    start = a_nominal
+    if config.slide > 0.0 and goal is not None:
+        start = a_nominal.copy()
+        for n, b, center in zip(normals, bounds, centers):
+            push = b - float(n @ a_nominal)
+            if push > 0.0:
+                start = start + (config.slide * push) * escape_tangent(n, y, center, np.asarray(goal, float))
+    a = project_onto_conditions(start, normals, bounds)
+    if start is not a_nominal and float(a @ a) > max_acceleration ** 2:
+        a = project_onto_conditions(a_nominal, normals, bounds)  # no room to slide: the plain projection
+    norm = float(np.sqrt(a @ a))
+    if norm <= max_acceleration:
+        return a, LimitFlag.BARRIER
+    shortened = a * (max_acceleration / norm)
+    if np.all(normals @ shortened >= bounds - 1e-9):
+        return shortened, LimitFlag.BARRIER
+    worst = int(np.argmax(bounds - normals @ shortened))
+    return max_acceleration * normals[worst], LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE

@@ -1,0 +1,107 @@
+"""The collision barrier (control.barrier, compiled.barrier) through the controller's tick:
+its guarantee on random scenes with a coupling that pushes *into* the obstacle, no deadlock
+with the goal straight behind an obstacle, no acceleration steps, and no effect far away."""
+import numpy as np
+import pytest
+
+from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
+from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, clearance_along, random_scenes
+from dmp_obstacle_avoidance.control.rollout import rollout_scene
+from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety
+from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Sphere
+
+SEED = 7  # not the tuning seed
+assert SEED != TUNING_SEED
+#: Eq. 5.1b with negated gains and a radial phi_3: C_t pulls the point towards the obstacle
+INTO = CouplingModel.hand_tuned(gamma=(-4000.0, -4000.0, -2000.0), phi3_direction="radial",
+                                safety=CouplingSafety(max_norm=100.0, project_orthogonal=False))
+ZERO = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
+
+
+def nominal(scene):
+    run = rollout_scene(scene, ZERO, settle=0.0, config=ControllerConfig(barrier=False))
+    return run.t, run.y
+
+
+def test_the_barrier_keeps_the_point_out_of_1000_random_scenes_against_a_coupling_that_pushes_in():
+    scenes = [s for s in random_scenes(1250, SEED, nominal) if s.fair][:1000]
+    assert len(scenes) == 1000 and {s.shape for s in scenes} == {"sphere", "ellipsoid", "cylinder", "box"}
+    assert sum(np.any(s.scene.obstacles[0].obstacle.velocity) for s in scenes) > 150  # moving ones too
+    config = ControllerConfig()
+    contacts, acted, worst = [], 0, np.inf
+    for s in scenes:
+        run = rollout_scene(s.scene, INTO, config=config, settle=0.5)
+        assert np.all(np.isfinite(run.y)) and np.linalg.norm(run.ydd, axis=1).max() <= config.max_acceleration + 1e-9
+        clearance = float(clearance_along(s.scene.obstacles[0], run.t, run.y).min())
+        worst = min(worst, clearance)
+        acted += bool(run.limit_counts.get("barrier"))
+        if clearance <= 0.0:
+            contacts.append((s.scene.name, clearance))
+    assert contacts == []
+    assert acted > 900  # the coupling really drove the point at the obstacles
+    assert worst > 0.0
+
+
+def test_without_the_barrier_that_coupling_collides():
+    """The check above can fail: the same coupling, barrier off, hits most obstacles."""
+    scenes = [s for s in random_scenes(40, SEED, nominal) if s.fair]
+    hits = sum(float(clearance_along(s.scene.obstacles[0], r.t, r.y).min()) <= 0.0
+               for s in scenes for r in [rollout_scene(s.scene, INTO, config=ControllerConfig(barrier=False),
+                                                       settle=0.5)])
+    assert hits > 0.8 * len(scenes)
+
+
+@pytest.mark.parametrize("obstacle", [Sphere([0.5, 0.0, 0.45], 0.06),
+                                      Box([0.5, 0.0, 0.45], [0.1, 0.08, 0.12]),
+                                      Cylinder([0.5, 0.0, 0.45], 0.04, 0.3)], ids=lambda o: o.kind)
+@pytest.mark.parametrize("coupling", ["default", "none"])
+def test_no_deadlock_with_the_goal_straight_behind(obstacle, coupling):
+    """Start, obstacle centre and goal on one line (head-on): the point goes around and arrives."""
+    scene = Scene(np.array([0.5, -0.3, 0.45]), np.array([0.5, 0.3, 0.45]), 1.5, [TimedObstacle(obstacle, 0.0)])
+    choice = build_coupling()
+    run = rollout_scene(scene, ZERO if coupling == "none" else choice.coupling, choice.dmp, settle=3.0)
+    clearance = float(clearance_along(scene.obstacles[0], run.t, run.y).min())
+    assert clearance > 0.04  # the inflated tool stayed clear
+    assert np.linalg.norm(run.y[-1] - scene.goal) < 0.01 and np.isfinite(run.reached_at)
+
+
+def test_an_appearing_obstacle_changes_the_command_smoothly():
+    """The coupling and the barrier switch on when the obstacle appears: the acceleration's change
+    per tick stays within max_jerk * dt, and the hold at the goal does not step either."""
+    scene = Scene(np.array([0.45, -0.3, 0.45]), np.array([0.55, 0.3, 0.5]), 1.5,
+                  [TimedObstacle(Sphere([0.5, 0.02, 0.46], 0.05), 0.4)])
+    choice = build_coupling()
+    config = ControllerConfig()
+    run = rollout_scene(scene, choice.coupling, choice.dmp, config)
+    steps = np.linalg.norm(np.diff(run.ydd, axis=0), axis=1)
+    assert steps.max() <= config.max_jerk * 0.001 + 1e-9
+    appeared = np.searchsorted(run.t, 0.4)
+    assert np.linalg.norm(run.coupling[appeared + 5]) > 1.0  # the obstacle did act
+    unlimited = rollout_scene(scene, choice.coupling, choice.dmp, ControllerConfig(max_jerk=0.0))
+    assert np.linalg.norm(np.diff(unlimited.ydd, axis=0), axis=1).max() > 2 * steps.max()  # what it prevents
+    assert np.isfinite(run.reached_at) and np.linalg.norm(run.yd[-1]) == 0.0
+
+
+def test_far_obstacles_leave_the_movement_alone():
+    """Beyond the barrier's reach (and with no coupling) the path is the nominal one, bit for bit."""
+    far = Scene(np.array([0.45, -0.3, 0.45]), np.array([0.55, 0.3, 0.5]), 1.5,
+                [TimedObstacle(Box([0.5, 0.0, 1.1], [0.1, 0.1, 0.1]), 0.2)])
+    alone = Scene(far.start, far.goal, far.duration, [])
+    with_box = rollout_scene(far, ZERO)
+    without = rollout_scene(alone, ZERO)
+    assert with_box.limit_counts.get("barrier", 0) == 0
+    assert np.array_equal(with_box.y, without.y)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_a_moving_obstacle_is_avoided_by_its_relative_velocity(backend):
+    """A slow movement along +y and a sphere coming the other way at 0.1 m/s: the barrier acts on
+    the closing speed (relative velocity) and the inflated tool stays clear."""
+    scene = Scene(np.array([0.5, -0.2, 0.5]), np.array([0.5, 0.2, 0.5]), 4.0,
+                  [TimedObstacle(Sphere([0.5, 0.25, 0.5], 0.05, velocity=[0.0, -0.1, 0.0]), 0.0, 6.0)])
+    run = rollout_scene(scene, ZERO, config=ControllerConfig(backend=backend), settle=3.0)
+    clearance = clearance_along(scene.obstacles[0], run.t, run.y)
+    assert clearance.min() > 0.04 and run.limit_counts.get("barrier", 0) > 100
+    assert np.linalg.norm(run.y[-1] - scene.goal) < 0.01

@@ -1,0 +1,81 @@
+"""``dmp-oa rollout``: scenes through the controller's own tick, as the node runs it."""
+import subprocess
+import sys
+
+import numpy as np
+
+from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
+from dmp_obstacle_avoidance.geometry.scenes import load_scene
+
+SCENES = {
+    "static_box": "start: [0.45, -0.3, 0.45]\ngoal: [0.55, 0.3, 0.5]\nduration: 1.5\nobstacles:\n"
+                  "  - {shape: box, center: [0.5, 0.0, 0.47], size: [0.08, 0.06, 0.1], appear: 0.3}\n",
+    "moving_sphere": "start: [0.5, -0.3, 0.5]\ngoal: [0.5, 0.3, 0.5]\nduration: 2.0\nobstacles:\n"
+                     "  - {shape: sphere, center: [0.5, 0.1, 0.56], radius: 0.05, appear: 0.2,"
+                     " velocity: [0.0, -0.05, 0.0]}\n",
+}
+
+
+def dmp_oa(*args):
+    return subprocess.run([sys.executable, "-m", "dmp_obstacle_avoidance.tools.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=300)
+
+
+def tick_by_tick(scene):
+    """The node's loop written out: the default coupling and config, obstacles as the scenario sends them
+    (once when they appear, moving ones again at 50 Hz), a perfect tracker at 1 kHz."""
+    choice = build_coupling()
+    c = ReactiveController(dmp=choice.dmp, coupling=choice.coupling,
+                           config=ControllerConfig(movement_duration=scene.duration))
+    c.update_measurement(scene.start, np.zeros(3), 0.0)
+    c.set_goal(scene.goal, 0.0, force=True)
+    positions, sent = [scene.start], set()
+    for i in range(1, 10000):
+        now = i * 0.001
+        for k, timed in enumerate(scene.obstacles):
+            ob = timed.at(now)
+            if ob is not None and (k not in sent or (np.any(ob.velocity) and i % 20 == 0)):
+                c.upsert_obstacle(("scene", k), ob, now)
+                sent.add(k)
+        sp = c.tick(now, 0.001)
+        c.update_measurement(sp.position, sp.velocity, now)
+        positions.append(sp.position)
+        if c.mode == "holding" and c.reason == "goal reached":
+            break
+    return np.array(positions)
+
+
+def test_rollout_equals_the_controller_tick_for_tick(tmp_path):
+    files = []
+    for name, text in SCENES.items():
+        (tmp_path / f"{name}.yaml").write_text(text)
+        files.append(tmp_path / f"{name}.yaml")
+    r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "out")
+    assert r.returncode == 0, r.stderr
+    for f in files:
+        data = np.loadtxt(tmp_path / "out" / f"{f.stem}.csv", delimiter=",", skiprows=1)
+        expected = tick_by_tick(load_scene(f))
+        assert data.shape == (len(expected), 4)
+        assert np.allclose(data[:, 0], np.arange(len(expected)) * 0.001, atol=6e-6)
+        assert np.abs(data[:, 1:] - expected).max() <= 5e-7  # the CSV's 6 decimals
+        assert np.linalg.norm(expected[-1] - load_scene(f).goal) < 0.01
+        assert f"{f.stem}: " in r.stdout and "settled at" in r.stdout
+
+
+def test_rollout_takes_the_controller_yaml_and_refuses_bad_values(tmp_path):
+    (tmp_path / "s.yaml").write_text(SCENES["static_box"])
+    params = tmp_path / "controller.yaml"
+    params.write_text("dmp_controller:\n  ros__parameters:\n    barrier: false\n    use_learnt_model: false\n")
+    r = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--params", params, "--out", tmp_path / "a")
+    assert r.returncode == 0, r.stderr and "barrier off" in r.stdout and "hand-tuned" in r.stdout
+    default = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--out", tmp_path / "b")
+    a = np.loadtxt(tmp_path / "a" / "s.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(tmp_path / "b" / "s.csv", delimiter=",", skiprows=1)
+    assert a.shape != b.shape or np.abs(a - b).max() > 1e-3  # the file's parameters were used
+    params.write_text("dmp_controller:\n  ros__parameters:\n    max_velocity: -1.0\n")
+    r = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--params", params, "--out", tmp_path / "c")
+    assert r.returncode == 2 and "max_velocity must be in" in r.stderr and "Traceback" not in r.stderr
+    params.write_text("dmp_controller:\n  ros__parameters:\n    no_such_thing: 1\n")
+    r = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--params", params, "--out", tmp_path / "c")
+    assert r.returncode == 2 and "no parameter 'no_such_thing'" in r.stderr
