@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.learning.regression import GramStats, fit_ard, fit_bounded, fit_ridge
+from dmp_obstacle_avoidance.learning.regression import GramStats, fit_ard, fit_ard_sequential, fit_bounded, fit_ridge
 
 
 def sparse_problem(seed=0, n=3000, m=100, noise=0.1):
@@ -43,7 +43,7 @@ def test_ard_matches_scikit_learn():
 def test_bounded_fit_keeps_ard_selection_with_bounded_weights():
     X, t, _ = sparse_problem(3)
     X = X * np.r_[np.full(50, 1e-3), np.ones(50)]  # badly scaled columns blow ARD weights up
-    ard = fit_ard(X, t)
+    ard = fit_ard_sequential(X, t)
     bounded = fit_bounded(X, t, lam=10.0)
     assert np.array_equal(bounded.active, ard.active)
     assert np.abs(bounded.weights).max() < np.abs(ard.weights).max()
@@ -70,3 +70,19 @@ def test_ridge_towards_a_prior():
     assert np.allclose(far, prior, atol=1e-6)  # infinite shrinkage: the prior itself
     near = _fit_one(stats, "ridge", 1e-9, None, {}, prior)
     assert np.allclose(near, np.linalg.lstsq(X, t, rcond=None)[0], atol=1e-5)  # none: least squares
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_sequential_ard_recovers_the_known_weights_and_converges(seed):
+    """Tipping & Faul's sequential ARD on the known-weight problem: the five true regressors with their
+    weights, anything else it keeps near zero, converged well before the iteration limit."""
+    X, t, truth = sparse_problem(seed)
+    ard = fit_ard_sequential(X, t)
+    assert ard.converged and ard.n_iter < 100
+    assert set(np.flatnonzero(truth)) <= set(np.flatnonzero(ard.active))
+    assert np.abs(ard.weights - truth).max() < 0.02
+    assert ard.active.sum() <= 12 and np.abs(ard.weights[truth == 0]).max() < 0.02
+    assert ard.noise_precision == pytest.approx(1 / 0.1 ** 2, rel=0.1)
+    # the same evidence as the EM updates: both explain the data to the noise level
+    em = fit_ard(X, t)
+    assert np.mean((X @ ard.weights - t) ** 2) == pytest.approx(np.mean((X @ em.weights - t) ** 2), rel=0.05)

@@ -69,7 +69,7 @@ def test_rollout_takes_the_controller_yaml_and_refuses_bad_values(tmp_path):
     params.write_text("dmp_controller:\n  ros__parameters:\n    barrier: false\n    use_learnt_model: false\n")
     r = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--params", params, "--out", tmp_path / "a")
     assert r.returncode == 0, r.stderr and "barrier off" in r.stdout and "hand-tuned" in r.stdout
-    default = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--out", tmp_path / "b")
+    dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--out", tmp_path / "b")
     a = np.loadtxt(tmp_path / "a" / "s.csv", delimiter=",", skiprows=1)
     b = np.loadtxt(tmp_path / "b" / "s.csv", delimiter=",", skiprows=1)
     assert a.shape != b.shape or np.abs(a - b).max() > 1e-3  # the file's parameters were used

@@ -37,10 +37,12 @@ from dmp_obstacle_avoidance.coupling.unroll import unroll
 from dmp_obstacle_avoidance.learning.demonstrations import DemoSet, Trial
 from dmp_obstacle_avoidance.dmp import DMP, derivatives
 from dmp_obstacle_avoidance.coupling.features import FeatureBasis
-from dmp_obstacle_avoidance.learning.regression import GramStats, fit_ard, fit_bounded, fit_ridge
+from dmp_obstacle_avoidance.learning.regression import GramStats, fit_ard, fit_ard_sequential, fit_bounded, fit_ridge
 from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
 
-METHODS = ("ridge", "ard", "bounded")
+#: ridge (eq. 5.4b); ard: Tipping & Faul's sequential evidence maximisation; ard_em: the EM updates of
+#: eq. 5.12 (scikit-learn's ARDRegression); bounded: ARD's selection with a ridge refit
+METHODS = ("ridge", "ard", "ard_em", "bounded")
 #: ``per_axis``: each output axis regresses on all three components of every
 #: feature (thesis 5.2, 615 weights by default). ``shared``: one gamma per vector
 #: feature for all axes, the form of eq. 5.1b (205 weights): rotation-equivariant,
@@ -172,8 +174,28 @@ def _fit_one(stats: GramStats, method: str, lam: float, callback, ard_options, p
             return prior + fit_ridge(None, None, lam=lam, stats=_shifted(stats, prior))
         return fit_ridge(None, None, lam=lam, stats=stats)
     if method == "ard":
-        return fit_ard(stats=stats, progress=callback, **ard_options).weights
-    return fit_bounded(stats=stats, lam=lam, progress=callback, **ard_options).weights
+        result = fit_ard_sequential(stats=stats, progress=callback, **ard_options)
+    elif method == "ard_em":
+        result = fit_ard(stats=stats, progress=callback, **ard_options)
+    else:
+        result = fit_bounded(stats=stats, lam=lam, progress=callback, **ard_options)
+    if callback is not None:
+        callback.finished(result)
+    return result.weights
+
+
+def _ard_progress(progress, label: str, every: int = 25):
+    """An ARD callback that reports every ``every`` iterations (and the first)."""
+    class Report:
+        def __call__(self, iteration, n_active, change):
+            if iteration == 1 or iteration % every == 0:
+                progress(f"{label}: ARD iteration {iteration}, {n_active} active, step {change:.3g}")
+
+        def finished(self, result):
+            how = "converged" if result.converged else "stopped (iteration limit)"
+            progress(f"{label}: ARD {how} after {result.n_iter} iterations, "
+                     f"{int(result.active.sum())} of {len(result.active)} regressors active")
+    return Report()
 
 
 def fit_weights(equations: NormalEquations, method: str = "bounded", ridge_lam: float = 0.006,
@@ -186,8 +208,7 @@ def fit_weights(equations: NormalEquations, method: str = "bounded", ridge_lam: 
         raise ValueError(f"structure must be one of {STRUCTURES}, got {structure!r}")
     lam = ridge_lam * equations.n
     if structure == "shared":
-        callback = None if progress is None else (
-            lambda it, n, ch: progress(f"shared: ARD iteration {it}, {n} active, change {ch:.3g}"))
+        callback = None if progress is None else _ard_progress(progress, "shared")
         shared_prior = None if prior is None else prior[0, 0::3]
         gamma = _fit_one(equations.shared(), method, 3 * lam, callback, ard_options, shared_prior)
         weights = np.zeros((3, equations.gram.shape[0]))
@@ -206,7 +227,7 @@ def fit_weights(equations: NormalEquations, method: str = "bounded", ridge_lam: 
         stats = equations.axis(axis)
         callback = None
         if progress is not None:
-            callback = lambda it, n, ch, a=axis: progress(f"axis {'xyz'[a]}: ARD iteration {it}, {n} active, change {ch:.3g}")
+            callback = _ard_progress(progress, f"axis {'xyz'[axis]}")
         w = _fit_one(stats, method, lam, callback, ard_options, None if prior is None else prior[axis])
         weights[axis] = w
         residual = stats.residual(w) / stats.n

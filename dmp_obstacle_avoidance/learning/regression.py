@@ -142,10 +142,97 @@ def fit_ard(X=None, t=None, max_iter: int = 300, tol: float = 1e-3, prune_alpha:
                      n_iter=n_iter, converged=converged)
 
 
-def fit_bounded(X=None, t=None, lam: float = 1e-2, stats: Optional[GramStats] = None, **ard_options) -> ARDResult:
-    """ARD selection, then a ridge refit (``lam``) on the active set only."""
+def fit_ard_sequential(X=None, t=None, max_iter: int = 3000, tol: float = 1e-4,
+                       stats: Optional[GramStats] = None,
+                       progress: Optional[Callable[[int, int, float], None]] = None,
+                       beta_every: int = 5) -> ARDResult:
+    """ARD by the fast marginal-likelihood maximisation of Tipping and Faul
+    (2003): the same evidence and model as ``fit_ard`` (eq. 5.5-5.12), but
+    built up from an empty model one regressor at a time. Each iteration takes
+    the single action -- add a regressor, re-estimate one ``alpha_i`` in
+    closed form, or delete one -- that raises the log evidence most; from the
+    sparsity and quality factors over the Gram statistics,
+
+        S_m = beta G_mm - beta^2 G_mA Sigma G_Am,  Q_m = beta x_m - beta^2 G_mA Sigma x_A,
+        s_m, q_m = alpha_m (S_m, Q_m) / (alpha_m - S_m)  (active m; else S_m, Q_m),
+        alpha_m = s_m^2 / (q_m^2 - s_m)  if q_m^2 > s_m,  else pruned (alpha_m = inf).
+
+    The noise precision ``beta`` is re-estimated every ``beta_every``
+    iterations (eq. 5.12b). **Converged** when, just after a noise update, the
+    best action raises the log evidence by less than ``tol`` nats per sample
+    (``tol * N``). Irrelevant regressors are
+    never added, so the active set stays small where the EM updates of
+    ``fit_ard`` shrink 600 correlated precisions slowly; ``progress(iteration,
+    n_active, gain)`` is called every iteration."""
     stats = stats or GramStats.from_data(X, t)
-    ard = fit_ard(X, t, stats=stats, **ard_options)
+    G, x, N = stats.gram, stats.xt, stats.n
+    M = len(x)
+    diag = np.maximum(np.diag(G).copy(), 1e-300)
+    beta = 1.0 / (0.1 * stats.t_variance + np.finfo(float).eps)
+    alpha = np.full(M, np.inf)
+    first = int(np.argmax(x * x / diag))
+    alpha[first] = diag[first] / max(x[first] ** 2 / diag[first] - 1.0 / beta, 1e-12 * diag[first])
+    converged, n_iter, beta_fresh = False, 0, False
+    w = np.zeros(M)
+    for it in range(max_iter):
+        n_iter = it + 1
+        idx = np.flatnonzero(np.isfinite(alpha))
+        Sigma = _sigma(G[np.ix_(idx, idx)], alpha[idx], beta)
+        mu = beta * (Sigma @ x[idx])
+        GA = G[:, idx]                                   # (M, |A|)
+        GS = GA @ Sigma
+        S = beta * diag - beta ** 2 * np.einsum("ij,ij->i", GS, GA)
+        Q = beta * x - beta ** 2 * (GS @ x[idx])
+        s, q = S.copy(), Q.copy()
+        act = np.isfinite(alpha)
+        s[act] = alpha[act] * S[act] / (alpha[act] - S[act])
+        q[act] = alpha[act] * Q[act] / (alpha[act] - S[act])
+        theta = q * q - s
+        gain = np.full(M, -np.inf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            add = (~act) & (theta > 0)
+            gain[add] = 0.5 * ((Q[add] ** 2 - S[add]) / S[add] + np.log(S[add] / Q[add] ** 2))
+            re = act & (theta > 0)
+            new_alpha = np.where(theta > 0, s * s / np.where(theta > 0, theta, 1.0), np.inf)
+            d = 1.0 / new_alpha[re] - 1.0 / alpha[re]
+            gain[re] = 0.5 * (Q[re] ** 2 / (S[re] + 1.0 / d) - np.log1p(S[re] * d))
+            delete = act & (theta <= 0)
+            if act.sum() > 1:
+                gain[delete] = 0.5 * (Q[delete] ** 2 / (S[delete] - alpha[delete]) - np.log1p(-S[delete] / alpha[delete]))
+        gain[~np.isfinite(gain)] = -np.inf
+        best = int(np.argmax(gain))
+        if progress is not None:
+            progress(n_iter, int(act.sum()), float(gain[best]))
+        small = not gain[best] > tol * N
+        if small and beta_fresh:
+            converged = True
+            w[:] = 0.0
+            w[idx] = mu
+            break
+        if not small:
+            alpha[best] = new_alpha[best] if theta[best] > 0 else np.inf
+        beta_fresh = False
+        if small or it % beta_every == beta_every - 1:  # converged only under a fresh noise estimate
+            beta_fresh = True
+            idx = np.flatnonzero(np.isfinite(alpha))
+            Sigma = _sigma(G[np.ix_(idx, idx)], alpha[idx], beta)
+            mu = beta * (Sigma @ x[idx])
+            w[:] = 0.0
+            w[idx] = mu
+            gamma = 1.0 - alpha[idx] * np.diag(Sigma)
+            beta = (N - gamma.sum()) / max(stats.residual(w), 1e-300)
+    idx = np.flatnonzero(np.isfinite(alpha))
+    Sigma = _sigma(G[np.ix_(idx, idx)], alpha[idx], beta)
+    w[:] = 0.0
+    w[idx] = beta * (Sigma @ x[idx])
+    return ARDResult(weights=w.copy(), active=np.isfinite(alpha), alpha=alpha.copy(), noise_precision=float(beta),
+                     n_iter=n_iter, converged=converged)
+
+
+def fit_bounded(X=None, t=None, lam: float = 1e-2, stats: Optional[GramStats] = None, **ard_options) -> ARDResult:
+    """ARD selection (the sequential algorithm), then a ridge refit (``lam``) on the active set only."""
+    stats = stats or GramStats.from_data(X, t)
+    ard = fit_ard_sequential(X, t, stats=stats, **ard_options)
     w = np.zeros_like(ard.weights)
     idx = np.flatnonzero(ard.active)
     if len(idx):
