@@ -27,8 +27,9 @@ def test_learning_workflow(tmp_path):
     table = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| ")]
     fits = {(row[0], row[1]): row for row in table if row[0] in ("ridge", "ard", "bounded")}
     assert set(fits) == {(m, a) for m in ("ridge", "ard", "bounded") for a in "xyz"}
-    assert all(int(fits["ridge", a][5]) == 615 for a in "xyz")        # ridge keeps every regressor
-    assert all(0 < int(fits["ard", a][5]) <= 615 for a in "xyz")
+    assert all(int(fits["ridge", a][6]) == 615 for a in "xyz")        # ridge keeps every regressor
+    assert all(0 < int(fits["ard", a][6]) <= 200 for a in "xyz")      # ARD prunes (thesis Table 7.1)
+    assert all(float(fits[m, a][5]) > 0 for m in ("ridge", "ard", "bounded") for a in "xyz")  # held-out MSE
     held = [row for row in table if row[0].endswith(".csv")]
     assert held
     # the report's numbers are the unrolled trials': recompute the first held-out one here

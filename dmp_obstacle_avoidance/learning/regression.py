@@ -142,10 +142,10 @@ def fit_ard(X=None, t=None, max_iter: int = 300, tol: float = 1e-3, prune_alpha:
                      n_iter=n_iter, converged=converged)
 
 
-def fit_ard_sequential(X=None, t=None, max_iter: int = 3000, tol: float = 1e-4,
+def fit_ard_sequential(X=None, t=None, max_iter: int = 3000, tol: float = 1e-3,
                        stats: Optional[GramStats] = None,
                        progress: Optional[Callable[[int, int, float], None]] = None,
-                       beta_every: int = 5) -> ARDResult:
+                       beta_every: int = 5, alpha_tol: float = 0.1) -> ARDResult:
     """ARD by the fast marginal-likelihood maximisation of Tipping and Faul
     (2003): the same evidence and model as ``fit_ard`` (eq. 5.5-5.12), but
     built up from an empty model one regressor at a time. Each iteration takes
@@ -158,9 +158,11 @@ def fit_ard_sequential(X=None, t=None, max_iter: int = 3000, tol: float = 1e-4,
         alpha_m = s_m^2 / (q_m^2 - s_m)  if q_m^2 > s_m,  else pruned (alpha_m = inf).
 
     The noise precision ``beta`` is re-estimated every ``beta_every``
-    iterations (eq. 5.12b). **Converged** when, just after a noise update, the
-    best action raises the log evidence by less than ``tol`` nats per sample
-    (``tol * N``). Irrelevant regressors are
+    iterations (eq. 5.12b). **Converged** when, just after a noise update,
+    either the best action raises the log evidence by less than ``tol`` nats
+    per sample (``tol * N``), or no addition or deletion does and no
+    re-estimate would change an ``alpha_i`` by more than ``alpha_tol`` in log
+    (Tipping and Faul's rule; re-estimates alone then only polish the weights). Irrelevant regressors are
     never added, so the active set stays small where the EM updates of
     ``fit_ard`` shrink 600 correlated precisions slowly; ``progress(iteration,
     n_active, gain)`` is called every iteration."""
@@ -203,7 +205,12 @@ def fit_ard_sequential(X=None, t=None, max_iter: int = 3000, tol: float = 1e-4,
         best = int(np.argmax(gain))
         if progress is not None:
             progress(n_iter, int(act.sum()), float(gain[best]))
-        small = not gain[best] > tol * N
+        # Tipping & Faul's stopping rule: nothing worth adding or deleting, and the
+        # re-estimates would move no alpha by more than ``alpha_tol`` in log
+        structural = np.where(re, -np.inf, gain)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            moves = np.abs(np.log(new_alpha[re] / alpha[re])) if re.any() else np.zeros(1)
+        small = (not gain[best] > tol * N) or (not structural.max() > tol * N and float(moves.max()) < alpha_tol)
         if small and beta_fresh:
             converged = True
             w[:] = 0.0

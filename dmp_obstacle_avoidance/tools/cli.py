@@ -276,8 +276,10 @@ def build_parser() -> argparse.ArgumentParser:
                                         "report, plots and a rosbag2")
     demo.add_argument("--scenario", default="sphere_mid_motion", help="shipped scenario name or a YAML path")
     demo.add_argument("--all", action="store_true", help="every shipped scenario, one table")
-    demo.add_argument("--coupling", choices=["learnt", "hand_tuned", "none"], default="learnt",
-                      help="learnt: the default model (learnt first when missing)")
+    demo.add_argument("--coupling", choices=["learnt", "hand_tuned", "barrier", "none"], default="learnt",
+                      help="learnt: the default model (learnt first when missing), with the collision barrier; "
+                           "hand_tuned: eq. 5.1b with the barrier; barrier: the barrier alone; none: nothing "
+                           "avoids")
     demo.add_argument("--no-bag", action="store_true", help="do not write the rosbag2")
     demo.add_argument("--timeout", type=float, default=120.0, help="longest run per scenario (s)")
     demo.add_argument("--offline", action="store_true",

@@ -21,18 +21,23 @@ from dmp_obstacle_avoidance.coupling.model_files import load_model_file
 from dmp_obstacle_avoidance.tools.plotting import draw_obstacle, pyplot, save_figure
 
 
-def table_7_1(demo_set: DemoSet, basis, progress=None):
-    """Rows (method, axis, w_min, w_max, mse, active) of the three fits."""
+def table_7_1(demo_set: DemoSet, basis, progress=None, held_out: DemoSet = None):
+    """Rows (method, axis, w_min, w_max, train MSE, held-out MSE, active) of the three fits
+    (eq. 5.4b ridge, ARD, bounded), on the demonstrated states; the held-out MSE is the same
+    weights on the held-out trials' targets (NaN without them)."""
     dmp = baseline_dmp(demo_set)
     data = training_data(dmp, basis, demo_set.with_obstacles())
     equations = NormalEquations(basis.n_regressors)
     equations.add(data.scaled(), data.T)
+    held = training_data(dmp, basis, held_out.with_obstacles()) if held_out is not None else None
     rows = []
     for method in ("ridge", "ard", "bounded"):
         if progress:
             progress(f"Table 7.1: fitting {method}")
-        _, reports = fit_weights(equations, method)
-        rows += [(method, axis, r.w_min, r.w_max, r.mse, r.active) for axis, r in zip("xyz", reports)]
+        weights, reports = fit_weights(equations, method, progress=progress)
+        for a, r in enumerate(reports):
+            held_mse = float(np.mean((held.X / data.scale @ weights[a] - held.T[:, a]) ** 2)) if held else float("nan")
+            rows.append((method, "xyz"[a], r.w_min, r.w_max, r.mse, held_mse, r.active))
     return rows
 
 
@@ -51,10 +56,15 @@ def write_report(model_path, demos, out, shapes=None, progress=None, held_out_ev
              f"Demonstrations: `{demos}` ({len(demo_set.trials)} trials; every {held_out_every}th obstacle trial "
              f"held out: {len(held.trials)})  ", f"Model metadata: {model.describe()}", ""]
 
-    rows = table_7_1(train, model.basis, progress)
+    rows = table_7_1(train, model.basis, progress, held_out=held)
     lines += ["## Table 7.1 analogue (fits on the demonstrated states)", "",
-              "| method | axis | w_min | w_max | MSE | active basis functions |", "|---|---|---|---|---|---|"]
-    lines += [f"| {m} | {a} | {lo:.3g} | {hi:.3g} | {mse:.3g} | {act} |" for m, a, lo, hi, mse, act in rows]
+              "ARD: sequential evidence maximisation (Tipping & Faul 2003), converged when, after a noise "
+              "update, no action raises the log evidence by 1e-3 nats per sample; bounded: ridge on "
+              "ARD's selection.", "",
+              "| method | axis | w_min | w_max | MSE | held-out MSE | active basis functions |",
+              "|---|---|---|---|---|---|---|"]
+    lines += [f"| {m} | {a} | {lo:.3g} | {hi:.3g} | {mse:.3g} | {held_mse:.3g} | {act} |"
+              for m, a, lo, hi, mse, held_mse, act in rows]
 
     if progress:
         progress(f"unrolling {len(held.trials)} held-out trials")

@@ -40,7 +40,9 @@ TOPICS = {
 #: What ``analyse`` needs.
 ANALYSED_TOPICS = ("/ee_state", "/status", "/clearance", "/contacts", "/obstacle_scenario/scenario_time",
                    "/iiwa_sim/status")
-COUPLINGS = ("learnt", "hand_tuned", "none")
+#: learnt / hand_tuned: that coupling with the collision barrier (the shipped controller uses learnt);
+#: barrier: no coupling, the barrier alone; none: nothing avoids (to see the scene collide)
+COUPLINGS = ("learnt", "hand_tuned", "barrier", "none")
 
 
 class SystemRunError(RuntimeError):
@@ -89,8 +91,10 @@ def controller_overrides(coupling: str, movement_duration: float) -> List[str]:
     params = {"movement_duration": movement_duration, "status_rate_hz": 50.0}
     if coupling != "learnt":
         params["use_learnt_model"] = False
-    if coupling == "none":
+    if coupling in ("none", "barrier"):
         params["gamma"] = [0.0, 0.0, 0.0]
+    if coupling == "none":
+        params["barrier"] = False
     args = []
     for key, value in params.items():
         text = str(value).lower() if isinstance(value, bool) else str(value)
