@@ -40,6 +40,32 @@ def core():
             c.update_measurement(sp.position, sp.velocity, clock["t"])
 
         emit("controller_tick", obstacles=n, n_regressors=basis.n_regressors, **stats(time_call(tick, 3000)))
+    barrier_cost()
+
+
+def barrier_cost():
+    """The collision barrier's share of the compiled tick: the shipped coupling, obstacles next to
+    the path (the barrier binds part of the time), barrier on against off, same ticks."""
+    choice = build_coupling()
+    for n in (1, 10):
+        for barrier in (False, True):
+            c = ReactiveController(dmp=choice.dmp, coupling=choice.coupling,
+                                   config=ControllerConfig(movement_duration=1000.0, barrier=barrier))
+            c.warm_up()
+            c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
+            c.set_goal([0.5, 0.3, 0.5], 0.0)
+            for i in range(n):
+                centre = [0.5, -0.25 + 0.01 * i, 0.5 + 0.02 * i]
+                c.upsert_obstacle(("o", i), Sphere(centre, 0.03) if i % 2 == 0 else Box(centre, [0.05] * 3), 0.0)
+            clock = {"t": 0.0}
+
+            def tick():
+                clock["t"] += 0.001
+                sp = c.tick(clock["t"], 0.001)
+                c.update_measurement(sp.position, sp.velocity, clock["t"])
+
+            emit("controller_tick_barrier", obstacles=n, barrier=barrier, **stats(time_call(tick, 3500, warmup=500)),
+                 barrier_ticks=c.limit_counts.get("barrier", 0))
 
 
 def obstacle_update():
