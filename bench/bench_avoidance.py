@@ -19,7 +19,9 @@ at gamma 1,000 and 10,000 (barrier off).
 Per configuration and per shape: success (no contact of the controlled point
 with the obstacle and goal error < 1 cm), contacts, goal misses, minimum
 clearance, median / p90 path overhead (path length over the nominal path's),
-median / p90 peak acceleration, NaN runs. ``overhead_lower_bound`` is, per
+median / p90 peak acceleration, NaN runs; ``avoidance_goal_free`` repeats the
+figures over the fair scenes whose goal the inflated tool can reach (the
+obstacle never within inflation + margin of it). ``overhead_lower_bound`` is, per
 scene, the shortest path around the obstacle's inscribed sphere grown by the
 tool's inflation and the barrier margin (static, at its appearance pose):
 no avoidance that keeps the inflated tool clear can do better.
@@ -127,6 +129,11 @@ def run_scene(item):
                       "barrier_ticks": int(run.limit_counts.get("barrier", 0))}
     bound = detour_lower_bound(rs.scene.start, rs.scene.goal, timed.obstacle.center,
                                inscribed_radius(timed.obstacle) + inflation)
+    # can the inflated tool be at the goal at all? (an obstacle 3-4.5 cm from it: the barrier stops short)
+    later = np.linspace(timed.appear, 2.0 * rs.scene.duration + 1.0, 80)
+    goal_free = float(clearance_along(timed, later, np.repeat(rs.scene.goal[None], len(later), 0)).min()) >= inflation
+    for row in rows.values():
+        row["goal_free"] = goal_free
     return rs_index, rs.shape, rs.fair, bound, rows
 
 
@@ -174,6 +181,8 @@ def main():
          seconds=round(time.monotonic() - started, 1))
     for name in CONFIGS:
         emit("avoidance", configuration=name, seed=args.seed, **summary([r[4][name] for r in fair]))
+        emit("avoidance_goal_free", configuration=name, seed=args.seed,
+             **summary([r[4][name] for r in fair if r[4][name]["goal_free"]]))
         for kind in SHAPES:
             emit("avoidance_by_shape", configuration=name, shape=kind,
                  **summary([r[4][name] for r in fair if r[1] == kind]))
