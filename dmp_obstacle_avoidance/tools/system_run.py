@@ -1,5 +1,5 @@
 """The whole system on one scenario: ``iiwa_sim``, ``dmp_controller`` and
-``obstacle_scenario`` as separate processes, a recorder in this process.
+``obstacle_scenario`` as separate processes, a recorder (``ros.recorder``) in this process.
 
 ``DemoSystem`` starts the nodes with their YAML files (``ProcessSupervisor``),
 waits until each is up *on its topics* (ee_state from the sim, status from the
@@ -12,7 +12,6 @@ rosbag2 (rosbags, MCAP) that replays the run.
 from __future__ import annotations
 
 import os
-import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,21 +21,9 @@ import numpy as np
 
 from dmp_obstacle_avoidance.common.paths import config_path
 from dmp_obstacle_avoidance.geometry.scenes import Scene, load_scene, scenario_path
+from dmp_obstacle_avoidance.ros.recorder import TOPICS, Recorder
 from dmp_obstacle_avoidance.tools.supervisor import ProcessSupervisor, executable, wait_for
 
-#: Recorded topics: name -> (message type as "pkg/msg/Name", QoS kind).
-TOPICS = {
-    "/ee_state": ("nav_msgs/msg/Odometry", "best_effort"),
-    "/setpoint": ("trajectory_msgs/msg/MultiDOFJointTrajectory", "reliable"),
-    "/joint_states": ("sensor_msgs/msg/JointState", "best_effort"),
-    "/status": ("diagnostic_msgs/msg/DiagnosticStatus", "reliable"),
-    "/clearance": ("std_msgs/msg/Float64", "reliable"),
-    "/contacts": ("std_msgs/msg/Int32", "reliable"),
-    "/obstacles": ("visualization_msgs/msg/MarkerArray", "latched"),
-    "/goal": ("geometry_msgs/msg/PoseStamped", "latched"),
-    "/obstacle_scenario/scenario_time": ("std_msgs/msg/Float64", "reliable"),
-    "/iiwa_sim/status": ("diagnostic_msgs/msg/DiagnosticStatus", "reliable"),
-}
 #: What ``analyse`` needs.
 ANALYSED_TOPICS = ("/ee_state", "/status", "/clearance", "/contacts", "/obstacle_scenario/scenario_time",
                    "/iiwa_sim/status")
@@ -50,21 +37,6 @@ class SystemRunError(RuntimeError):
 
 
 DemoError = SystemRunError  # compatibility: the name before ``dmp-oa demo``'s error got its own
-
-
-def _message_class(type_name: str):
-    import importlib
-    package, _, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.msg"), name)
-
-
-def _qos(kind: str):
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    if kind == "best_effort":
-        return QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-    durability = DurabilityPolicy.TRANSIENT_LOCAL if kind == "latched" else DurabilityPolicy.VOLATILE
-    return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                      durability=durability)
 
 
 def ros_environment(domain: Optional[int] = None) -> dict:
@@ -100,110 +72,6 @@ def controller_overrides(coupling: str, movement_duration: float) -> List[str]:
         text = str(value).lower() if isinstance(value, bool) else str(value)
         args += ["-p", f"{key}:={text}"]
     return args
-
-
-class Recorder:
-    """Raw subscriptions on every recorded topic, in a context of its own."""
-
-    def __init__(self, domain: int, topics: Dict[str, tuple] = TOPICS):
-        import rclpy
-        from rclpy.experimental import EventsExecutor
-        from rclpy.signals import SignalHandlerOptions
-        self.context = rclpy.Context()
-        # rclpy's own SIGINT handler would swallow Ctrl-C here: keep Python's, so the supervisor stops the nodes
-        rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("demo_recorder", context=self.context)
-        # the events executor costs far less per message than rebuilding a wait set per spin_once
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.topics = dict(topics)
-        self.messages: Dict[str, List[tuple]] = {name: [] for name in topics}
-        # Ctrl-C sets a flag that spin() turns into KeyboardInterrupt: raised inside a subscription
-        # callback that the executor's C++ runs, the exception would be swallowed and the run go on
-        self.interrupted = False
-        self._spinning = False
-        self._previous_sigint = None
-        try:
-            self._previous_sigint = signal.signal(signal.SIGINT, self._on_sigint)
-        except ValueError:  # not the main thread
-            pass
-        self._wall_offset = time.time_ns() - time.monotonic_ns()
-        for name, (type_name, kind) in topics.items():
-            store = self.messages[name]
-            self.node.create_subscription(_message_class(type_name), name,
-                                          lambda data, store=store: store.append((time.monotonic_ns(), data)),
-                                          _qos(kind), raw=True)
-
-    def spin(self, seconds: float = 0.0):
-        end = time.monotonic() + seconds
-        while True:
-            self._spinning = True
-            try:
-                self.executor.spin_once(timeout_sec=0.005)
-            finally:
-                self._spinning = False
-            if self.interrupted:
-                raise KeyboardInterrupt
-            if time.monotonic() >= end:
-                break
-
-    def _on_sigint(self, signum, frame):
-        self.interrupted = True
-        if not self._spinning:  # plain Python code: the usual KeyboardInterrupt, right here
-            raise KeyboardInterrupt
-
-    def since(self, topic: str, t_ns: int) -> int:
-        """How many messages arrived at or after ``t_ns`` (cheap: counts back from the newest)."""
-        count = 0
-        for stamp, _ in reversed(self.messages[topic]):
-            if stamp < t_ns:
-                break
-            count += 1
-        return count
-
-    def newest(self, topic: str) -> int:
-        """Receive time (monotonic ns) of the newest message; -1 when none."""
-        return self.messages[topic][-1][0] if self.messages[topic] else -1
-
-    def decoded(self, topic: str):
-        """``[(receive time s (monotonic), message)]``."""
-        from rclpy.serialization import deserialize_message
-        cls = _message_class(self.topics[topic][0])
-        return [(stamp * 1e-9, deserialize_message(data, cls)) for stamp, data in self.messages[topic]]
-
-    def latest(self, topic: str):
-        from rclpy.serialization import deserialize_message
-        if not self.messages[topic]:
-            return None
-        return deserialize_message(self.messages[topic][-1][1], _message_class(self.topics[topic][0]))
-
-    def write_bag(self, path: Path) -> Path:
-        """The recording as a rosbag2 (MCAP), replayable with ``ros2 bag play``."""
-        import shutil
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import Stores, get_typestore
-        path = Path(path)
-        if path.exists():
-            shutil.rmtree(path)
-        typestore = get_typestore(Stores.ROS2_JAZZY)
-        with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-            for name, (type_name, _) in self.topics.items():
-                if not self.messages[name]:
-                    continue
-                connection = writer.add_connection(name, type_name, typestore=typestore)
-                for stamp, data in self.messages[name]:
-                    writer.write(connection, stamp + self._wall_offset, data)
-        return path
-
-    def close(self):
-        import rclpy
-        if self._previous_sigint is not None:
-            signal.signal(signal.SIGINT, self._previous_sigint)
-            self._previous_sigint = None
-        self.executor.shutdown()
-        self.node.destroy_node()
-        if self.context.ok():
-            rclpy.shutdown(context=self.context)
 
 
 class DemoSystem:
