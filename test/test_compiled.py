@@ -12,23 +12,18 @@ from dmp_obstacle_avoidance.compiled import geometry
 from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
 from dmp_obstacle_avoidance.compiled.packing import PackedObstacles, obstacle_row, pack_coupling
 from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.random_scenes import random_obstacle as sampled_obstacle
 from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
 from dmp_obstacle_avoidance.coupling.features import FeatureBasis, FeatureConfig
-from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
+from dmp_obstacle_avoidance.geometry.shapes import Ellipsoid, Sphere
 
 TOL = 1e-12
 
 
 def random_obstacle(rng, kind, center=None, velocity=(0.0, 0.0, 0.0)):
+    """The scene sampler's posed obstacle, anywhere in the workspace unless ``center`` is given."""
     center = rng.uniform([0.3, -0.3, 0.3], [0.7, 0.3, 0.7]) if center is None else center
-    quat = Rotation.random(random_state=int(rng.integers(1 << 31))).as_quat()
-    if kind == "sphere":
-        return Sphere(center, rng.uniform(0.03, 0.08), quat, velocity)
-    if kind == "ellipsoid":
-        return Ellipsoid(center, rng.uniform(0.02, 0.09, 3), quat, velocity)
-    if kind == "cylinder":
-        return Cylinder(center, rng.uniform(0.02, 0.05), rng.uniform(0.1, 0.3), quat, velocity)
-    return Box(center, rng.uniform(0.04, 0.14, 3), quat, velocity)
+    return sampled_obstacle(rng, kind, center, velocity)
 
 
 def probe_points(rng, ob, n=300):

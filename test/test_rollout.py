@@ -68,7 +68,8 @@ def test_rollout_takes_the_controller_yaml_and_refuses_bad_values(tmp_path):
     params = tmp_path / "controller.yaml"
     params.write_text("dmp_controller:\n  ros__parameters:\n    barrier: false\n    use_learnt_model: false\n")
     r = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--params", params, "--out", tmp_path / "a")
-    assert r.returncode == 0, r.stderr and "barrier off" in r.stdout and "hand-tuned" in r.stdout
+    assert r.returncode == 0, r.stderr
+    assert "barrier off" in r.stdout and "hand-tuned" in r.stdout
     dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--out", tmp_path / "b")
     a = np.loadtxt(tmp_path / "a" / "s.csv", delimiter=",", skiprows=1)
     b = np.loadtxt(tmp_path / "b" / "s.csv", delimiter=",", skiprows=1)
