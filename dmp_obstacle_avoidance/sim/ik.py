@@ -41,6 +41,8 @@ class DifferentialIK:
         self.rotation_target = placement.rotation.copy() if orientation is None \
             else self._rotation_from_xyzw(orientation)
         self._twist = np.zeros(6)
+        self._secondary = np.zeros(arm.nq)
+        self.link_repulsion = None      # link_avoidance.LinkRepulsion: the links' null-space obstacle avoidance
         self._inverse_vmax = 1.0 / (self.gains.velocity_scale * arm.velocity_limit)
         self._lower = arm.lower + self.gains.limit_margin
         self._upper = arm.upper - self.gains.limit_margin
@@ -64,8 +66,11 @@ class DifferentialIK:
         twist[:3] = g.position_gain * (position - placement.translation) + velocity
         twist[3:] = g.orientation_gain * pin.log3(self.rotation_target @ placement.rotation.T)
         q, qd, qdd = np.empty(self.arm.nq), np.empty(self.arm.nq), np.empty(self.arm.nq)
+        if self.link_repulsion is not None:
+            self.link_repulsion.joint_velocity(self._secondary)  # reads the kinematics computed above
         flags = damped_least_squares_step(J, twist, g.posture_gain, self.q_rest, g.damping, self._inverse_vmax,
-                                          self.q_ref, self.qd_ref, self._lower, self._upper, dt, q, qd, qdd)
+                                          self.q_ref, self.qd_ref, self._lower, self._upper, dt, q, qd, qdd,
+                                          self._secondary)
         self.q_ref, self.qd_ref, self.qdd_ref = q, qd, qdd
         return q, qd, qdd, _LIMIT_NAMES[flags]
 
@@ -75,14 +80,15 @@ _LIMIT_NAMES = ((), ("joint_velocity",), ("joint_position",), ("joint_velocity",
 
 @njit(cache=True)
 def damped_least_squares_step(J, twist, posture_gain, q_rest, damping, inverse_vmax, q_ref, qd_ref, lower, upper,
-                              dt, q_out, qd_out, qdd_out):
+                              dt, q_out, qd_out, qdd_out, secondary):
     """``qd = J# v + (I - J# J) z = z + J^T (J J^T + lambda^2 I)^-1 (v - J z)``
-    with the posture velocity ``z = k (q_rest - q)``: one 6 x 6 solve (LAPACK),
-    no explicit pseudo-inverse or null-space projector. Then the joint velocity
-    limit (uniform scaling) and the joint position limits. Returns flags: 1
-    velocity limited, 2 position limited."""
+    with the null-space velocity ``z = k (q_rest - q) + secondary`` (the
+    posture task plus, e.g., the links' obstacle repulsion): one 6 x 6 solve
+    (LAPACK), no explicit pseudo-inverse or null-space projector. Then the
+    joint velocity limit (uniform scaling) and the joint position limits.
+    Returns flags: 1 velocity limited, 2 position limited."""
     n = q_ref.shape[0]
-    z = posture_gain * (q_rest - q_ref)
+    z = posture_gain * (q_rest - q_ref) + secondary
     A = J @ J.T
     for i in range(6):
         A[i, i] += damping

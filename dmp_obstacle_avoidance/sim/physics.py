@@ -142,5 +142,32 @@ class PyBulletArm:
         for body in near:
             for point in pb.getClosestPoints(self.robot, body, max_distance, physicsClientId=c):
                 best = min(best, point[8])
-        contacts = sum(1 for point in pb.getContactPoints(self.robot, physicsClientId=c) if point[2] in ids)
+        # PyBullet also keeps manifold points a little apart (the contact margin): only touching ones count
+        contacts = sum(1 for point in pb.getContactPoints(self.robot, physicsClientId=c)
+                       if point[2] in ids and point[8] <= 0.0)
         return best, contacts
+
+    def closest_link(self, max_distance: float = 0.2):
+        """``(distance, contacts, link name)``, exact: one broad-phase query
+        and, when a link's box is within ``max_distance`` of the obstacle's, one
+        closest-points query per obstacle body (cheaper than ``clearance``'s
+        query per link for a few obstacles); ``(inf, 0, "")``
+        without obstacles, the distance reads ``max_distance`` when all are
+        farther."""
+        if not self.bodies:
+            return np.inf, 0, ""
+        c = self.client
+        best, link, contacts = max_distance, "", 0
+        for body, _ in self.bodies.values():
+            lo, hi = pb.getAABB(body, physicsClientId=c)
+            near = pb.getOverlappingObjects([v - max_distance for v in lo], [v + max_distance for v in hi],
+                                            physicsClientId=c) or ()
+            if not any(other == self.robot for other, _ in near):
+                continue  # no link's box within max_distance of the obstacle's: farther than the search bound
+            for point in pb.getClosestPoints(self.robot, body, max_distance, physicsClientId=c):
+                if point[8] < best:
+                    best = point[8]
+                    link = self.link_names[point[3]] if point[3] >= 0 else "base"
+            contacts += sum(1 for point in pb.getContactPoints(self.robot, body, physicsClientId=c)
+                            if point[8] <= 0.0)
+        return best, contacts, link

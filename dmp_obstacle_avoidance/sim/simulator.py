@@ -16,6 +16,7 @@ from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 from dmp_obstacle_avoidance.sim.computed_torque import ComputedTorqueController
 from dmp_obstacle_avoidance.sim.defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFFSET  # noqa: F401 (re-exported)
 from dmp_obstacle_avoidance.sim.ik import DifferentialIK, IKGains
+from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig, LinkRepulsion
 from dmp_obstacle_avoidance.sim.physics import PyBulletArm
 from dmp_obstacle_avoidance.sim.robot_model import ArmModel
 
@@ -34,6 +35,7 @@ class SimConfig:
     shoulder: list = field(default_factory=lambda: [0.0, 0.0, 0.36])
     reach: float = 0.95  # metres from the shoulder a setpoint may be
     min_height: float = 0.02
+    link_avoidance: LinkAvoidanceConfig = field(default_factory=LinkAvoidanceConfig)
 
 
 @dataclass
@@ -59,6 +61,7 @@ class ArmSimulator:
                                f"vs pinocchio {self.arm.joint_names}")
         self.ik = DifferentialIK(self.arm, c.q_init, orientation=c.orientation, gains=c.ik)
         self.control = ComputedTorqueController(self.arm, c.kp, c.kd)
+        self.link_repulsion = LinkRepulsion(self.arm.model, self.arm.data, c.link_avoidance)
         self.t = 0.0
         self._command = None  # (position, velocity, stamp)
         self.limits = ()
@@ -67,6 +70,7 @@ class ArmSimulator:
         self.dynamics_error = self.verify_dynamics()
         if c.orientation is not None:
             self._settle_orientation()
+        self.ik.link_repulsion = self.link_repulsion  # after settling: placing the arm ignores obstacles
 
     def verify_dynamics(self, tolerance: float = 1e-4) -> float:
         """One free PyBullet step from a moving state must equal pinocchio's
@@ -89,12 +93,26 @@ class ArmSimulator:
     def _settle_orientation(self, steps: int = 3000):
         """Run the IK alone (no physics) to the configured orientation at the
         start position, then place the arm there at rest."""
-        target = self.arm.ee_position(self.ik.q_ref)
-        for _ in range(steps):
+        self.place_at(self.arm.ee_position(self.ik.q_ref), steps)
+
+    def place_at(self, position, steps: int = 3000) -> float:
+        """Put the arm at rest with the tool at ``position`` (held orientation),
+        by running the IK alone (no physics), and drop any command. Returns the
+        remaining position error (m); a scene's start is placed this way."""
+        target = np.asarray(position, float)
+        repulsion, self.ik.link_repulsion = self.ik.link_repulsion, None
+        for i in range(steps):
             self.ik.step(target, np.zeros(3), self.config.time_step)
+            if i % 100 == 99 and float(np.abs(self.ik.qd_ref).max()) < 0.05 \
+                    and float(np.linalg.norm(self.arm.ee_position(self.ik.q_ref) - target)) < 2e-4:
+                break  # there: what still moves is the slow null-space posture pull
+        self.ik.link_repulsion = repulsion
         self.ik.qd_ref[:] = 0.0
         self.ik.qdd_ref[:] = 0.0
         self.world.reset(self.ik.q_ref)
+        self._command = None
+        self.holding = True
+        return float(np.linalg.norm(self.arm.ee_position(self.ik.q_ref) - target))
 
     def close(self):
         self.world.close()
@@ -104,7 +122,8 @@ class ArmSimulator:
         """``None`` if the setpoint is acceptable, else the reason it is refused
         (plain float arithmetic: it runs for every setpoint message)."""
         for name, value in (("position", position), ("velocity", velocity), ("acceleration", acceleration)):
-            if value is not None and not all(math.isfinite(v) for v in value):
+            # inf or nan anywhere makes the sum non-finite (finite setpoints are far from overflowing it)
+            if value is not None and not math.isfinite(value[0] + value[1] + value[2]):
                 return f"{name} is not finite"
         sx, sy, sz = self.config.shoulder
         if math.sqrt((position[0] - sx) ** 2 + (position[1] - sy) ** 2 + (position[2] - sz) ** 2) \
@@ -126,6 +145,7 @@ class ArmSimulator:
 
     def set_obstacles(self, obstacles: Dict[Hashable, Obstacle]):
         self.world.set_obstacles(obstacles)
+        self.link_repulsion.set_obstacles(obstacles)
 
     # ---------------------------------------------------------------- step
     def step(self, now: float = None) -> None:

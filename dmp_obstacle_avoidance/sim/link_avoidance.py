@@ -1,0 +1,144 @@
+"""Whole-arm avoidance in the null space of the end-effector task.
+
+The iiwa has 7 joints for a 6-D task (position and held orientation), so one
+direction of joint motion (the elbow's swivel about the shoulder-wrist line)
+moves the links without moving the end effector. Classic redundancy
+resolution (Maciejewski and Klein 1985, "Obstacle avoidance for kinematically
+redundant manipulators in dynamically varying environments"; Flacco, Kroeger,
+De Luca and Khatib 2012, "A depth space approach to human-robot collision
+avoidance") pushes each link's point closest to an obstacle away along the
+obstacle's normal and maps that push to joint velocities through the point's
+Jacobian; ``ik.damped_least_squares_step`` then projects it into the null
+space of the end-effector task, so the end-effector path is unchanged.
+
+The links are capsules between joint origins (upper arm: shoulder to elbow;
+forearm: elbow to wrist) sampled at a few points; distances are the exact
+analytic signed distances to the four obstacle shapes (``geometry.shapes``),
+so no PyBullet query sits in the 1 kHz IK. The push grows smoothly from zero
+at ``influence`` to ``max_speed`` at contact (Flacco et al.'s repulsive
+magnitude, a smoothstep here)::
+
+    v_i = max_speed * s(1 - d_i / influence) * n_i,   s(u) = u^2 (3 - 2u),
+
+and the joint velocity is the damped least-squares solve
+``qd_i = J_i^T (J_i J_i^T + lambda^2 I)^-1 v_i`` of each link's point Jacobian.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict, Hashable, List, Sequence, Tuple
+
+import numpy as np
+import pinocchio as pin
+
+from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES, OB_WIDTH
+from dmp_obstacle_avoidance.compiled.packing import obstacle_row
+from dmp_obstacle_avoidance.compiled.segments import segment_clearances
+from dmp_obstacle_avoidance.geometry.shapes import Obstacle
+
+
+@dataclass
+class LinkCapsule:
+    """A capsule along the segment between two joint origins (pinocchio joint
+    ids), moving with ``body`` (the joint whose motion carries the segment)."""
+    name: str
+    start_joint: int
+    end_joint: int
+    body: int
+    radius: float
+
+
+#: Measured on the iiwa URDF's collision meshes (the links are 7-8 cm in radius, the elbow housing ~10 cm).
+IIWA_CAPSULES = (LinkCapsule("upper_arm", 2, 4, 3, 0.08), LinkCapsule("forearm", 4, 6, 5, 0.08))
+
+
+@dataclass
+class LinkAvoidanceConfig:
+    enabled: bool = True
+    influence: float = 0.12      # m of clearance where the push starts
+    max_speed: float = 0.5       # m/s at contact
+    damping: float = 1e-3        # lambda^2 of the point Jacobian solve
+    samples: int = 7             # points per capsule
+    every: int = 4               # IK steps per update (250 Hz at 1 kHz): a slow secondary task, held between
+    capsules: Sequence[LinkCapsule] = field(default_factory=lambda: list(IIWA_CAPSULES))
+
+
+class LinkRepulsion:
+    """Joint velocities that move the links away from the obstacles (to be
+    projected into the end-effector task's null space)."""
+
+    def __init__(self, model, data, config: LinkAvoidanceConfig = None):
+        self.model, self.data = model, data
+        self.config = config or LinkAvoidanceConfig()
+        n = len(self.config.capsules)
+        self._starts, self._ends = np.zeros((n, 3)), np.zeros((n, 3))
+        self._radii = np.array([c.radius for c in self.config.capsules], float)
+        self.set_obstacles({})
+        self.closest = np.inf         # the last computed link clearance (m), for status
+        self.active = False
+        self._held = np.zeros(model.nq)
+        self._countdown = 0
+
+    def set_obstacles(self, obstacles: Dict[Hashable, Obstacle]):
+        obstacles = list(obstacles.values())
+        self._n = len(obstacles)
+        rows = max(self._n, 1)
+        self._kinds = np.array([KIND_CODES[ob.kind] for ob in obstacles] or [0], np.int64)
+        self._rows = np.array([obstacle_row(ob) for ob in obstacles]) if obstacles else np.zeros((1, OB_WIDTH))
+        n = len(self._radii)
+        self._points, self._normals = np.zeros((n, rows, 3)), np.zeros((n, rows, 3))
+        self._clearances = np.full((n, rows), np.inf)
+
+    def joint_velocity(self, out: np.ndarray) -> bool:
+        """Write the repulsive joint velocity into ``out`` (nq); returns whether
+        any link is within the influence. The joint placements and Jacobians
+        must be current (``pin.computeJointJacobians`` of the IK step)."""
+        c = self.config
+        if not c.enabled or self._n == 0:
+            out[:] = 0.0
+            self.active, self.closest, self._countdown = False, np.inf, 0
+            return False
+        if self._countdown > 0:
+            self._countdown -= 1
+            out[:] = self._held
+            return self.active
+        self._countdown = max(int(c.every), 1) - 1
+        out[:] = 0.0
+        self.active = False
+        data = self.data
+        for k, capsule in enumerate(c.capsules):
+            self._starts[k] = data.oMi[capsule.start_joint].translation
+            self._ends[k] = data.oMi[capsule.end_joint].translation
+        self.closest = segment_clearances(self._starts, self._ends, self._radii, c.samples, self._kinds, self._rows,
+                                          self._n, c.influence, self._points, self._normals, self._clearances)
+        if self.closest >= c.influence:
+            self._held[:] = 0.0
+            return False
+        for k, capsule in enumerate(c.capsules):
+            J = None
+            for i in range(self._n):
+                d = self._clearances[k, i]
+                if d >= c.influence:
+                    continue
+                if J is None:
+                    J = pin.getJointJacobian(self.model, data, capsule.body, pin.LOCAL_WORLD_ALIGNED)
+                    origin = data.oMi[capsule.body].translation
+                u = min(1.0, 1.0 - d / c.influence)
+                push = (c.max_speed * u * u * (3.0 - 2.0 * u)) * self._normals[k, i]
+                Jp = J[:3] - _skew(self._points[k, i] - origin) @ J[3:]
+                out += Jp.T @ np.linalg.solve(Jp @ Jp.T + c.damping * np.eye(3), push)
+                self.active = True
+        self._held[:] = out
+        return self.active
+
+
+def _skew(v) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def capsule_segments(model, data, q, capsules: Sequence[LinkCapsule] = IIWA_CAPSULES) -> List[Tuple[str, np.ndarray,
+                                                                                                   np.ndarray]]:
+    """``(name, start, end)`` of each capsule's axis at ``q`` (for tests and plots)."""
+    pin.forwardKinematics(model, data, q)
+    return [(c.name, data.oMi[c.start_joint].translation.copy(), data.oMi[c.end_joint].translation.copy())
+            for c in capsules]
