@@ -32,6 +32,11 @@ dmp_controller:
                                 # fresh states resume the same movement
     obstacle_timeout: 0.0
     obstacle_inflation: 0.04    # m: the iiwa flange reaches ~4 cm beyond the ee point the coupling steers
+    tool_point_offsets: [0.03, 0.07, 0.11]  # m up the tool axis from the controlled point: the flange (link 7)
+    tool_point_radii: [0.05, 0.065, 0.07]   # and the wrist (link 6) as spheres the barrier keeps clear
+    tool_axis: [0.0, 0.0, -1.0]             # end-effector frame, towards the wrist
+    tool_orientation: [0.0, 1.0, 0.0, 0.0]  # (x, y, z, w) until ee_state brings the measured one
+    tool_points_coupling: false             # the coupling acts on the tool points too (the barrier always does)
     influence_radius: 0.4       # m: obstacles farther (bounding sphere) are culled before the kernel...
     influence_band: 0.1         # m: ...fading out smoothly over this band
     retarget_radius: 0.1        # m: nearer new goals retarget the running movement, farther ones start a new one

@@ -23,4 +23,7 @@ iiwa_sim:
     tool_offset: [0.0, 0.0, 0.05]   # m, link-7 frame: the flange face (link 7 ends 4.8 cm past its frame), so the
                                     # controlled point is the arm's lowest point when the flange points down
     reach: 0.95
+    link_avoidance: true            # the IK pushes the upper arm and forearm away from obstacles (null space)
+    link_avoidance_influence: 0.12  # m of link clearance where the push starts
+    link_avoidance_max_speed: 0.5   # m/s at contact
     frame_id: world

@@ -31,7 +31,8 @@ def tick_by_tick(scene):
     c.update_measurement(scene.start, np.zeros(3), 0.0)
     c.set_goal(scene.goal, 0.0, force=True)
     positions, sent = [scene.start], set()
-    for i in range(1, 10000):
+    cap = int(round((scene.duration + 1.0 + 0.5 * scene.duration) * 1000))  # rollout_scene's settle default
+    for i in range(1, cap + 1):
         now = i * 0.001
         for k, timed in enumerate(scene.obstacles):
             ob = timed.at(now)
@@ -60,7 +61,8 @@ def test_rollout_equals_the_controller_tick_for_tick(tmp_path):
         assert np.allclose(data[:, 0], np.arange(len(expected)) * 0.001, atol=6e-6)
         assert np.abs(data[:, 1:] - expected).max() <= 5e-7  # the CSV's 6 decimals
         assert np.linalg.norm(expected[-1] - load_scene(f).goal) < 0.01
-        assert f"{f.stem}: " in r.stdout and "settled at" in r.stdout
+        assert f"{f.stem}: " in r.stdout
+    assert "static_box: 2215 ticks, settled at" in r.stdout
 
 
 def test_rollout_takes_the_controller_yaml_and_refuses_bad_values(tmp_path):

@@ -8,7 +8,7 @@ import math
 import numpy as np
 from numba import njit
 
-from dmp_obstacle_avoidance.compiled.geometry import OB_CENTER, OB_VELOCITY, closest_point, signed_distance
+from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, closest_point, signed_distance
 
 GRADIENT_STEP = 1e-6   # control.barrier.GRADIENT_STEP
 SWEEPS = 30            # control.barrier.SWEEPS
@@ -115,6 +115,11 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, activ
     violated = False
     n = np.empty(3)
     for i in range(n_obs):
+        # the bounding sphere first: d >= |y - c| - bound, so a far obstacle is skipped without its distance
+        gap = math.sqrt((y[0] - of[i, OB_CENTER]) ** 2 + (y[1] - of[i, OB_CENTER + 1]) ** 2
+                        + (y[2] - of[i, OB_CENTER + 2]) ** 2) - of[i, OB_BOUND]
+        if gap - margin > activation:
+            continue
         d = distance_and_normal(oi[i, 0], of[i], y, n)
         h = d - margin
         if h > activation:

@@ -119,11 +119,12 @@ class PackedObstacles:
     object never changes (a new pose is a new object), so its rows are cached
     on it: re-packing after one marker update computes one row."""
 
-    def __init__(self, obstacles, packed: PackedCoupling):
+    def __init__(self, obstacles, packed: PackedCoupling, coupled=None):
         n = len(obstacles)
         self.n = n
         width = max(packed.max_surface, 1)
-        rows = [_rows(ob, packed, width) for ob in obstacles]
+        coupled = n if coupled is None else coupled  # the rest are the barrier's only: no surface points
+        rows = [_rows(ob, packed, width, i < coupled) for i, ob in enumerate(obstacles)]
         if rows:
             self.oi = np.array([r[0] for r in rows], np.int64)
             self.of = np.array([r[1] for r in rows])
@@ -134,13 +135,13 @@ class PackedObstacles:
             self.osurf = np.zeros((1, width, 3))
 
 
-def _rows(ob, packed: PackedCoupling, width: int):
-    key = (id(packed), width)
+def _rows(ob, packed: PackedCoupling, width: int, coupled: bool = True):
+    key = (id(packed), width, coupled)
     cached = getattr(ob, "_packed_rows", None)
     if cached is None or cached[0] != key:
         code = KIND_CODES[ob.kind]
         model = packed.routing[code]
-        n_surface = int(packed.n_surface[model])
+        n_surface = int(packed.n_surface[model]) if coupled else 0
         surface = np.zeros((width, 3))
         if n_surface:
             surface[:n_surface] = ob.cached_surface_points(n_surface)

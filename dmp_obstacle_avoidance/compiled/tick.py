@@ -36,7 +36,8 @@ CF_DT, CF_MAX_VELOCITY, CF_MAX_ACCELERATION, CF_COUPLING_MAX, CF_PROJECT, CF_MEA
 CF_WORKSPACE_MIN, CF_WORKSPACE_MAX = 11, 14
 CF_MAX_JERK, CF_BARRIER, CF_BARRIER_MARGIN, CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_ACTIVATION, \
     CF_BARRIER_SLIDE = range(17, 24)
-CF_WIDTH = 24
+CF_COUPLING_OBSTACLES = 24  # the first this many obstacles are the coupling's; the barrier sees all
+CF_WIDTH = 25
 
 # limits.LimitFlag bit values, repeated here so the kernel needs no Python objects
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE, F_COUPLING_CLAMP, F_COUPLING_NONFINITE, \
@@ -123,8 +124,9 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
         y = state[ST_Y:ST_Y + 3]
         yd = state[ST_YD:ST_YD + 3]
     coupling[:] = 0.0
-    if n_obs > 0:
-        coupling_raw(mi, mf, mk, mb, mk3, mW, oi, of, osurf, n_obs, y, yd,
+    n_coupled = min(n_obs, int(cfg[CF_COUPLING_OBSTACLES]))
+    if n_coupled > 0:
+        coupling_raw(mi, mf, mk, mb, mk3, mW, oi, of, osurf, n_coupled, y, yd,
                      state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3], True, state[ST_TAU],
                      cfg[CF_INFLUENCE_RADIUS], cfg[CF_INFLUENCE_BAND], phi, scratch, coupling)
         flags |= safety_filter(coupling, yd, cfg[CF_COUPLING_MAX], cfg[CF_PROJECT] != 0.0)

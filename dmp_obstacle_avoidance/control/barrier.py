@@ -92,6 +92,9 @@ def barrier_conditions(obstacles: Sequence[Obstacle], y, yd, config: BarrierConf
     obstacles' centres are appended to ``centers`` when it is a list."""
     normals, bounds = [], []
     for ob in obstacles:
+        # the bounding sphere first: d >= |y - c| - bound, so a far obstacle is skipped without its distance
+        if float(np.sqrt((y - ob.center) @ (y - ob.center))) - ob.bounding_radius - config.margin > ACTIVATION:
+            continue
         d, n = distance_and_normal(ob, y)
         h = d - config.margin
         if h > ACTIVATION:

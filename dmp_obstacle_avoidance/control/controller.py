@@ -27,6 +27,7 @@ from typing import Hashable, Optional
 import numpy as np
 
 from dmp_obstacle_avoidance.common.limits import LimitFlag
+from dmp_obstacle_avoidance.control.arm_points import forearm_offsets, tool_axis_world
 from dmp_obstacle_avoidance.control.barrier import BarrierConfig, filter_acceleration
 from dmp_obstacle_avoidance.common.vectors import finite_vector3, is_finite_vector3
 from dmp_obstacle_avoidance.control.coupling_factory import DEFAULT_GAMMA, CouplingParameters  # noqa: F401
@@ -37,6 +38,21 @@ from dmp_obstacle_avoidance.geometry.registry import ObstacleRegistry
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 
 MODES = tuple(Mode)
+#: The iiwa's flange and wrist around the tool axis above the flange face (measured on the URDF's collision
+#: meshes with the flange down: link 7 is 4-5 cm in radius up to 5 cm, link 6 about 6 cm up to 9 cm, link 5
+#: leaves the axis above that): sphere centres up the axis and their radii.
+TOOL_POINT_OFFSETS = (0.03, 0.07, 0.11)
+TOOL_POINT_RADII = (0.05, 0.065, 0.07)
+#: The iiwa's forearm near the wrist (link 5, 7-8 cm in radius), which null-space motion barely moves.
+FOREARM_POINT_OFFSETS = (0.0, 0.08, 0.16)
+FOREARM_POINT_RADII = (0.075, 0.08, 0.08)
+#: The forearm points are re-placed when the setpoint moved this far (m): they turn slowly with the reach,
+#: and each re-placement re-packs the copies.
+FOREARM_TOLERANCE = 0.005
+#: The obstacles near enough for arm-point copies are re-selected when the setpoint moved this far (m).
+NEAR_TOLERANCE = 0.01
+#: The tool points are re-placed (and the obstacles re-packed) when one moves farther than this (m).
+TOOL_POINT_TOLERANCE = 0.002
 STALE_REASON = Reason.STALE   # compatibility: the reason of a stale-state pause
 _NONFINITE, _GOAL_REACHED = int(LimitFlag.NONFINITE), int(LimitFlag.GOAL_REACHED)
 
@@ -70,6 +86,21 @@ class ControllerConfig:
     barrier_k1: float = 20.0            # 1/s (2 lambda)
     barrier_slide: float = 1.0          # blocked push turned into sliding along the obstacle (no deadlock)
     max_jerk: float = 1000.0            # m/s^3: clip on the acceleration's change per tick; 0 = none
+    # The tool and wrist as spheres along the tool axis (the controlled point itself is the first,
+    # with radius obstacle_inflation); defaults cover the iiwa's flange (link 7) and wrist (link 6).
+    tool_point_offsets: list = field(default_factory=lambda: list(TOOL_POINT_OFFSETS))  # m up the axis
+    tool_point_radii: list = field(default_factory=lambda: list(TOOL_POINT_RADII))      # m
+    tool_axis: list = field(default_factory=lambda: [0.0, 0.0, -1.0])  # end-effector frame, towards the wrist
+    tool_orientation: list = field(default_factory=lambda: [0.0, 1.0, 0.0, 0.0])  # (x, y, z, w) until measured
+    tool_points_coupling: bool = False  # the coupling acts on the tool points too (the barrier always does)
+    # The forearm (wrist to elbow) as spheres, placed by a planar elbow-up model of the arm (control.arm_points);
+    # defaults: the iiwa (shoulder = joint 2, elbow = joint 4, wrist = joint 6 13 cm above the flange face).
+    forearm_point_offsets: list = field(default_factory=lambda: list(FOREARM_POINT_OFFSETS))  # m from the wrist
+    forearm_point_radii: list = field(default_factory=lambda: list(FOREARM_POINT_RADII))      # m
+    wrist_offset: float = 0.13          # m up the tool axis from the controlled point to the wrist centre
+    shoulder: list = field(default_factory=lambda: [0.0, 0.0, 0.36])  # m, world
+    upper_arm_length: float = 0.42      # m, shoulder to elbow
+    forearm_length: float = 0.40        # m, elbow to wrist
 
     def __setattr__(self, name, value):
         # a version the controller compares to know when to re-pack its arrays
@@ -98,6 +129,28 @@ class ControllerConfig:
         if self.feature_source not in ("dmp", "measured"):
             raise ValueError(f"feature_source must be 'dmp' or 'measured', got {self.feature_source!r}")
         self.barrier = bool(self.barrier)
+        self.tool_points_coupling = bool(self.tool_points_coupling)
+        for points in ("tool_point", "forearm_point"):
+            offsets = np.asarray(getattr(self, f"{points}_offsets"), float).reshape(-1)
+            radii = np.asarray(getattr(self, f"{points}_radii"), float).reshape(-1)
+            if offsets.shape != radii.shape or not (np.all(np.isfinite(offsets)) and np.all(np.isfinite(radii))) \
+                    or np.any(radii < 0):
+                raise ValueError(f"{points}_offsets and {points}_radii must be finite lists of one length "
+                                 "(radii >= 0)")
+            setattr(self, f"{points}_offsets", offsets.tolist())
+            setattr(self, f"{points}_radii", radii.tolist())
+        for name in ("wrist_offset", "upper_arm_length", "forearm_length"):
+            value = float(getattr(self, name))
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+            setattr(self, name, value)
+        finite_vector3(self.shoulder, "shoulder")
+        axis = finite_vector3(self.tool_axis, "tool_axis")
+        if float(np.linalg.norm(axis)) < 1e-6:
+            raise ValueError("tool_axis must not be zero")
+        quat = np.asarray(self.tool_orientation, float)
+        if quat.shape != (4,) or not np.all(np.isfinite(quat)) or float(np.linalg.norm(quat)) < 0.5:
+            raise ValueError("tool_orientation must be a unit quaternion (x, y, z, w)")
         if self.backend not in MOVING_STEP:
             raise ValueError(f"backend must be one of {sorted(MOVING_STEP)}, got {self.backend!r}")
         return self
@@ -154,6 +207,17 @@ class ReactiveController:
         self._obstacles = []
         self._inflated = {}             # id(registry obstacle) -> (it, its inflated copy)
         self._obstacles_key = None
+        self._tool_copies = {}          # id(registry obstacle) -> (it, its copies for the tool points)
+        self._tool_offsets = None       # (m, 3) world offsets of the tool points from the controlled point
+        self._tool_version = 0
+        self._tool_quaternion = None
+        self._tool_geometry = None
+        self._forearm_placed_at = None
+        self._near = None               # ids of the registry obstacles with arm-point copies (None: all)
+        self._near_at = None
+        self._near_registry = -1
+        self._near_version = 0
+        self.coupling_obstacles = 0     # the first this many of obstacles() are the coupling's; the barrier sees all
         self.mode = Mode.WAITING
         self.reason = Reason.NO_STATE
         self.state = None               # DMPState of the running (or paused) movement
@@ -210,16 +274,24 @@ class ReactiveController:
         return self.backend
 
     # ------------------------------------------------------------- inputs
-    def update_measurement(self, position, velocity, stamp: float) -> Optional[str]:
+    def update_measurement(self, position, velocity, stamp: float, orientation=None) -> Optional[str]:
         """The arm's measured end-effector state; refused (reason) if not finite
-        or older than the last one accepted."""
+        or older than the last one accepted. ``orientation`` (x, y, z, w), when
+        given, places the tool's control points (``tool_points``)."""
         position = np.asarray(position, float)
         velocity = np.zeros(3) if velocity is None else np.asarray(velocity, float)
         if not (is_finite_vector3(position) and is_finite_vector3(velocity)):
             return "end-effector state is not finite"
+        if orientation is not None:
+            orientation = np.asarray(orientation, float)
+            size = float(np.sqrt(orientation @ orientation)) if orientation.shape == (4,) else math.nan
+            if not (math.isfinite(size) and abs(size - 1.0) < 0.1):
+                return "end-effector orientation is not a finite unit quaternion"
         if stamp < self.measured_time:
             return "end-effector state is older than the last one (out of order)"
         self.measured_position, self.measured_velocity, self.measured_time = position, velocity, float(stamp)
+        if orientation is not None:
+            self._set_tool_orientation(orientation / size)
         return None
 
     def set_goal(self, goal, now: float, force: bool = False) -> Optional[str]:
@@ -315,21 +387,137 @@ class ReactiveController:
         if self.mode != Mode.PAUSED:  # a paused controller starts the new movement when states return
             self.mode, self.reason = Mode.MOVING, Reason.MOVING
 
+    def _set_tool_orientation(self, quaternion):
+        last = self._tool_quaternion
+        if last is not None and self._tool_offsets is not None and \
+                min(float(np.abs(quaternion - last).max()), float(np.abs(quaternion + last).max())) < 1e-3:
+            return  # a rotation of at most ~0.1 degree: no point moves by the tolerance
+        self._place_arm_points(quaternion=quaternion)
+
+    def _place_arm_points(self, quaternion=None, position=None):
+        """Place the tool points for the measured orientation (x, y, z, w) and the
+        forearm points for the setpoint (``control.arm_points``); the obstacles
+        are re-built only when a point moved past ``TOOL_POINT_TOLERANCE``."""
+        c = self._config
+        if quaternion is not None:
+            self._tool_quaternion = quaternion
+        axis = tool_axis_world(self._tool_quaternion if self._tool_quaternion is not None else c.tool_orientation,
+                               c.tool_axis)
+        offsets = np.outer(np.asarray(c.tool_point_offsets, float), axis)
+        if c.forearm_point_offsets:
+            if position is None:
+                position = self.position if self.position is not None else self.measured_position
+            position = np.zeros(3) if position is None else position
+            self._forearm_placed_at = np.array(position, float)
+            offsets = np.vstack([offsets, forearm_offsets(position, axis, c.wrist_offset, c.shoulder,
+                                                          c.upper_arm_length, c.forearm_length,
+                                                          c.forearm_point_offsets)])
+        if self._tool_offsets is None or offsets.shape != self._tool_offsets.shape or \
+                (len(offsets) and float(np.abs(offsets - self._tool_offsets).max()) > TOOL_POINT_TOLERANCE):
+            self._tool_offsets = offsets
+            self._tool_version += 1
+
+    def _follow_setpoint(self):
+        """Once the setpoint has moved past the tolerances: re-place the forearm
+        points, and re-select the obstacles near enough to get arm-point copies."""
+        p = self.position
+        placed = self._forearm_placed_at
+        if self._config.forearm_point_offsets and (placed is None or (p[0] - placed[0]) ** 2 + (
+                p[1] - placed[1]) ** 2 + (p[2] - placed[2]) ** 2 > FOREARM_TOLERANCE ** 2):
+            self._place_arm_points(position=p)
+        near_at = self._near_at
+        if near_at is None or (p[0] - near_at[0]) ** 2 + (p[1] - near_at[1]) ** 2 + (p[2] - near_at[2]) ** 2 \
+                > NEAR_TOLERANCE ** 2:
+            self._select_near(p)
+
+    def _select_near(self, position):
+        """The registry obstacles that get arm-point copies: those within
+        ``influence_radius`` plus the arm points' reach of the controlled point
+        (all when ``influence_radius`` is 0). Far ones cannot bind the barrier
+        (it activates within ``control.barrier.ACTIVATION``) before the setpoint
+        has moved ``NEAR_TOLERANCE`` and this is asked again."""
+        c = self._config
+        self._near_at = None if position is None else np.array(position, float)
+        self._near_registry = self.registry.version
+        if c.influence_radius <= 0.0 or position is None:
+            near = None
+        else:
+            offsets = self._current_tool_offsets()
+            radii = self._arm_point_radii()
+            reach = c.influence_radius + (float(np.max(np.linalg.norm(offsets, axis=1) + np.asarray(radii)))
+                                          if len(radii) else 0.0)
+            near = frozenset(id(ob) for ob in self.registry.obstacles()
+                             if float(np.sqrt((ob.center - position) @ (ob.center - position)))
+                             - ob.bounding_radius <= reach)
+        if near != self._near:
+            self._near = near
+            self._near_version += 1
+
+    def _arm_point_radii(self) -> tuple:
+        c = self._config
+        return tuple(c.tool_point_radii) + tuple(c.forearm_point_radii)
+
+    @property
+    def tool_points(self) -> np.ndarray:
+        """``(m, 4)``: the arm points' world positions (at the last setpoint) and radii: the
+        controlled point, the tool points, the forearm points."""
+        c = self._config
+        origin = self.position if self.position is not None else self.measured_position
+        origin = np.zeros(3) if origin is None else origin
+        offsets = self._current_tool_offsets()
+        points = np.vstack([origin, origin + offsets])
+        radii = np.concatenate([[c.obstacle_inflation], np.asarray(self._arm_point_radii(), float)])
+        return np.column_stack([points, radii])
+
+    def _current_tool_offsets(self) -> np.ndarray:
+        c = self._config
+        geometry = (tuple(c.tool_point_offsets), tuple(c.tool_axis), tuple(c.forearm_point_offsets),
+                    c.wrist_offset, tuple(c.shoulder), c.upper_arm_length, c.forearm_length)
+        if self._tool_offsets is None or geometry != self._tool_geometry:
+            self._tool_geometry, self._tool_offsets = geometry, None
+            self._place_arm_points()
+        return self._tool_offsets
+
     def obstacles(self):
-        """The registry's obstacles grown by ``obstacle_inflation`` (cached per
-        version; an unchanged obstacle keeps its inflated copy, so an update of
-        one marker among many re-inflates, and re-packs, one)."""
-        key = (self.registry.version, self._config.obstacle_inflation)
+        """The registry's obstacles grown by ``obstacle_inflation``, then, for
+        every tool point, a copy grown by its radius and shifted by minus its
+        offset: the point at ``y + o`` touches an obstacle exactly when ``y``
+        touches the shifted copy, so the coupling and the barrier keep every
+        point clear through the controlled point (orientation held; the
+        points move rigidly with it). The first ``coupling_obstacles`` are
+        the coupling's (all with ``tool_points_coupling``). Cached per
+        version; an unchanged obstacle keeps its copies, so an update of one
+        marker among many re-builds, and re-packs, one."""
+        c = self._config
+        offsets = self._current_tool_offsets()
+        radii = self._arm_point_radii()
+        if self._near_registry != self.registry.version:
+            self._select_near(self.position if self.position is not None else self.measured_position)
+        key = (self.registry.version, c.obstacle_inflation, self._tool_version, radii, c.tool_points_coupling,
+               self._near_version)
         if key != self._obstacles_key:
             margin = key[1]
-            previous = self._inflated if self._obstacles_key is not None and self._obstacles_key[1] == margin else {}
-            self._inflated = {}
+            same_margin = self._obstacles_key is not None and self._obstacles_key[1] == margin
+            same_tool = self._obstacles_key is not None and self._obstacles_key[1:4] == key[1:4]  # copies reusable
+            previous = self._inflated if same_margin else {}
+            previous_tool = self._tool_copies if same_tool else {}
+            self._inflated, self._tool_copies = {}, {}
             for ob in self.registry.obstacles():
                 grown = previous.get(id(ob))
                 if grown is None or grown[0] is not ob:
                     grown = (ob, ob.inflated(margin))
                 self._inflated[id(ob)] = grown
-            self._obstacles = [grown for _, grown in self._inflated.values()]
+                if self._near is not None and id(ob) not in self._near:
+                    continue  # far: no copies
+                copies = previous_tool.get(id(ob))
+                if copies is None or copies[0] is not ob:
+                    copies = (ob, [ob.inflated(radius).moved(center=ob.center - offset)
+                                   for offset, radius in zip(offsets, radii)])
+                self._tool_copies[id(ob)] = copies
+            points = [grown for _, grown in self._inflated.values()]
+            tool = [copy for _, copies in self._tool_copies.values() for copy in copies]
+            self._obstacles = points + tool
+            self.coupling_obstacles = len(self._obstacles) if c.tool_points_coupling else len(points)
             self._obstacles_key = key
         return self._obstacles
 
@@ -364,6 +552,7 @@ class ReactiveController:
         flags = 0
         coupling = None
         if self.mode == Mode.MOVING and dt > 0:
+            self._follow_setpoint()
             flags = MOVING_STEP[self.backend](self, dt)
             coupling = self.last_coupling
             if flags & _NONFINITE:
@@ -407,16 +596,17 @@ class ReactiveController:
         c = self._config
         state = self.state
         obstacles = self.obstacles()
+        coupled = obstacles[:self.coupling_obstacles]
         flags = 0
         coupling = np.zeros(3)
-        if obstacles:
+        if coupled:
             if c.feature_source == "measured":
                 y, yd = self.measured_position, self.measured_velocity
             else:
                 y, yd = state.y, state.yd
-            weights = influence_weights(obstacles, y, c.influence_radius, c.influence_band)
+            weights = influence_weights(coupled, y, c.influence_radius, c.influence_band)
             near = np.flatnonzero(weights > 0.0)
-            nearby = [obstacles[i] for i in near]
+            nearby = [coupled[i] for i in near]
             if not hasattr(self.coupling, "raw"):
                 # any callable C_t(t, y, yd, obstacles, goal, tau), e.g. a user's own term:
                 # the numpy tick only, with the obstacles inside the influence radius

@@ -156,11 +156,13 @@ class DmpControllerNode(Node):
     def _on_ee_state(self, msg: Odometry):
         if not self._frame_ok(msg.header, "ee_state"):
             return
-        p, v = msg.pose.pose.position, msg.twist.twist.linear
+        p, v, o = msg.pose.pose.position, msg.twist.twist.linear, msg.pose.pose.orientation
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if self._last_stamp is not None and stamp < self._last_stamp:
             return self.refusals.refuse("ee_state", "stamp older than the previous one (out of order)")
-        reason = self.controller.update_measurement([p.x, p.y, p.z], [v.x, v.y, v.z], self._now())
+        # an all-zero quaternion is Odometry's default: a publisher that sends no orientation
+        orientation = [o.x, o.y, o.z, o.w] if (o.x or o.y or o.z or o.w) else None
+        reason = self.controller.update_measurement([p.x, p.y, p.z], [v.x, v.y, v.z], self._now(), orientation)
         if reason:
             return self.refusals.refuse("ee_state", reason)
         self._last_stamp = stamp
@@ -249,7 +251,8 @@ class DmpControllerNode(Node):
             "mode": c.mode, "reason": c.reason, "stale_ee_state": str(stale).lower(),
             "at_rest": str(c.at_rest).lower(), "movement": str(c.movement_index), "pauses": str(c.pauses),
             "phase": f"{sp.phase:.4f}" if sp is not None else "nan",
-            "active_obstacles": str(len(c.obstacles())),
+            "active_obstacles": str(len(c.registry.obstacles())),
+            "arm_point_obstacles": str(len(c.obstacles())),  # the barrier's: an obstacle per arm point too
             "coupling_norm": f"{float(np.linalg.norm(c.last_coupling)):.6g}",
             "coupling": ",".join(f"{float(v):.6g}" for v in c.last_coupling),
             "limits_hit": ",".join(f"{k}={v}" for k, v in sorted(c.limit_counts.items())),

@@ -26,9 +26,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from dmp_obstacle_avoidance.geometry.registry import ObstacleRegistry
-from dmp_obstacle_avoidance.sim.ik import IKGains
-from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM
-from dmp_obstacle_avoidance.sim.simulator import ArmSimulator, SimConfig
+from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, sim_config
+from dmp_obstacle_avoidance.sim.simulator import ArmSimulator
 from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, frame_matches
 from dmp_obstacle_avoidance.ros.refusals import Refusals
 from dmp_obstacle_avoidance.ros.params import declare_all
@@ -48,13 +47,7 @@ class IiwaSimNode(Node):
         super().__init__("iiwa_sim", **kwargs)
         values = declare_all(self, SPEC, _extra_check, self._on_live)
         self.values = values
-        config = SimConfig(q_init=list(values["q_init"]), orientation=list(values["orientation"]),
-                           tool_offset=list(values["tool_offset"]), time_step=1.0 / values["physics_rate_hz"],
-                           kp=values["kp"], kd=values["kd"], command_timeout=values["command_timeout"],
-                           reach=values["reach"],
-                           ik=IKGains(position_gain=values["ik_position_gain"],
-                                      posture_gain=values["ik_posture_gain"], damping=values["ik_damping"]))
-        self.sim = ArmSimulator(config)
+        self.sim = ArmSimulator(sim_config(values))
         self.executor_kind = values["executor"]
         self.frame_id = values["frame_id"]
         self.registry = ObstacleRegistry(timeout=values["obstacle_timeout"])
@@ -122,6 +115,12 @@ class IiwaSimNode(Node):
                 sim.ik.gains.posture_gain = value
             elif name == "ik_damping":
                 sim.ik.gains.damping = value
+            elif name == "link_avoidance":
+                sim.link_repulsion.config.enabled = bool(value)
+            elif name == "link_avoidance_influence":
+                sim.link_repulsion.config.influence = float(value)
+            elif name == "link_avoidance_max_speed":
+                sim.link_repulsion.config.max_speed = float(value)
         return None
 
     def _refuse(self, reason: str):
@@ -198,7 +197,10 @@ class IiwaSimNode(Node):
         status.level = DiagnosticStatus.WARN if holding else DiagnosticStatus.OK
         status.message = "holding: no fresh setpoint" if holding else "tracking setpoints"
         values = {"mode": "holding" if holding else "tracking", "sim_time": f"{self.sim.t:.4f}",
-                  "refused": str(self.refusals.total), "capped_steps": str(self.capped_steps)}
+                  "refused": str(self.refusals.total), "capped_steps": str(self.capped_steps),
+                  # whole-arm avoidance: the links' push in the null space acts, and their clearance (capsules)
+                  "link_avoidance_active": str(self.sim.link_repulsion.active).lower(),
+                  "link_clearance": f"{self.sim.link_repulsion.closest:.4f}"}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.pub_status.publish(status)
 

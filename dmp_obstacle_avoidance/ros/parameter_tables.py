@@ -124,6 +124,18 @@ CONTROLLER = _table(
       "m", (0.0, 10.0), live=True),
     P("obstacle_inflation", 0.04, "grow obstacles by the tool's radius: the coupling avoids a point "
       "(the iiwa flange reaches ~4 cm beyond the controlled point)", "m", (0.0, 0.5), live=True),
+    P("tool_point_offsets", [0.03, 0.07, 0.11], "the tool and wrist as spheres along the tool axis: their "
+      "centres' distances from the controlled point towards the wrist (the coupling and the barrier keep "
+      "each clear through the controlled point; defaults: the iiwa flange and wrist)", "m", (-1.0, 1.0),
+      live=True),
+    P("tool_point_radii", [0.05, 0.065, 0.07], "radius of each tool point (as many as tool_point_offsets)",
+      "m", (0.0, 0.5), live=True),
+    P("tool_axis", [0.0, 0.0, -1.0], "tool axis in the end-effector frame, from the controlled point towards "
+      "the wrist", "", (-1.0, 1.0), length=3, live=True),
+    P("tool_orientation", [0.0, 1.0, 0.0, 0.0], "end-effector orientation (x, y, z, w) assumed until ee_state "
+      "brings one", "", (-1.0, 1.0), length=4, live=True),
+    P("tool_points_coupling", False, "the coupling term acts on the tool points too (the barrier always does)",
+      live=True),
     P("influence_radius", 0.4, "obstacles whose bounding sphere is farther from the controlled point are "
       "culled; 0 = never", "m", (0.0, 10.0), live=True),
     P("influence_band", 0.1, "culled obstacles fade out smoothly over this band inside influence_radius", "m",
@@ -162,6 +174,11 @@ IIWA_SIM = _table(
     P("tool_offset", list(FLANGE_TOOL_OFFSET), "tool point in the lbr_iiwa_link_7 frame (the flange face: link 7 "
       "ends 4.8 cm past its frame)", "m", (-0.5, 0.5), length=3),
     P("reach", 0.95, "setpoints farther from the shoulder are refused", "m", (0.1, 1.3), live=True),
+    P("link_avoidance", True, "whole-arm avoidance: the IK pushes the upper arm and forearm away from obstacles "
+      "in the null space of the end-effector task (sim/link_avoidance.py)", live=True),
+    P("link_avoidance_influence", 0.12, "link clearance below which the push starts", "m", (0.001, 1.0),
+      live=True),
+    P("link_avoidance_max_speed", 0.5, "push speed of a link point at contact", "m/s", (0.0, 5.0), live=True),
     FRAME_ID,
 )
 
@@ -231,3 +248,19 @@ def controller_config(values: dict):
     fields = ControllerConfig.__dataclass_fields__
     return ControllerConfig(**{name: (list(v) if isinstance(v, (list, tuple)) else v)
                                for name, v in values.items() if name in fields and name in CONTROLLER})
+
+
+def sim_config(values: dict):
+    """The ``SimConfig`` of an ``iiwa_sim`` parameter set."""
+    from dmp_obstacle_avoidance.sim.ik import IKGains
+    from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig
+    from dmp_obstacle_avoidance.sim.simulator import SimConfig
+    return SimConfig(q_init=list(values["q_init"]), orientation=list(values["orientation"]),
+                     tool_offset=list(values["tool_offset"]), time_step=1.0 / values["physics_rate_hz"],
+                     kp=values["kp"], kd=values["kd"], command_timeout=values["command_timeout"],
+                     reach=values["reach"],
+                     ik=IKGains(position_gain=values["ik_position_gain"], posture_gain=values["ik_posture_gain"],
+                                damping=values["ik_damping"]),
+                     link_avoidance=LinkAvoidanceConfig(enabled=values["link_avoidance"],
+                                                        influence=values["link_avoidance_influence"],
+                                                        max_speed=values["link_avoidance_max_speed"]))

@@ -1,0 +1,67 @@
+"""Where the arm is, seen from the end effector: the control points the
+controller keeps clear besides the controlled point itself.
+
+* **Tool points** lie on the tool axis (from the controlled point towards
+  the wrist), placed by the measured end-effector orientation: they move
+  rigidly with the controlled point while the orientation is held.
+* **Forearm points** lie on the forearm (wrist to elbow), placed by a planar
+  elbow-up model of the arm -- the shoulder, the upper-arm and forearm
+  lengths, the elbow in the vertical plane through the shoulder axis and the
+  wrist (the iiwa's posture with its redundant swivel at rest). They move with
+  the reach, so the controller re-places them as the setpoint moves.
+
+Each point ``p = y + o`` with radius ``r`` is kept clear through the
+controlled point ``y``: it touches an obstacle exactly when ``y`` touches the
+obstacle grown by ``r`` and shifted by ``-o`` (a Minkowski shift; Khatib 1986
+controls several such points of one body, here the translation is shared).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def rotation_from_quaternion(quaternion) -> np.ndarray:
+    """3 x 3 rotation of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = np.asarray(quaternion, float) / np.linalg.norm(quaternion)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def tool_axis_world(quaternion, axis) -> np.ndarray:
+    """The tool axis (end-effector frame, towards the wrist) in the world, unit length."""
+    axis = np.asarray(axis, float)
+    return rotation_from_quaternion(quaternion) @ (axis / np.linalg.norm(axis))
+
+
+def elbow_position(wrist, shoulder, upper_arm: float, forearm: float) -> np.ndarray:
+    """The elbow of a planar elbow-up two-link arm from ``shoulder`` to ``wrist``
+    (law of cosines in the vertical plane through the shoulder's vertical axis;
+    an out-of-reach wrist stretches the arm towards it)."""
+    wrist, shoulder = np.asarray(wrist, float), np.asarray(shoulder, float)
+    horizontal = wrist[:2] - shoulder[:2]
+    r = float(math.hypot(horizontal[0], horizontal[1]))
+    u = horizontal / r if r > 1e-9 else np.array([1.0, 0.0])
+    z = float(wrist[2] - shoulder[2])
+    d = min(max(math.hypot(r, z), 1e-9), upper_arm + forearm)
+    cosine = (upper_arm * upper_arm + d * d - forearm * forearm) / (2.0 * upper_arm * d)
+    angle = math.atan2(z, r) + math.acos(min(max(cosine, -1.0), 1.0))
+    return np.array([shoulder[0] + upper_arm * math.cos(angle) * u[0],
+                     shoulder[1] + upper_arm * math.cos(angle) * u[1],
+                     shoulder[2] + upper_arm * math.sin(angle)])
+
+
+def forearm_offsets(position, axis_world, wrist_offset: float, shoulder, upper_arm: float, forearm: float,
+                    distances) -> np.ndarray:
+    """``(m, 3)`` offsets from the controlled point of the points at ``distances``
+    from the wrist towards the elbow (the wrist is ``wrist_offset`` up the tool axis)."""
+    distances = np.asarray(distances, float)
+    if distances.size == 0:
+        return np.zeros((0, 3))
+    wrist_from_point = wrist_offset * np.asarray(axis_world, float)
+    wrist = np.asarray(position, float) + wrist_from_point
+    towards_elbow = elbow_position(wrist, shoulder, upper_arm, forearm) - wrist
+    towards_elbow /= max(float(np.linalg.norm(towards_elbow)), 1e-9)
+    return wrist_from_point + np.outer(distances, towards_elbow)
