@@ -28,6 +28,20 @@ no avoidance that keeps the inflated tool clear can do better.
 
 Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--workers 2]``
 (the controller defaults were tuned on ``random_scenes.TUNING_SEED`` only).
+
+``--sim`` judges the *arm* instead: every scene runs through
+``closed_loop.simulation`` (the ``ReactiveController`` and the ``ArmSimulator``
+cores closed at 1 kHz, PyBullet physics, the shipped YAMLs' defaults), and
+success is no contact of any link with the obstacle and the end effector within
+1 cm of the goal. Configurations: the shipped defaults (tool points in the
+controller, link avoidance in the IK) and whole-arm avoidance off (the
+controlled point alone avoids). Figures as offline plus the minimum arm
+clearance, the link that came closest (per failure) and the speed (simulated
+over wall time). ``arm_fair`` repeats them over the scenes where the arm itself
+was at least 3 cm from the obstacle when it appeared (an obstacle that appears
+on the forearm leaves nothing to avoid); ``arm_goal_free`` over those whose
+goal the arm can hold clear (its clearance at rest at the goal, flange down,
+with the obstacle at its last pose, at least 1 cm).
 """
 import argparse
 import math
@@ -137,6 +151,94 @@ def run_scene(item):
     return rs_index, rs.shape, rs.fair, bound, rows
 
 
+SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off")
+
+
+def _init_sim():
+    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
+    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, defaults, sim_config
+    choice = build_coupling()
+    on = defaults(IIWA_SIM)
+    off = dict(on, link_avoidance=False)
+    point = ControllerConfig(tool_point_offsets=[], tool_point_radii=[], forearm_point_offsets=[],
+                             forearm_point_radii=[])
+    _STATE["dmp"], _STATE["coupling"] = choice.dmp, choice.coupling
+    _STATE["sim"] = {SIM_CONFIGS[0]: (ClosedLoop(sim_config(on)), ControllerConfig()),
+                     SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point)}
+
+
+def _arm_clearance_at_goal(loop, scene, max_distance=0.2) -> float:
+    """The arm at rest at the goal (flange down) against the obstacle's last pose."""
+    timed = scene.obstacles[0]
+    sim = loop.simulator
+    sim.place_at(scene.goal)
+    end = min(timed.vanish - 1e-6, 2.0 * scene.duration + 1.0)
+    sim.set_obstacles({"goal": timed.at(max(end, timed.appear))})
+    distance = sim.world.closest_link(max_distance)[0]
+    sim.set_obstacles({})
+    return float(distance)
+
+
+def run_scene_sim(item):
+    rs_index, rs = item
+    timed = rs.scene.obstacles[0]
+    nominal_length = float(np.linalg.norm(np.diff(rs.nominal_y, axis=0), axis=1).sum())
+    rows = {}
+    for name, (loop, config) in _STATE["sim"].items():
+        started = time.perf_counter()
+        run = loop.run(rs.scene, _STATE["coupling"], _STATE["dmp"], config)
+        wall = time.perf_counter() - started
+        finite = bool(np.all(np.isfinite(run.y)))
+        appear = min(int(np.searchsorted(run.t, timed.appear)), len(run.t) - 1)
+        length = float(np.linalg.norm(np.diff(run.y, axis=0), axis=1).sum()) if finite else np.inf
+        rows[name] = {"success": run.success, "contact": run.contact, "miss": run.goal_error >= 0.01,
+                      "clearance": run.min_clearance, "nan": not finite, "overhead": length / nominal_length - 1.0,
+                      "peak_acc": float(np.linalg.norm(run.setpoint_acceleration, axis=1).max()),
+                      "closest_link": run.closest_link, "limits_kept": run.joint_limits_kept,
+                      "arm_clearance_at_appearance": float(run.clearance[appear]),
+                      "speed": float(run.t[-1] / wall)}
+    goal_clearance = _arm_clearance_at_goal(_STATE["sim"][SIM_CONFIGS[0]][0], rs.scene)
+    for row in rows.values():
+        row["arm_fair"] = rows[SIM_CONFIGS[1]]["arm_clearance_at_appearance"] >= 0.03
+        row["arm_goal_free"] = goal_clearance >= 0.01
+    return rs_index, rs.shape, rs.fair, None, rows
+
+
+def summary_sim(rows):
+    out = summary(rows)
+    if not rows:
+        return out
+    failures = {}
+    for r in rows:
+        if not r["success"]:
+            failures[r["closest_link"] or "none"] = failures.get(r["closest_link"] or "none", 0) + 1
+    out.update(min_arm_clearance_mm=out.pop("min_clearance_mm"), closest_link_of_failures=failures,
+               joint_limits_exceeded=sum(not r["limits_kept"] for r in rows),
+               speed_x_real_time_median=round(float(np.median([r["speed"] for r in rows])), 1))
+    return out
+
+
+def main_sim(args, scenes, started):
+    with multiprocessing.Pool(args.workers, initializer=_init_sim) as pool:
+        results = sorted(pool.imap_unordered(run_scene_sim, list(enumerate(scenes)), chunksize=2))
+    fair = [r for r in results if r[2]]
+    emit("avoidance_sim_scenes", seed=args.seed, scenes=len(results), fair=len(fair),
+         unfair=len(results) - len(fair), arm_fair=sum(r[4][SIM_CONFIGS[0]]["arm_fair"] for r in fair),
+         arm_goal_free=sum(r[4][SIM_CONFIGS[0]]["arm_goal_free"] for r in fair),
+         moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
+         seconds=round(time.monotonic() - started, 1))
+    for name in SIM_CONFIGS:
+        emit("avoidance_sim", configuration=name, seed=args.seed, **summary_sim([r[4][name] for r in fair]))
+        emit("avoidance_sim_arm_fair", configuration=name, seed=args.seed,
+             **summary_sim([r[4][name] for r in fair if r[4][name]["arm_fair"]]))
+        emit("avoidance_sim_arm_goal_free", configuration=name, seed=args.seed,
+             **summary_sim([r[4][name] for r in fair if r[4][name]["arm_fair"] and r[4][name]["arm_goal_free"]]))
+        for kind in SHAPES:
+            emit("avoidance_sim_by_shape", configuration=name, shape=kind,
+                 **summary_sim([r[4][name] for r in fair if r[1] == kind]))
+        emit("avoidance_sim_unfair", configuration=name, **summary_sim([r[4][name] for r in results if not r[2]]))
+
+
 def summary(rows):
     if not rows:
         return {"scenes": 0}
@@ -156,8 +258,10 @@ def main():
     parser.add_argument("--scenes", type=int, default=500)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--sim", action="store_true", help="judge the arm through the closed loop with physics")
+    parser.add_argument("--allow-tuning-seed", action="store_true", help="(for tuning only: figures not to report)")
     args = parser.parse_args()
-    if args.seed == TUNING_SEED:
+    if args.seed == TUNING_SEED and not args.allow_tuning_seed:
         raise SystemExit(f"seed {TUNING_SEED} is the one the defaults were tuned on: judge on another")
     if not default_model_path().is_file():
         raise SystemExit(f"no default model at {default_model_path()}: run `make model`")
@@ -170,6 +274,8 @@ def main():
         run = rollout_scene(scene, zero, dmp, nominal_config, settle=0.0)
         return run.t, run.y
     scenes = random_scenes(args.scenes, args.seed, nominal)
+    if args.sim:
+        return main_sim(args, scenes, started)
     with multiprocessing.Pool(args.workers, initializer=_init) as pool:
         results = sorted(pool.imap_unordered(run_scene, list(enumerate(scenes)), chunksize=4))
     fair = [r for r in results if r[2]]

@@ -30,6 +30,34 @@ def core(seconds=3.0):
          realtime_factor=round(seconds / wall, 2), us_per_step=round(1e6 * wall / n, 1), target=10.0)
 
 
+def closed_loop(scenarios=("sphere_mid_motion", "box", "cylinder_around", "moving_obstacle", "two_obstacles")):
+    """``dmp-oa simulate``'s loop (controller + simulator cores, simulated time), one scene at a
+    time: simulated seconds per wall second, with whole-arm avoidance on and off."""
+    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
+    from dmp_obstacle_avoidance.control.controller import ControllerConfig
+    from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
+    from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
+    from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig
+    from dmp_obstacle_avoidance.sim.simulator import SimConfig
+    choice = build_coupling()
+    scenes = [load_scene(scenario_path(name)) for name in scenarios]
+    point_only = ControllerConfig(tool_point_offsets=[], tool_point_radii=[], forearm_point_offsets=[],
+                                  forearm_point_radii=[])
+    for label, sim_config, config in (("whole arm", SimConfig(), ControllerConfig()),
+                                      ("point only", SimConfig(link_avoidance=LinkAvoidanceConfig(enabled=False)),
+                                       point_only)):
+        with ClosedLoop(sim_config) as loop:
+            loop.run(scenes[0], choice.coupling, choice.dmp, config)  # kernels loaded, caches warm
+            factors = []
+            for scene in scenes:
+                begin = time.perf_counter()
+                run = loop.run(scene, choice.coupling, choice.dmp, config)
+                factors.append(run.t[-1] / (time.perf_counter() - begin))
+        emit("closed_loop_realtime_factor", configuration=label, scenes=len(scenes),
+             realtime_factor_median=round(float(np.median(factors)), 2),
+             realtime_factor_min=round(float(min(factors)), 2), target=10.0)
+
+
 def _cpu_seconds(pid: int) -> float:
     """user + sys CPU time of a process so far (Linux /proc)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
@@ -108,4 +136,5 @@ def node(seconds=10.0):
 
 if __name__ == "__main__":
     core()
+    closed_loop()
     node()

@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parent.parent / PACKAGE
 
 #: folder -> layer; a module may import its own folder and lower layers only
 LAYERS = {"common": 0, "dmp": 1, "geometry": 1, "coupling": 2, "compiled": 3, "control": 4, "sim": 4,
-          "learning": 5, "ros": 5, "tools": 6}
+          "learning": 5, "ros": 5, "closed_loop": 5, "tools": 6}
 #: third-party modules the core (below sim / ros / tools) must never import
 NOT_IN_CORE = ("rclpy", "pybullet", "pinocchio", "pin")
 CORE = ("common", "dmp", "geometry", "coupling", "compiled", "control", "learning")

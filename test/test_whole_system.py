@@ -18,8 +18,18 @@ def _run(tmp_path, coupling):
         return analyse(system)
 
 
+_LEARNT = {}
+
+
+def _learnt(tmp_path):
+    """The learnt system run, shared by the tests that judge it (one run of the three nodes)."""
+    if "result" not in _LEARNT:
+        _LEARNT["result"] = _run(tmp_path, "learnt")
+    return _LEARNT["result"]
+
+
 def test_sphere_appearing_mid_motion_is_avoided_with_the_learnt_coupling(tmp_path):
-    result = _run(tmp_path, "learnt")
+    result = _learnt(tmp_path)
     assert len(result.clearance) > 100  # the sphere was there and measured for the whole movement
     assert result.contacts == 0
     assert result.min_clearance > 0.0
@@ -27,6 +37,21 @@ def test_sphere_appearing_mid_motion_is_avoided_with_the_learnt_coupling(tmp_pat
     # and it did have to swerve: the executed path leaves the straight line by centimetres
     off_line = np.abs(result.ee[result.t >= 0][:, 2] - result.goal[2]).max()
     assert off_line > 0.03
+
+
+def test_the_closed_loop_and_the_three_node_system_agree(tmp_path):
+    """``dmp-oa simulate``'s loop (the same cores in simulated time, no ROS) and the three
+    processes over DDS: the same outcome, and arm clearances within 1 cm."""
+    from dmp_obstacle_avoidance.closed_loop.simulation import simulate_scene
+    from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
+    from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
+    system = _learnt(tmp_path)
+    choice = build_coupling()
+    closed = simulate_scene(load_scene(scenario_path("sphere_mid_motion")), choice.coupling, choice.dmp)
+    assert closed.success == system.success
+    assert closed.contact == (system.contacts > 0)
+    assert abs(closed.min_clearance - system.min_clearance) < 0.01, (closed.min_clearance, system.min_clearance)
+    assert abs(closed.goal_error - system.goal_error) < 0.01
 
 
 def test_the_same_scene_without_coupling_collides(tmp_path):

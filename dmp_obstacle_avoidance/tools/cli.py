@@ -238,6 +238,54 @@ def cmd_rollout(args) -> int:
     return 0
 
 
+def cmd_simulate(args) -> int:
+    """Each scene through the controller and the arm simulator cores, closed in
+    simulated time (closed_loop.simulation): the arm judged, not a point."""
+    import time
+    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
+    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
+    from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
+    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, IIWA_SIM, controller_config, defaults, \
+        load_parameter_file, sim_config
+    try:
+        values = load_parameter_file(args.params) if args.params else defaults(CONTROLLER)
+        sim_values = load_parameter_file(args.sim_params, "iiwa_sim") if args.sim_params else defaults(IIWA_SIM)
+        scenes = [load_scene(scenario_path(name)) for name in args.scene]
+    except (OSError, ValueError) as exc:
+        raise CliError(str(exc)) from None
+    if args.model:
+        values["model_file"] = str(args.model)
+    choice = build_coupling(CouplingParameters.from_mapping(values))
+    for warning in choice.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    config = controller_config(values)
+    if args.no_arm_avoidance:
+        config.tool_point_offsets, config.tool_point_radii = [], []
+        config.forearm_point_offsets, config.forearm_point_radii = [], []
+        sim_values["link_avoidance"] = False
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"Coupling: {choice.description}; controller {values['rate_hz']:g} Hz, physics "
+          f"{sim_values['physics_rate_hz']:g} Hz; barrier {'on' if config.barrier else 'off'}, "
+          f"{len(config.tool_point_offsets)} tool and {len(config.forearm_point_offsets)} forearm points, link "
+          f"avoidance "
+          f"{'on' if sim_values['link_avoidance'] else 'off'}")
+    with ClosedLoop(sim_config(sim_values)) as loop:
+        for scene in scenes:
+            started = time.perf_counter()
+            run = loop.run(scene, choice.coupling, choice.dmp, config, controller_rate_hz=values["rate_hz"],
+                           state_rate_hz=sim_values["publish_rate_hz"],
+                           clearance_max_distance=sim_values["clearance_max_distance"])
+            wall = time.perf_counter() - started
+            target = run.write_csv(out / f"{scene.name}.csv")
+            verdict = "success" if run.success else ("contact" if run.contact else "goal missed")
+            print(f"{scene.name}: {verdict}; arm clearance {1000 * run.min_clearance:.1f} mm "
+                  f"(closest: {run.closest_link or 'none'}), {int(run.contacts.max(initial=0))} contacts, goal error "
+                  f"{1000 * run.goal_error:.2f} mm, joint limits {'kept' if run.joint_limits_kept else 'EXCEEDED'}; "
+                  f"{run.t[-1]:.2f} s simulated in {wall:.2f} s ({run.t[-1] / wall:.1f}x real time) -> {target}")
+    return 0
+
+
 def cmd_import_bag(args) -> int:
     from dmp_obstacle_avoidance.tools.bag_import import import_bag
     trial = import_bag(args.bag, args.demos, args.hand_topic, args.obstacles_topic, args.subject, args.path,
@@ -350,6 +398,19 @@ def build_parser() -> argparse.ArgumentParser:
     roll.add_argument("--params", help="controller parameter YAML (default: the shipped defaults)")
     roll.add_argument("--out", required=True, help="output directory (or one .csv for one scene)")
     roll.set_defaults(func=cmd_rollout)
+
+    simulate = sub.add_parser("simulate", help="run scenes through the controller and the arm simulator closed "
+                                               "in simulated time (no ROS, faster than real time) -> "
+                                               "DIR/<scene name>.csv with t,x,y,z,q1..q7,clearance,contacts per ms")
+    simulate.add_argument("model", nargs="?", help="a model file (default: the controller's, from --params)")
+    simulate.add_argument("--scene", required=True, nargs="+", help="scene / scenario YAML files (or shipped names)")
+    simulate.add_argument("--params", help="controller parameter YAML (default: the shipped defaults)")
+    simulate.add_argument("--sim-params", help="iiwa_sim parameter YAML (default: the shipped defaults)")
+    simulate.add_argument("--no-arm-avoidance", action="store_true",
+                          help="no tool or forearm points and no link avoidance: only the controlled point "
+                               "avoids")
+    simulate.add_argument("--out", required=True, help="output directory")
+    simulate.set_defaults(func=cmd_simulate)
     return parser
 
 

@@ -1,0 +1,166 @@
+"""Whole-arm avoidance through the closed loop (controller and arm simulator
+cores, PyBullet physics, no ROS): the tool points, the links' null-space
+avoidance, joint limits, and ``dmp-oa simulate``."""
+import csv
+
+import numpy as np
+import pytest
+
+from dmp_obstacle_avoidance.closed_loop.simulation import CSV_COLUMNS, ClosedLoop
+from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.random_scenes import clearance_along, random_scenes
+from dmp_obstacle_avoidance.control.rollout import rollout_scene
+from dmp_obstacle_avoidance.coupling import CouplingModel
+from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle, load_scene, scenario_path
+from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Sphere
+from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig, capsule_segments
+from dmp_obstacle_avoidance.sim.simulator import SimConfig
+
+#: no coupling: what avoids is the barrier (on the tool points) and the IK's link avoidance
+NO_COUPLING = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
+POINT_ONLY = dict(tool_point_offsets=[], tool_point_radii=[], forearm_point_offsets=[], forearm_point_radii=[])
+START, GOAL = np.array([0.55, -0.25, 0.45]), np.array([0.55, 0.25, 0.45])
+
+
+@pytest.fixture(scope="module")
+def loop():
+    with ClosedLoop() as closed:
+        yield closed
+
+
+def test_tall_cylinder_beside_the_wrist_path_is_avoided(loop):
+    """A vertical cylinder 4 cm beside the end-effector path (the point with its 4 cm inflation
+    just passes) towers over the wrist: the controlled point alone lets link 6 touch it; the
+    tool points keep the whole arm clear and still reach the goal."""
+    tall = Cylinder([0.62, 0.0, 0.6], 0.03, 0.3)
+    scene = Scene(START, GOAL, 2.0, [TimedObstacle(tall, 0.0)], name="tall_cylinder")
+    free = loop.run(Scene(START, GOAL, 2.0, [], name="free"), NO_COUPLING)
+    assert clearance_along(scene.obstacles[0], free.t, free.y).min() > 0.035  # the point's own path is clear
+    point_only = loop.run(scene, NO_COUPLING, config=ControllerConfig(**POINT_ONLY))
+    assert point_only.contact, "without the tool points the wrist should touch the cylinder"
+    assert point_only.closest_link in ("lbr_iiwa_link_6", "lbr_iiwa_link_7")
+    whole = loop.run(scene, NO_COUPLING)
+    assert whole.success, (whole.min_clearance, whole.closest_link, whole.goal_error)
+    assert whole.min_clearance > 0.01
+
+
+def test_the_null_space_moves_the_elbow_away_with_the_end_effector_still():
+    """A box appears 6 mm beside the forearm near the elbow while the arm holds: the link
+    avoidance swings the elbow away (the iiwa's one redundant direction), the end effector
+    stays within 1 cm; without it the clearance stays where it was."""
+    start = np.array([0.55, 0.0, 0.45])
+    scene_free = Scene(start, start + [0.0, 0.0005, 0.0], 1.0, [], name="hold")
+    with ClosedLoop() as closed:
+        held = closed.run(scene_free, NO_COUPLING, settle=1.0)
+        _, elbow, wrist = capsule_segments(closed.simulator.arm.model, closed.simulator.arm.data, held.q[-1])[1]
+    near_elbow = wrist + 0.8 * (elbow - wrist)
+    box = Box(near_elbow + np.array([0.0, 0.05, -0.12]), [0.06, 0.06, 0.06])
+    scene = Scene(start, start + [0.0, 0.0005, 0.0], 1.0, [TimedObstacle(box, 0.3)], name="box_by_the_elbow")
+    runs = {}
+    for enabled in (True, False):
+        with ClosedLoop(SimConfig(link_avoidance=LinkAvoidanceConfig(enabled=enabled))) as closed:
+            runs[enabled] = closed.run(scene, NO_COUPLING, settle=3.0)
+    on, off = runs[True], runs[False]
+    appeared = int(np.searchsorted(on.t, 0.31))
+    assert 0.0 < off.clearance[appeared] < 0.012  # the box is within reach of the forearm
+    assert off.clearance[-1] < off.clearance[appeared] + 0.002  # nothing moves it without link avoidance
+    assert on.clearance[-1] > on.clearance[appeared] + 0.005  # the elbow moved away
+    assert not on.contact
+    assert np.linalg.norm(on.y - start, axis=1).max() < 0.01  # the end effector stayed put
+    assert on.closest_link in ("lbr_iiwa_link_3", "lbr_iiwa_link_4", "lbr_iiwa_link_5")
+
+
+def test_joint_limits_are_never_exceeded(loop):
+    """The shipped scenarios and a few random scenes (not the tuning seed), every millisecond."""
+    dmp = None
+    scenes = [load_scene(scenario_path(name)) for name in ("sphere_mid_motion", "box", "cylinder_around",
+                                                           "moving_obstacle", "two_obstacles")]
+
+    def nominal(scene):
+        run = rollout_scene(scene, NO_COUPLING, dmp, ControllerConfig(barrier=False), settle=0.0)
+        return run.t, run.y
+    scenes += [rs.scene for rs in random_scenes(6, 77, nominal)]
+    for scene in scenes:
+        run = loop.run(scene)
+        assert run.joint_limits_kept, scene.name
+        assert np.all(np.isfinite(run.q)) and np.all(np.isfinite(run.y)), scene.name
+
+
+def test_tool_points_touch_exactly_when_their_shifted_copies_do():
+    """The controller's tool points: an obstacle copy grown by the point's radius and shifted
+    by minus its offset is touched by the controlled point exactly when the point touches the
+    obstacle grown by that radius (flange down: the points are straight above)."""
+    controller = ReactiveController(config=ControllerConfig())
+    controller.update_measurement([0.5, 0.0, 0.4], [0.0, 0.0, 0.0], 0.0, orientation=[0.0, 1.0, 0.0, 0.0])
+    sphere = Sphere([0.5, 0.1, 0.5], 0.05)
+    controller.upsert_obstacle("s", sphere, 0.0)
+    obstacles = controller.obstacles()
+    config = controller.config
+    n_tool, n_forearm = len(config.tool_point_offsets), len(config.forearm_point_offsets)
+    assert n_tool and n_forearm and len(obstacles) == 1 + n_tool + n_forearm
+    assert controller.coupling_obstacles == 1
+    points = controller.tool_points
+    offsets = points[1:, :3] - points[0, :3]
+    np.testing.assert_allclose(offsets[:n_tool], np.outer(config.tool_point_offsets, [0.0, 0.0, 1.0]), atol=1e-12)
+    # the forearm points: from the wrist above the flange towards the shoulder's axis (x = y = 0), rising
+    wrist = np.array([0.0, 0.0, config.wrist_offset])
+    towards_elbow = offsets[n_tool + 1:] - wrist
+    assert np.all(towards_elbow[:, 0] < -0.05) and np.all(towards_elbow[:, 2] > 0.0)
+    np.testing.assert_allclose(np.linalg.norm(towards_elbow, axis=1), config.forearm_point_offsets[1:], atol=1e-9)
+    radii = list(config.tool_point_radii) + list(config.forearm_point_radii)
+    rng = np.random.default_rng(3)
+    for y in rng.uniform([0.4, -0.1, 0.3], [0.6, 0.2, 0.6], (200, 3)):
+        for copy, offset, radius in zip(obstacles[1:], offsets, radii):
+            assert copy.signed_distance(y) == pytest.approx(float(sphere.signed_distance(y + offset)) - radius,
+                                                            abs=1e-9)
+
+
+def test_the_forearm_model_matches_the_iiwa(loop):
+    """The controller's planar elbow-up model against pinocchio on the simulated arm: the
+    estimated wrist is the real one and the elbow within 3 cm of the real one (the IK's rest
+    posture keeps the swivel near, not at, the vertical plane)."""
+    from dmp_obstacle_avoidance.control.arm_points import elbow_position
+    sim = loop.simulator
+    config = ControllerConfig()
+    for target in ([0.55, -0.3, 0.45], [0.4, 0.3, 0.3], [0.6, 0.1, 0.6], [0.35, -0.35, 0.5]):
+        sim.place_at(target)
+        q = sim.world.joint_state()[0]
+        _, elbow, wrist = capsule_segments(sim.arm.model, sim.arm.data, q)[1]
+        ee = sim.arm.ee_position(q)
+        assert np.linalg.norm(ee + [0.0, 0.0, config.wrist_offset] - wrist) < 0.005
+        estimate = elbow_position(wrist, config.shoulder, config.upper_arm_length, config.forearm_length)
+        assert np.linalg.norm(estimate - elbow) < 0.03, (target, estimate, elbow)
+
+
+def test_a_bad_orientation_is_refused_and_keeps_the_last():
+    controller = ReactiveController(config=ControllerConfig())
+    assert controller.update_measurement([0.5, 0.0, 0.4], None, 0.0, orientation=[0.0, 1.0, 0.0, 0.0]) is None
+    before = controller.tool_points.copy()
+    for bad in ([np.nan, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [0.0, 3.0, 0.0, 0.0], [1.0, 0.0]):
+        reason = controller.update_measurement([0.5, 0.0, 0.4], None, 1.0, orientation=bad)
+        assert reason and "orientation" in reason
+    np.testing.assert_array_equal(controller.tool_points, before)
+    # a tilted tool moves the points off the vertical
+    assert controller.update_measurement([0.5, 0.0, 0.4], None, 2.0, orientation=[0.0, 0.9238795, 0.0, 0.3826834]) \
+        is None
+    assert abs(controller.tool_points[-1, 0] - 0.5) > 0.05
+
+
+def test_simulate_cli_writes_one_csv_per_scene(tmp_path):
+    from dmp_obstacle_avoidance.tools.cli import main
+    out = tmp_path / "runs"
+    assert main(["simulate", "--scene", str(scenario_path("sphere_mid_motion")), "box", "--out", str(out)]) == 0
+    for name in ("sphere_mid_motion", "box"):
+        with (out / f"{name}.csv").open() as f:
+            rows = list(csv.reader(f))
+        assert tuple(rows[0]) == CSV_COLUMNS
+        data = np.array([[float(v) for v in row] for row in rows[1:]])
+        assert np.allclose(np.diff(data[:, 0]), 0.001, atol=1e-9)  # one row per millisecond
+        scene = load_scene(scenario_path(name))
+        assert np.linalg.norm(data[-1, 1:4] - scene.goal) < 0.01
+        present = data[:, 0] >= scene.obstacles[0].appear + 0.001
+        assert np.all(np.isfinite(data[present, 11])) and data[present, 11].min() > 0.0
+        assert data[:, 12].max() == 0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("iiwa_sim:\n  ros__parameters:\n    link_avoidance_influence: -1.0\n")
+    assert main(["simulate", "--scene", "box", "--sim-params", str(bad), "--out", str(out)]) == 2
