@@ -48,14 +48,14 @@ def closed_loop(scenarios=("sphere_mid_motion", "box", "cylinder_around", "movin
                                        point_only)):
         with ClosedLoop(sim_config) as loop:
             loop.run(scenes[0], choice.coupling, choice.dmp, config)  # kernels loaded, caches warm
-            factors = []
+            factors = {}
             for scene in scenes:
                 begin = time.perf_counter()
                 run = loop.run(scene, choice.coupling, choice.dmp, config)
-                factors.append(run.t[-1] / (time.perf_counter() - begin))
+                factors[scene.name] = round(run.t[-1] / (time.perf_counter() - begin), 2)
         emit("closed_loop_realtime_factor", configuration=label, scenes=len(scenes),
-             realtime_factor_median=round(float(np.median(factors)), 2),
-             realtime_factor_min=round(float(min(factors)), 2), target=10.0)
+             realtime_factor_median=round(float(np.median(list(factors.values()))), 2),
+             realtime_factor_min=min(factors.values()), per_scene=factors, target=10.0)
 
 
 def _cpu_seconds(pid: int) -> float:

@@ -21,6 +21,7 @@ from typing import Optional
 
 import numpy as np
 
+from dmp_obstacle_avoidance.closed_loop.judge import ClearanceJudge
 from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.geometry.scenes import Scene
@@ -84,11 +85,15 @@ class ClosedLoop:
     """One simulator reused across scenes (PyBullet start-up and the dynamics
     check cost more than a short scene)."""
 
-    def __init__(self, sim_config: Optional[SimConfig] = None):
+    def __init__(self, sim_config: Optional[SimConfig] = None, judge_process: bool = True):
         self.sim_config = sim_config or SimConfig()
         self.simulator = ArmSimulator(self.sim_config)
+        # the exact clearance in a second process (closed_loop.judge), else in the loop itself
+        self.judge = ClearanceJudge(self.sim_config.q_init, self.sim_config.time_step) if judge_process else None
 
     def close(self):
+        if self.judge is not None:
+            self.judge.close()
         self.simulator.close()
 
     def __enter__(self):
@@ -128,6 +133,9 @@ class ClosedLoop:
         feed(0.0)
         controller.set_goal(scene.goal, 0.0, force=True)
         rows_t, rows_y, rows_q, rows_c, rows_n, rows_sp, rows_a = [], [], [], [], [], [], []
+        judge = self.judge
+        if judge is not None:
+            judge.begin(scene, clearance_max_distance)
         present, world = {}, {}
         reached, stop_at = np.inf, n_max
         closest, closest_link = np.inf, ""
@@ -145,7 +153,7 @@ class ClosedLoop:
                     continue
                 if world.get(k) is not ob:
                     world[k], changed = ob, True
-                if k not in present or (np.any(ob.velocity) and i % resend == 0):
+                if k not in present or (timed.moving and i % resend == 0):
                     controller.upsert_obstacle(("scene", k), ob, now)
                     present[k] = ob
             if changed:
@@ -160,10 +168,15 @@ class ClosedLoop:
                 if reached == np.inf and controller.mode is Mode.HOLDING and controller.reason is Reason.GOAL_REACHED:
                     reached = now
                     stop_at = min(n_max, i + int(round(hold_after / dt)))
-            distance, contacts, link = sim.world.closest_link(clearance_max_distance)
-            if distance < closest:
-                closest, closest_link = distance, link
             q = sim.world.joint_state()[0]
+            if judge is not None:
+                judge.add(now, q)
+                contacts = sim.world.contacts()
+                distance = np.nan  # filled in from the judge
+            else:
+                distance, contacts, link = sim.world.closest_link(clearance_max_distance)
+                if distance < closest:
+                    closest, closest_link = distance, link
             rows_t.append(now)
             rows_y.append(sim.arm.ee_position(q))
             rows_q.append(q.copy())
@@ -174,6 +187,12 @@ class ClosedLoop:
             if i >= stop_at:
                 break
             sim.step(now)
+        if judge is not None:
+            rows_c, link_index = judge.results()
+            if np.any(np.isfinite(rows_c)):
+                k = int(np.argmin(rows_c))
+                if link_index[k] >= 0 and rows_c[k] < clearance_max_distance:
+                    closest_link = sim.world.link_names[link_index[k]]
         return SimulatedRun(scene.name, np.array(rows_t), np.array(rows_y), np.array(rows_q), np.array(rows_c),
                             np.array(rows_n), np.array(rows_sp), np.array(rows_a), np.asarray(scene.goal, float),
                             reached,

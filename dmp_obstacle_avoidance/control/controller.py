@@ -498,7 +498,7 @@ class ReactiveController:
         if key != self._obstacles_key:
             margin = key[1]
             same_margin = self._obstacles_key is not None and self._obstacles_key[1] == margin
-            same_tool = self._obstacles_key is not None and self._obstacles_key[1:4] == key[1:4]  # copies reusable
+            same_tool = self._obstacles_key is not None and self._obstacles_key[1] == margin  # copies reusable
             previous = self._inflated if same_margin else {}
             previous_tool = self._tool_copies if same_tool else {}
             self._inflated, self._tool_copies = {}, {}
@@ -509,13 +509,19 @@ class ReactiveController:
                 self._inflated[id(ob)] = grown
                 if self._near is not None and id(ob) not in self._near:
                     continue  # far: no copies
-                copies = previous_tool.get(id(ob))
-                if copies is None or copies[0] is not ob:
-                    copies = (ob, [ob.inflated(radius).moved(center=ob.center - offset)
-                                   for offset, radius in zip(offsets, radii)])
-                self._tool_copies[id(ob)] = copies
+                before = previous_tool.get(id(ob))
+                before = before[1] if before is not None and before[0] is ob else ()
+                copies = []
+                for j, (offset, radius) in enumerate(zip(offsets, radii)):
+                    # a point that did not move keeps its copy (and its packed row): re-placing the
+                    # forearm points re-builds theirs only
+                    if j < len(before) and before[j][1] == radius and np.array_equal(before[j][0], offset):
+                        copies.append(before[j])
+                    else:
+                        copies.append((offset, radius, ob.inflated(radius, center=ob.center - offset)))
+                self._tool_copies[id(ob)] = (ob, copies)
             points = [grown for _, grown in self._inflated.values()]
-            tool = [copy for _, copies in self._tool_copies.values() for copy in copies]
+            tool = [copy for _, copies in self._tool_copies.values() for _, _, copy in copies]
             self._obstacles = points + tool
             self.coupling_obstacles = len(self._obstacles) if c.tool_points_coupling else len(points)
             self._obstacles_key = key

@@ -33,9 +33,13 @@ class TimedObstacle:
         """The obstacle at time t, or None while it is absent."""
         if t < self.appear or t >= self.vanish:
             return None
-        if not np.any(self.obstacle.velocity):
+        if not self.moving:
             return self.obstacle
         return self.obstacle.at_time(t - self.appear)
+
+    @property
+    def moving(self) -> bool:
+        return bool(self.obstacle.velocity[0] or self.obstacle.velocity[1] or self.obstacle.velocity[2])
 
 
 @dataclass

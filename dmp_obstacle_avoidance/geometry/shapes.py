@@ -165,16 +165,18 @@ class Obstacle:
                           velocity=self.velocity if velocity is None else velocity,
                           **self._params())
 
-    def inflated(self, margin: float) -> "Obstacle":
+    def inflated(self, margin: float, center=None) -> "Obstacle":
         """The same shape grown by ``margin`` metres on every side (for an end
-        effector of that radius: the coupling avoids a point)."""
-        if margin == 0.0:
+        effector of that radius: the coupling avoids a point), at ``center``
+        when given (one object for a grown and shifted copy)."""
+        if margin == 0.0 and center is None:
             return self
         params = {}
         for key, value in self._params().items():
             grow = 2.0 * margin if key in ("size", "height") else margin
             params[key] = np.asarray(value) + grow if isinstance(value, np.ndarray) else value + grow
-        return type(self)(center=self.center, orientation=self.orientation, velocity=self.velocity, **params)
+        return type(self)(center=self.center if center is None else center, orientation=self.orientation,
+                          velocity=self.velocity, **params)
 
     def same_as(self, other: "Obstacle") -> bool:
         """The same shape, size, pose and velocity (a re-sent marker)."""

@@ -171,3 +171,11 @@ class PyBulletArm:
             contacts += sum(1 for point in pb.getContactPoints(self.robot, body, physicsClientId=c)
                             if point[8] <= 0.0)
         return best, contacts, link
+
+    def contacts(self) -> int:
+        """Touching contact points between the arm and the obstacles after the last step."""
+        if not self.bodies:
+            return 0
+        ids = {body for body, _ in self.bodies.values()}
+        return sum(1 for point in pb.getContactPoints(self.robot, physicsClientId=self.client)
+                   if point[2] in ids and point[8] <= 0.0)
