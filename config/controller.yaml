@@ -32,11 +32,17 @@ dmp_controller:
                                 # fresh states resume the same movement
     obstacle_timeout: 0.0
     obstacle_inflation: 0.04    # m: the iiwa flange reaches ~4 cm beyond the ee point the coupling steers
-    tool_point_offsets: [0.03, 0.07, 0.11]  # m up the tool axis from the controlled point: the flange (link 7)
-    tool_point_radii: [0.05, 0.065, 0.07]   # and the wrist (link 6) as spheres the barrier keeps clear
+    tool_point_offsets: [0.02, 0.04, 0.06, 0.08, 0.10]  # m up the tool axis from the controlled point: the
+    tool_point_radii: [0.045, 0.055, 0.063, 0.065, 0.07] # flange (link 7) and wrist (link 6) as spheres the barrier keeps clear
     tool_axis: [0.0, 0.0, -1.0]             # end-effector frame, towards the wrist
     tool_orientation: [0.0, 1.0, 0.0, 0.0]  # (x, y, z, w) until ee_state brings the measured one
     tool_points_coupling: false             # the coupling acts on the tool points too (the barrier always does)
+    forearm_point_offsets: [0.0, 0.08, 0.16]  # m from the wrist towards the elbow: the forearm (link 5) as spheres,
+    forearm_point_radii: [0.07, 0.07, 0.07]   # placed by a planar elbow-up model of the arm:
+    wrist_offset: 0.13                        # m up the tool axis to the wrist centre
+    shoulder: [0.0, 0.0, 0.36]                # m, the shoulder (joint 2)
+    upper_arm_length: 0.42                    # m
+    forearm_length: 0.40                      # m
     influence_radius: 0.4       # m: obstacles farther (bounding sphere) are culled before the kernel...
     influence_band: 0.1         # m: ...fading out smoothly over this band
     retarget_radius: 0.1        # m: nearer new goals retarget the running movement, farther ones start a new one

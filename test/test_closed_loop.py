@@ -164,3 +164,16 @@ def test_simulate_cli_writes_one_csv_per_scene(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("iiwa_sim:\n  ros__parameters:\n    link_avoidance_influence: -1.0\n")
     assert main(["simulate", "--scene", "box", "--sim-params", str(bad), "--out", str(out)]) == 2
+
+
+def test_the_clearance_judge_process_measures_what_the_loop_would():
+    """The exact clearance measured in the second process equals the loop's own query, row for row."""
+    scene = load_scene(scenario_path("two_obstacles"))
+    with ClosedLoop(judge_process=False) as inline:
+        expected = inline.run(scene)
+    with ClosedLoop() as judged:
+        run = judged.run(scene)
+    assert run.judge_process and not expected.judge_process
+    np.testing.assert_array_equal(run.q, expected.q)
+    np.testing.assert_allclose(run.clearance, expected.clearance, rtol=0, atol=1e-9)
+    assert run.closest_link == expected.closest_link and run.contacts.max() == expected.contacts.max() == 0

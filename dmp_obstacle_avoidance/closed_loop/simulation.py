@@ -46,6 +46,7 @@ class SimulatedRun:
     joint_lower: np.ndarray
     joint_upper: np.ndarray
     limit_counts: dict = field(default_factory=dict)
+    judge_process: bool = False    # the clearance was measured by closed_loop.judge
 
     @property
     def min_clearance(self) -> float:
@@ -196,7 +197,8 @@ class ClosedLoop:
         return SimulatedRun(scene.name, np.array(rows_t), np.array(rows_y), np.array(rows_q), np.array(rows_c),
                             np.array(rows_n), np.array(rows_sp), np.array(rows_a), np.asarray(scene.goal, float),
                             reached,
-                            closest_link, sim.arm.lower.copy(), sim.arm.upper.copy(), dict(controller.limit_counts))
+                            closest_link, sim.arm.lower.copy(), sim.arm.upper.copy(), dict(controller.limit_counts),
+                            judge is not None)
 
 
 def simulate_scene(scene: Scene, coupling=None, dmp=None, config: Optional[ControllerConfig] = None,

@@ -40,12 +40,13 @@ from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 MODES = tuple(Mode)
 #: The iiwa's flange and wrist around the tool axis above the flange face (measured on the URDF's collision
 #: meshes with the flange down: link 7 is 4-5 cm in radius up to 5 cm, link 6 about 6 cm up to 9 cm, link 5
-#: leaves the axis above that): sphere centres up the axis and their radii.
-TOOL_POINT_OFFSETS = (0.03, 0.07, 0.11)
-TOOL_POINT_RADII = (0.05, 0.065, 0.07)
-#: The iiwa's forearm near the wrist (link 5, 7-8 cm in radius), which null-space motion barely moves.
+#: leaves the axis above that): sphere centres up the axis and their radii, 2 cm apart so that the spheres
+#: over-reach the links by at most ~1 cm.
+TOOL_POINT_OFFSETS = (0.02, 0.04, 0.06, 0.08, 0.10)
+TOOL_POINT_RADII = (0.045, 0.055, 0.063, 0.065, 0.07)
+#: The iiwa's forearm near the wrist (link 5, about 7 cm in radius), which null-space motion barely moves.
 FOREARM_POINT_OFFSETS = (0.0, 0.08, 0.16)
-FOREARM_POINT_RADII = (0.075, 0.08, 0.08)
+FOREARM_POINT_RADII = (0.07, 0.07, 0.07)
 #: The forearm points are re-placed when the setpoint moved this far (m): they turn slowly with the reach,
 #: and each re-placement re-packs the copies.
 FOREARM_TOLERANCE = 0.005

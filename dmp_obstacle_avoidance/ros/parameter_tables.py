@@ -124,11 +124,11 @@ CONTROLLER = _table(
       "m", (0.0, 10.0), live=True),
     P("obstacle_inflation", 0.04, "grow obstacles by the tool's radius: the coupling avoids a point "
       "(the iiwa flange reaches ~4 cm beyond the controlled point)", "m", (0.0, 0.5), live=True),
-    P("tool_point_offsets", [0.03, 0.07, 0.11], "the tool and wrist as spheres along the tool axis: their "
+    P("tool_point_offsets", [0.02, 0.04, 0.06, 0.08, 0.10], "the tool and wrist as spheres along the tool axis: their "
       "centres' distances from the controlled point towards the wrist (the coupling and the barrier keep "
       "each clear through the controlled point; defaults: the iiwa flange and wrist)", "m", (-1.0, 1.0),
       live=True),
-    P("tool_point_radii", [0.05, 0.065, 0.07], "radius of each tool point (as many as tool_point_offsets)",
+    P("tool_point_radii", [0.045, 0.055, 0.063, 0.065, 0.07], "radius of each tool point (as many as tool_point_offsets)",
       "m", (0.0, 0.5), live=True),
     P("tool_axis", [0.0, 0.0, -1.0], "tool axis in the end-effector frame, from the controlled point towards "
       "the wrist", "", (-1.0, 1.0), length=3, live=True),
@@ -136,6 +136,16 @@ CONTROLLER = _table(
       "brings one", "", (-1.0, 1.0), length=4, live=True),
     P("tool_points_coupling", False, "the coupling term acts on the tool points too (the barrier always does)",
       live=True),
+    P("forearm_point_offsets", [0.0, 0.08, 0.16], "the forearm as spheres from the wrist towards the elbow "
+      "(placed by a planar elbow-up model: shoulder, upper_arm_length, forearm_length; defaults: the iiwa)",
+      "m", (0.0, 1.0), live=True),
+    P("forearm_point_radii", [0.07, 0.07, 0.07], "radius of each forearm point", "m", (0.0, 0.5), live=True),
+    P("wrist_offset", 0.13, "the wrist centre's distance up the tool axis from the controlled point", "m",
+      (0.0, 1.0), live=True),
+    P("shoulder", [0.0, 0.0, 0.36], "the shoulder (the arm's second joint) in the world", "m", (-5.0, 5.0),
+      length=3, live=True),
+    P("upper_arm_length", 0.42, "shoulder to elbow", "m", (0.0, 2.0), live=True),
+    P("forearm_length", 0.40, "elbow to wrist", "m", (0.0, 2.0), live=True),
     P("influence_radius", 0.4, "obstacles whose bounding sphere is farther from the controlled point are "
       "culled; 0 = never", "m", (0.0, 10.0), live=True),
     P("influence_band", 0.1, "culled obstacles fade out smoothly over this band inside influence_radius", "m",
