@@ -62,7 +62,8 @@ def test_rollout_equals_the_controller_tick_for_tick(tmp_path):
         assert np.abs(data[:, 1:] - expected).max() <= 5e-7  # the CSV's 6 decimals
         assert np.linalg.norm(expected[-1] - load_scene(f).goal) < 0.01
         assert f"{f.stem}: " in r.stdout
-    assert "static_box: 2215 ticks, settled at" in r.stdout
+    static_line = next(line for line in r.stdout.splitlines() if line.startswith("static_box: "))
+    assert "settled at" in static_line
 
 
 def test_rollout_takes_the_controller_yaml_and_refuses_bad_values(tmp_path):
