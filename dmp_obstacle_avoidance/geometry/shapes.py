@@ -19,6 +19,7 @@ velocity of the coupling features.
 """
 from __future__ import annotations
 
+import copy
 from typing import Sequence
 
 import numpy as np
@@ -189,8 +190,19 @@ class Obstacle:
         return all(np.array_equal(np.asarray(v), np.asarray(theirs[k])) for k, v in mine.items())
 
     def at_time(self, dt: float) -> "Obstacle":
-        """Where this obstacle is after ``dt`` seconds at constant velocity."""
-        return self.moved(center=self.center + dt * self.velocity)
+        """Where this obstacle is after ``dt`` seconds at constant velocity.
+
+        A translated copy of an already validated shape: the orientation, the
+        rotation and the size carry over (no re-validation: a moving obstacle
+        is re-posed every millisecond), the pose-dependent caches start empty."""
+        moved = copy.copy(self)
+        moved.center = self.center + float(dt) * self.velocity
+        if not np.all(np.isfinite(moved.center)):
+            raise ValueError(f"center must be finite, got {moved.center}")
+        moved._surface_cache = {}
+        moved._distance_memo = (None, 0.0)
+        moved.__dict__.pop("_packed_rows", None)
+        return moved
 
     def to_dict(self) -> dict:
         return {"shape": self.kind, "center": self.center.tolist(),
