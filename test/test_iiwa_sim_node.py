@@ -59,9 +59,11 @@ def test_streams_state_follows_setpoints_and_holds_when_client_dies(ros):
             os.killpg(client.pid, signal.SIGKILL)
             client.wait()
         killed = time.monotonic()
-        spin_until(executor, lambda: False, 1.2)
+        spin_until(executor, lambda: False, 1.5)
         after = [(t - killed, m) for t, m in odoms if t > killed]
-        late = [m for t, m in after if t > 0.25]
+        # judged from 0.5 s of wall time on: a loaded machine steps the physics late (capped catch-up), and
+        # the braking transient after the 0.05 s command timeout is simulated time
+        late = [m for t, m in after if t > 0.5]
         ys = np.array([m.pose.pose.position.y for m in late])
         # command timeout 0.05 s: the arm stopped and holds still
         assert np.ptp(ys) < 0.001

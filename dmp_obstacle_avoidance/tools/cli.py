@@ -196,25 +196,32 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _controller_from(values: dict, model=None):
+    """The coupling choice and the ``ControllerConfig`` of a controller parameter set (``model``
+    overrides its ``model_file``); the choice's warnings go to stderr."""
+    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
+    from dmp_obstacle_avoidance.ros.parameter_tables import controller_config
+    if model:
+        values["model_file"] = str(model)
+    choice = build_coupling(CouplingParameters.from_mapping(values))
+    for warning in choice.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    return choice, controller_config(values)
+
+
 def cmd_rollout(args) -> int:
     """Each scene through ``ReactiveController.tick`` (control.rollout), as the node runs it."""
-    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
     from dmp_obstacle_avoidance.control.random_scenes import clearance_along
     from dmp_obstacle_avoidance.control.rollout import rollout_scene
     from dmp_obstacle_avoidance.geometry.scenes import load_scene
     from dmp_obstacle_avoidance.learning.demonstrations import write_trial_csv
-    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, controller_config, defaults, \
+    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, defaults, \
         load_parameter_file
     try:
         values = load_parameter_file(args.params) if args.params else defaults(CONTROLLER)
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    if args.model:
-        values["model_file"] = str(args.model)
-    choice = build_coupling(CouplingParameters.from_mapping(values))
-    for warning in choice.warnings:
-        print(f"warning: {warning}", file=sys.stderr)
-    config = controller_config(values)
+    choice, config = _controller_from(values, args.model)
     out = Path(args.out)
     single_file = out.suffix == ".csv"  # the form before several scenes: --out FILE.csv for one scene
     if single_file and len(args.scene) > 1:
@@ -243,9 +250,8 @@ def cmd_simulate(args) -> int:
     simulated time (closed_loop.simulation): the arm judged, not a point."""
     import time
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
-    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
     from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
-    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, IIWA_SIM, controller_config, defaults, \
+    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, IIWA_SIM, defaults, \
         load_parameter_file, sim_config
     try:
         values = load_parameter_file(args.params) if args.params else defaults(CONTROLLER)
@@ -253,12 +259,7 @@ def cmd_simulate(args) -> int:
         scenes = [load_scene(scenario_path(name)) for name in args.scene]
     except (OSError, ValueError) as exc:
         raise CliError(str(exc)) from None
-    if args.model:
-        values["model_file"] = str(args.model)
-    choice = build_coupling(CouplingParameters.from_mapping(values))
-    for warning in choice.warnings:
-        print(f"warning: {warning}", file=sys.stderr)
-    config = controller_config(values)
+    choice, config = _controller_from(values, args.model)
     if args.no_arm_avoidance:
         config.tool_point_offsets, config.tool_point_radii = [], []
         config.forearm_point_offsets, config.forearm_point_radii = [], []
