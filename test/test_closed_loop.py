@@ -87,9 +87,10 @@ def test_joint_limits_are_never_exceeded(loop):
 
 
 def test_tool_points_touch_exactly_when_their_shifted_copies_do():
-    """The controller's tool points: an obstacle copy grown by the point's radius and shifted
-    by minus its offset is touched by the controlled point exactly when the point touches the
-    obstacle grown by that radius (flange down: the points are straight above)."""
+    """The controller's tool points: an obstacle copy grown by the point's radius (less the
+    barrier's margin) and shifted by minus its offset is touched by the controlled point exactly
+    when the point touches the obstacle grown by that much (flange down: the points are straight
+    above)."""
     controller = ReactiveController(config=ControllerConfig())
     controller.update_measurement([0.5, 0.0, 0.4], [0.0, 0.0, 0.0], 0.0, orientation=[0.0, 1.0, 0.0, 0.0])
     sphere = Sphere([0.5, 0.1, 0.5], 0.05)
@@ -107,7 +108,8 @@ def test_tool_points_touch_exactly_when_their_shifted_copies_do():
     towards_elbow = offsets[n_tool + 1:] - wrist
     assert np.all(towards_elbow[:, 0] < -0.05) and np.all(towards_elbow[:, 2] > 0.0)
     np.testing.assert_allclose(np.linalg.norm(towards_elbow, axis=1), config.forearm_point_offsets[1:], atol=1e-9)
-    radii = list(config.tool_point_radii) + list(config.forearm_point_radii)
+    # the radius is the clearance a point keeps: the barrier keeps its margin from the copy grown by the rest
+    radii = np.array(list(config.tool_point_radii) + list(config.forearm_point_radii)) - config.barrier_margin
     rng = np.random.default_rng(3)
     for y in rng.uniform([0.4, -0.1, 0.3], [0.6, 0.2, 0.6], (200, 3)):
         for copy, offset, radius in zip(obstacles[1:], offsets, radii):

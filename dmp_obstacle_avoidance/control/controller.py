@@ -481,7 +481,8 @@ class ReactiveController:
 
     def obstacles(self):
         """The registry's obstacles grown by ``obstacle_inflation``, then, for
-        every tool point, a copy grown by its radius and shifted by minus its
+        every arm point, a copy grown by its radius (less the barrier's margin:
+        the radius is the clearance the point keeps) and shifted by minus its
         offset: the point at ``y + o`` touches an obstacle exactly when ``y``
         touches the shifted copy, so the coupling and the barrier keep every
         point clear through the controlled point (orientation held; the
@@ -495,11 +496,12 @@ class ReactiveController:
         if self._near_registry != self.registry.version:
             self._select_near(self.position if self.position is not None else self.measured_position)
         key = (self.registry.version, c.obstacle_inflation, self._tool_version, radii, c.tool_points_coupling,
-               self._near_version)
+               self._near_version, c.barrier_margin)
         if key != self._obstacles_key:
             margin = key[1]
             same_margin = self._obstacles_key is not None and self._obstacles_key[1] == margin
-            same_tool = self._obstacles_key is not None and self._obstacles_key[1] == margin  # copies reusable
+            same_tool = self._obstacles_key is not None and self._obstacles_key[1] == margin \
+                and self._obstacles_key[-1] == c.barrier_margin  # copies reusable
             previous = self._inflated if same_margin else {}
             previous_tool = self._tool_copies if same_tool else {}
             self._inflated, self._tool_copies = {}, {}
@@ -519,7 +521,9 @@ class ReactiveController:
                     if j < len(before) and before[j][1] == radius and np.array_equal(before[j][0], offset):
                         copies.append(before[j])
                     else:
-                        copies.append((offset, radius, ob.inflated(radius, center=ob.center - offset)))
+                        # the radius is the clearance the point keeps: the barrier's margin is inside it
+                        copies.append((offset, radius, ob.inflated(max(radius - c.barrier_margin, 0.0),
+                                                                   center=ob.center - offset)))
                 self._tool_copies[id(ob)] = (ob, copies)
             points = [grown for _, grown in self._inflated.values()]
             tool = [copy for _, copies in self._tool_copies.values() for _, _, copy in copies]
