@@ -179,3 +179,13 @@ def test_the_clearance_judge_process_measures_what_the_loop_would():
     np.testing.assert_array_equal(run.q, expected.q)
     np.testing.assert_allclose(run.clearance, expected.clearance, rtol=0, atol=1e-9)
     assert run.closest_link == expected.closest_link and run.contacts.max() == expected.contacts.max() == 0
+
+
+def test_a_run_does_not_depend_on_the_scene_before(loop):
+    """The loop reuses one simulator: a scene placed after another runs exactly as in a fresh one."""
+    first, second = load_scene(scenario_path("box")), load_scene(scenario_path("cylinder_around"))
+    after_other = (loop.run(first), loop.run(second))[1]
+    with ClosedLoop() as fresh:
+        alone = fresh.run(second)
+    np.testing.assert_array_equal(after_other.q, alone.q)
+    np.testing.assert_array_equal(after_other.clearance, alone.clearance)

@@ -79,6 +79,12 @@ class LinkRepulsion:
         self._held = np.zeros(model.nq)
         self._countdown = 0
 
+    def reset(self):
+        """Forget the held push (a new start)."""
+        self._held[:] = 0.0
+        self._countdown = 0
+        self.active, self.closest = False, np.inf
+
     def set_obstacles(self, obstacles: Dict[Hashable, Obstacle]):
         obstacles = list(obstacles.values())
         self._n = len(obstacles)

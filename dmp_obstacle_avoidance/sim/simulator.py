@@ -98,8 +98,13 @@ class ArmSimulator:
     def place_at(self, position, steps: int = 3000) -> float:
         """Put the arm at rest with the tool at ``position`` (held orientation),
         by running the IK alone (no physics), and drop any command. Returns the
-        remaining position error (m); a scene's start is placed this way."""
+        remaining position error (m); a scene's start is placed this way.
+        The IK starts from ``q_init`` each time: the same target gives the same
+        posture (the null space), whatever ran before."""
         target = np.asarray(position, float)
+        # from the configured start posture, so the redundant posture at a target never depends on the past
+        self.ik.reset(self.config.q_init)
+        self.link_repulsion.reset()
         repulsion, self.ik.link_repulsion = self.ik.link_repulsion, None
         for i in range(steps):
             self.ik.step(target, np.zeros(3), self.config.time_step)
