@@ -1,5 +1,6 @@
 """``python -m dmp_obstacle_avoidance.sim``: compile the simulator's numba kernels
-(IK step, torque saturation) into numba's on-disk cache; ``make`` runs it once."""
+(IK step, torque saturation, the links' clearance) into numba's on-disk cache;
+``make`` runs it once."""
 import time
 
 from dmp_obstacle_avoidance.sim.simulator import ArmSimulator

@@ -78,6 +78,17 @@ class LinkRepulsion:
         self.active = False
         self._held = np.zeros(model.nq)
         self._countdown = 0
+        self._warm_up()
+
+    def _warm_up(self):
+        """Compile (or load from numba's cache) the clearance kernel now, not on the
+        first obstacle near the arm inside the 1 kHz loop."""
+        from dmp_obstacle_avoidance.geometry.shapes import Sphere
+        rows = np.array([obstacle_row(Sphere([0.5, 0.0, 0.5], 0.05))])
+        n = len(self._radii)
+        segment_clearances(np.zeros((n, 3)), np.ones((n, 3)), self._radii, self.config.samples,
+                           np.zeros(1, np.int64), rows, 1, 1.0, np.zeros((n, 1, 3)), np.zeros((n, 1, 3)),
+                           np.zeros((n, 1)))
 
     def reset(self):
         """Forget the held push (a new start)."""
