@@ -213,6 +213,7 @@ class ReactiveController:
         self._tool_version = 0
         self._tool_quaternion = None
         self._tool_geometry = None
+        self._tool_config_version = None
         self._forearm_placed_at = None
         self._near = None               # ids of the registry obstacles with arm-point copies (None: all)
         self._near_at = None
@@ -472,6 +473,10 @@ class ReactiveController:
 
     def _current_tool_offsets(self) -> np.ndarray:
         c = self._config
+        version = (id(c), c._version)  # per tick: compare the config's version, not its geometry
+        if self._tool_offsets is not None and version == self._tool_config_version:
+            return self._tool_offsets
+        self._tool_config_version = version
         geometry = (tuple(c.tool_point_offsets), tuple(c.tool_axis), tuple(c.forearm_point_offsets),
                     c.wrist_offset, tuple(c.shoulder), c.upper_arm_length, c.forearm_length)
         if self._tool_offsets is None or geometry != self._tool_geometry:
