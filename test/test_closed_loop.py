@@ -189,3 +189,20 @@ def test_a_run_does_not_depend_on_the_scene_before(loop):
         alone = fresh.run(second)
     np.testing.assert_array_equal(after_other.q, alone.q)
     np.testing.assert_array_equal(after_other.clearance, alone.clearance)
+
+
+def test_the_judge_gets_every_shape_and_timeline_back():
+    """The scene crosses to the judge process as JSON in the scene format: every shape, pose, velocity and
+    appear / vanish time comes back equal."""
+    import json
+    from dmp_obstacle_avoidance.closed_loop.judge import scene_to_json
+    from dmp_obstacle_avoidance.control.random_scenes import random_obstacle
+    from dmp_obstacle_avoidance.geometry.scenes import scene_from_dict
+    rng = np.random.default_rng(5)
+    timed = [TimedObstacle(random_obstacle(rng, kind, [0.5, 0.0, 0.4], [0.0, 0.05, 0.0]), 0.2 * i,
+                           3.0 if i % 2 else np.inf) for i, kind in enumerate(("sphere", "ellipsoid", "cylinder", "box"))]
+    scene = Scene(START, GOAL, 1.5, timed, name="all_shapes")
+    back = scene_from_dict(json.loads(scene_to_json(scene)))
+    assert back.name == "all_shapes" and back.duration == 1.5 and np.array_equal(back.goal, GOAL)
+    for a, b in zip(scene.obstacles, back.obstacles):
+        assert a.obstacle.same_as(b.obstacle) and a.appear == b.appear and a.vanish == b.vanish

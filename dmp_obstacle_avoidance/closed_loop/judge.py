@@ -22,29 +22,19 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
-from dmp_obstacle_avoidance.geometry.shapes import obstacle_from_dict
+from dmp_obstacle_avoidance.geometry.scenes import Scene, scene_from_dict
 
 #: rows per message: a message per 0.1 s of simulated time
 CHUNK = 100
 
 
 def scene_to_json(scene: Scene) -> bytes:
+    """The scene in the YAML scene format's fields (``geometry.scenes.scene_from_dict`` reads it back)."""
     return json.dumps({"start": list(map(float, scene.start)), "goal": list(map(float, scene.goal)),
                        "duration": float(scene.duration), "name": scene.name,
                        "obstacles": [{**timed.obstacle.to_dict(), "appear": timed.appear,
-                                      "vanish": timed.vanish if np.isfinite(timed.vanish) else None}
+                                      **({"vanish": timed.vanish} if np.isfinite(timed.vanish) else {})}
                                      for timed in scene.obstacles]}).encode()
-
-
-def scene_from_json(data: bytes) -> Scene:
-    raw = json.loads(data.decode())
-    timed = []
-    for entry in raw["obstacles"]:
-        entry = dict(entry)
-        appear, vanish = entry.pop("appear"), entry.pop("vanish")
-        timed.append(TimedObstacle(obstacle_from_dict(entry), appear, np.inf if vanish is None else vanish))
-    return Scene(np.array(raw["start"]), np.array(raw["goal"]), raw["duration"], timed, raw["name"])
 
 
 def _frame(kind: bytes, payload: bytes = b"") -> bytes:
@@ -84,7 +74,7 @@ def serve(read, write):
             links = {name: i for i, name in enumerate(world.link_names)}
         elif kind == b"s":
             raw = json.loads(payload.decode())
-            scene, max_distance = scene_from_json(raw["scene"].encode()), float(raw["max_distance"])
+            scene, max_distance = scene_from_dict(json.loads(raw["scene"])), float(raw["max_distance"])
             world.set_obstacles({})
         elif kind == b"r":
             rows = np.frombuffer(payload, np.float64).reshape(-1, 8)  # t, q1..q7

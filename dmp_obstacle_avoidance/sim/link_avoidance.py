@@ -34,7 +34,7 @@ import pinocchio as pin
 from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES, OB_WIDTH
 from dmp_obstacle_avoidance.compiled.packing import obstacle_row
 from dmp_obstacle_avoidance.compiled.segments import segment_clearances
-from dmp_obstacle_avoidance.geometry.shapes import Obstacle
+from dmp_obstacle_avoidance.geometry.shapes import Obstacle, Sphere
 
 
 @dataclass
@@ -83,7 +83,6 @@ class LinkRepulsion:
     def _warm_up(self):
         """Compile (or load from numba's cache) the clearance kernel now, not on the
         first obstacle near the arm inside the 1 kHz loop."""
-        from dmp_obstacle_avoidance.geometry.shapes import Sphere
         rows = np.array([obstacle_row(Sphere([0.5, 0.0, 0.5], 0.05))])
         n = len(self._radii)
         segment_clearances(np.zeros((n, 3)), np.ones((n, 3)), self._radii, self.config.samples,
@@ -143,10 +142,13 @@ class LinkRepulsion:
                 u = min(1.0, 1.0 - d / c.influence)
                 push = (c.max_speed * u * u * (3.0 - 2.0 * u)) * self._normals[k, i]
                 Jp = J[:3] - _skew(self._points[k, i] - origin) @ J[3:]
-                out += Jp.T @ np.linalg.solve(Jp @ Jp.T + c.damping * np.eye(3), push)
+                out += Jp.T @ np.linalg.solve(Jp @ Jp.T + c.damping * _EYE3, push)
                 self.active = True
         self._held[:] = out
         return self.active
+
+
+_EYE3 = np.eye(3)
 
 
 def _skew(v) -> np.ndarray:

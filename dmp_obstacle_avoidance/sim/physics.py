@@ -142,10 +142,7 @@ class PyBulletArm:
         for body in near:
             for point in pb.getClosestPoints(self.robot, body, max_distance, physicsClientId=c):
                 best = min(best, point[8])
-        # PyBullet also keeps manifold points a little apart (the contact margin): only touching ones count
-        contacts = sum(1 for point in pb.getContactPoints(self.robot, physicsClientId=c)
-                       if point[2] in ids and point[8] <= 0.0)
-        return best, contacts
+        return best, self.contacts()
 
     def closest_link(self, max_distance: float = 0.2):
         """``(distance, contacts, link name)``, exact: one broad-phase query
@@ -157,7 +154,7 @@ class PyBulletArm:
         if not self.bodies:
             return np.inf, 0, ""
         c = self.client
-        best, link, contacts = max_distance, "", 0
+        best, link = max_distance, ""
         for body, _ in self.bodies.values():
             lo, hi = pb.getAABB(body, physicsClientId=c)
             near = pb.getOverlappingObjects([v - max_distance for v in lo], [v + max_distance for v in hi],
@@ -168,12 +165,12 @@ class PyBulletArm:
                 if point[8] < best:
                     best = point[8]
                     link = self.link_names[point[3]] if point[3] >= 0 else "base"
-            contacts += sum(1 for point in pb.getContactPoints(self.robot, body, physicsClientId=c)
-                            if point[8] <= 0.0)
-        return best, contacts, link
+        return best, self.contacts(), link
 
     def contacts(self) -> int:
-        """Touching contact points between the arm and the obstacles after the last step."""
+        """Touching contact points between the arm and the obstacles after the last step
+        (PyBullet also keeps manifold points a little apart, within its contact margin:
+        only touching ones count)."""
         if not self.bodies:
             return 0
         ids = {body for body, _ in self.bodies.values()}
