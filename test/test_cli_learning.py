@@ -14,16 +14,24 @@ def dmp_oa(*args):
 
 def test_learning_workflow(tmp_path):
     demos, model, report = tmp_path / "demos", tmp_path / "model.npz", tmp_path / "report"
-    r = dmp_oa("generate-demos", "--out", demos, "--subjects", 1, "--shapes", "sphere", "--seed", 4)
+    r = dmp_oa("generate-demos", "--out", demos, "--subjects", 1, "--shapes", "sphere", "--seed", 4, "--scenes", 20)
     assert r.returncode == 0, r.stderr
-    assert "with obstacles: sphere" in r.stdout and (demos / "manifest.yaml").is_file()
+    assert "40 trials (20 baseline, 20 with obstacles: sphere; workspace layout)" in r.stdout
+    assert (demos / "manifest.yaml").is_file()
     r = dmp_oa("learn", demos, "--out", model)
     assert r.returncode == 0, r.stderr
-    assert "corrective iteration 2/2" in r.stdout and "Holding out" in r.stdout
+    assert "corrective iteration 2/2" in r.stdout and "Holding out 4 obstacle trials" in r.stdout
+    # the model is written only after its held-out trials went through the controller without a collision
+    assert "Held-out trials through the controller (barrier on): 0 of 4 collide" in r.stdout
+    assert model.is_file() and not list(tmp_path.glob("*.candidate.npz"))
     r = dmp_oa("evaluate", model, demos, "--out", report)
     assert r.returncode == 0, r.stderr
     text = (report / "report.md").read_text()
     assert "0 diverge" in text
+    # the controller section: learnt and hand-tuned, barrier off and on, recomputed here for one row
+    rows = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): line for line in text.splitlines()
+            if line.startswith("| learnt |") or line.startswith("| hand-tuned eq. 5.1b |")}
+    assert set(rows) == {(c, b) for c in ("learnt", "hand-tuned eq. 5.1b") for b in ("off", "on")}
     table = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| ")]
     fits = {(row[0], row[1]): row for row in table if row[0] in ("ridge", "ard", "bounded")}
     assert set(fits) == {(m, a) for m in ("ridge", "ard", "bounded") for a in "xyz"}
@@ -41,6 +49,15 @@ def test_learning_workflow(tmp_path):
     result = evaluate_trial(dmp, learnt, trial)
     assert [float(v) for v in held[0][2:5]] == pytest.approx(np.round(result.nmse, 3), abs=1.5e-3)
     assert float(held[0][5]) == pytest.approx(1000 * result.min_clearance, abs=0.06)
+    from dmp_obstacle_avoidance.control.controller import ControllerConfig
+    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
+    from dmp_obstacle_avoidance.learning.held_out import summarise, unroll_trials
+    _, held_trials = load_demo_set(demos).split(5)
+    choice = build_coupling(CouplingParameters(model_file=str(model)))
+    figures = summarise(unroll_trials(held_trials.trials, choice.coupling, choice.dmp, ControllerConfig()))
+    cells = [c.strip() for c in rows["learnt", "on"].strip("|").split("|")]
+    assert [float(v) for v in cells[2].split(" / ")] == pytest.approx(figures["nmse_median"], abs=1.5e-3)
+    assert cells[4] == f"{figures['collisions']} of 4" == "0 of 4"
     import matplotlib.image
     assert matplotlib.image.imread(report / "fit_vs_target.png").shape[:2] == (320, 1200)
     assert matplotlib.image.imread(report / "durations.png").shape[:2] == (500, 600)
@@ -67,3 +84,22 @@ def test_errors_are_reported_without_traceback(tmp_path):
     assert r.returncode == 2 and "not a readable" in r.stderr
     r = dmp_oa("generate-demos", "--out", tmp_path / "d", "--shapes", "torus")
     assert r.returncode == 2 and "invalid choice" in r.stderr
+
+
+def test_learn_refuses_a_model_whose_held_out_trials_collide_through_the_controller(tmp_path):
+    """The check runs the controller as configured: with an acceleration limit of 0.1 m/s^2
+    the barrier cannot brake in time, a held-out trial collides, and nothing is written."""
+    demos, model = tmp_path / "demos", tmp_path / "model.npz"
+    assert dmp_oa("generate-demos", "--out", demos, "--subjects", 1, "--shapes", "sphere", "--seed", 4,
+                  "--scenes", 20).returncode == 0
+    slow = tmp_path / "slow.yaml"
+    slow.write_text("dmp_controller:\n  ros__parameters:\n    max_acceleration: 0.1\n")
+    r = dmp_oa("learn", demos, "--out", model, "--params", slow, "--corrective", 0)
+    assert r.returncode == 1 and "held-out trials collide" in r.stderr and "collides: s01_" in r.stderr
+    assert not model.exists() and not list(tmp_path.glob("*.npz"))
+    r = dmp_oa("learn", demos, "--out", model, "--params", slow, "--corrective", 0, "--allow-collisions")
+    assert r.returncode == 0 and model.is_file() and "collides: s01_" in r.stderr
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("dmp_controller:\n  ros__parameters:\n    max_acceleration: -1.0\n")
+    r = dmp_oa("learn", demos, "--out", tmp_path / "other.npz", "--params", bad)
+    assert r.returncode == 2 and "max_acceleration" in r.stderr and "Traceback" not in r.stderr

@@ -21,21 +21,22 @@ def test_parameters_match_the_node_table():
         assert (list(value) == list(expected)) if isinstance(value, (list, tuple)) else value == pytest.approx(expected), name
 
 
-def test_default_is_the_shipped_model_with_cylinders_hand_tuned():
+def test_default_is_the_shipped_model_for_every_shape():
     assert default_model_path().is_file()
     choice = build_coupling()
     assert isinstance(choice.coupling, ShapeRoutedCoupling) and not choice.warnings
     assert choice.dmp is not None and "default learnt model" in choice.description
-    assert "cylinder" not in choice.coupling.models and choice.coupling.fallback.metadata["method"] == "hand_tuned"
+    # the default set has all four shapes: none goes to the hand-tuned fallback
+    assert set(choice.coupling.models) == {"sphere", "ellipsoid", "cylinder", "box"}
+    assert choice.coupling.fallback.metadata["method"] == "hand_tuned"
     assert choice.coupling.safety.max_norm == 100.0 and choice.coupling.safety.project_orthogonal
-    # a cylinder gets exactly the hand-tuned term; a sphere the learnt one
     y, yd, goal = np.array([0.5, -0.2, 0.45]), np.array([0.0, 0.4, 0.0]), np.array([0.5, 0.3, 0.45])
     cylinder, sphere = Cylinder([0.5, -0.1, 0.4], 0.04, 0.2), Sphere([0.5, -0.1, 0.46], 0.05)
     hand = CouplingParameters().hand_tuned()
-    assert np.allclose(choice.coupling.raw(y, yd, [cylinder], goal, 2.0), hand.raw(y, yd, [cylinder], goal, 2.0))
-    learnt = choice.coupling.models["sphere"]
-    assert np.allclose(choice.coupling.raw(y, yd, [sphere], goal, 2.0), learnt.raw(y, yd, [sphere], goal, 2.0))
-    assert not np.allclose(learnt.raw(y, yd, [sphere], goal, 2.0), hand.raw(y, yd, [sphere], goal, 2.0))
+    for obstacle in (cylinder, sphere):
+        learnt = choice.coupling.models[obstacle.kind]
+        assert np.allclose(choice.coupling.raw(y, yd, [obstacle], goal, 2.0), learnt.raw(y, yd, [obstacle], goal, 2.0))
+        assert not np.allclose(learnt.raw(y, yd, [obstacle], goal, 2.0), hand.raw(y, yd, [obstacle], goal, 2.0))
 
 
 def test_hand_tuned_only_and_an_untrained_shape_policy():

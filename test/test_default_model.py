@@ -1,13 +1,19 @@
 """The shipped default model: what it was learnt from, that it meets the
-learning acceptance on its held-out trials, that one command rebuilds it, and
-how obstacles of shapes it never saw are routed to the hand-tuned term."""
+learning acceptance on its held-out trials through the controller, that one
+command rebuilds it, and how obstacles of shapes a model never saw are routed
+to the hand-tuned term."""
+import copy
+
 import numpy as np
 import pytest
 
+from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety, ShapeRoutedCoupling
-from dmp_obstacle_avoidance.learning.coupling_fit import evaluate_trial
-from dmp_obstacle_avoidance.learning.default_model import DEMO_OPTIONS, HELD_OUT_EVERY, build_default_model
-from dmp_obstacle_avoidance.learning.generator import generate_trials
+from dmp_obstacle_avoidance.learning.default_model import DEMO_OPTIONS, HELD_OUT_EVERY, LEARN_OPTIONS, \
+    build_default_model
+from dmp_obstacle_avoidance.learning.held_out import summarise, unroll_trials
+from dmp_obstacle_avoidance.learning.workspace_demos import generate_workspace_trials
 from dmp_obstacle_avoidance.learning.demonstrations import DemoSet
 from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model, load_model_file, route_by_shape
 from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Sphere
@@ -18,28 +24,44 @@ def shipped():
     return load_model_file(default_model_path())
 
 
+@pytest.fixture(scope="module")
+def sphere_and_box_model(shipped):
+    """The shipped model as if it had seen spheres and boxes only."""
+    model = copy.copy(shipped[1])
+    model.metadata = {**model.metadata, "trained_shapes": ["box", "sphere"]}
+    return model
+
+
 def test_shipped_model_says_what_it_was_learnt_from(shipped):
     _, model = shipped
-    assert model.metadata["trained_shapes"] == sorted(DEMO_OPTIONS["shapes"])
-    assert model.metadata["method"] == "ridge" and model.metadata["corrective_iterations"] == 2
-    assert model.basis.n_regressors == 615
+    assert model.metadata["trained_shapes"] == sorted(DEMO_OPTIONS["shapes"]) == ["box", "cylinder", "ellipsoid", "sphere"]
+    assert model.metadata["method"] == LEARN_OPTIONS["method"] == "ridge"
+    assert model.metadata["structure"] == "shared" and model.metadata["corrective_iterations"] == 3
+    assert model.metadata["n_trials"] == 192 and model.basis.n_regressors == 615
+    # shared: one gamma per vector feature, the same on every axis (eq. 5.1b's form)
+    raw = model.weights / model.feature_scale
+    assert np.allclose(raw[0, 0::3], raw[1, 1::3]) and np.allclose(raw[0, 0::3], raw[2, 2::3])
 
 
-def test_shipped_model_on_its_held_out_trials(shipped):
-    dmp, model = shipped
-    options = {k: v for k, v in DEMO_OPTIONS.items() if k != "seed"}
-    trials = generate_trials(DEMO_OPTIONS["seed"], **options)
+def test_shipped_model_on_its_held_out_trials_through_the_controller(shipped):
+    trials = generate_workspace_trials(DEMO_OPTIONS["seed"], DEMO_OPTIONS["n_subjects"],
+                                       DEMO_OPTIONS["scenes_per_subject"], DEMO_OPTIONS["shapes"])
     _, held = DemoSet(trials).split(HELD_OUT_EVERY)
-    assert len(held.trials) == 57
-    worst = np.zeros(3)
-    for trial in held.trials:
-        result = evaluate_trial(dmp, model, trial, dt=0.004)
-        assert not result.diverged, trial.file
-        assert result.min_clearance > 0, trial.file
-        assert result.goal_error < 0.01, trial.file
-        worst = np.maximum(worst, result.nmse)
-    # README: unrolled NMSE per axis at most 0.115 / 0.044 / 0.454 (measured with dt 0.002; 0.004 gives the same)
-    assert np.all(worst <= [0.12, 0.05, 0.46]), worst
+    assert len(held.trials) == 48 and {t.obstacles[0].kind for t in held.trials} == set(DEMO_OPTIONS["shapes"])
+    choice = build_coupling()
+    hand = CouplingParameters().hand_tuned()
+    learnt_on = summarise(unroll_trials(held.trials, choice.coupling, choice.dmp, ControllerConfig()))
+    hand_on = summarise(unroll_trials(held.trials, hand, choice.dmp, ControllerConfig()))
+    # the model `learn` ships does not collide on its own held-out trials (the barrier on) ...
+    assert learnt_on["collisions"] == 0 and learnt_on["min_clearance"] > 0.0
+    assert learnt_on["goal_misses"] <= 6   # goals the tool points cannot reach beside the obstacle
+    # ... and follows the demonstrations more closely than the hand-tuned term does: the point of learning.
+    # README: NMSE median 0.283 / 0.009 / 0.158 against the hand-tuned 0.816 / 0.038 / 0.281
+    assert np.all(np.array(learnt_on["nmse_median"]) < np.array(hand_on["nmse_median"])), (learnt_on, hand_on)
+    off = ControllerConfig(barrier=False)
+    learnt_off = summarise(unroll_trials(held.trials, choice.coupling, choice.dmp, off))
+    hand_off = summarise(unroll_trials(held.trials, hand, choice.dmp, off))
+    assert np.all(np.array(learnt_off["nmse_median"]) < np.array(hand_off["nmse_median"])), (learnt_off, hand_off)
 
 
 def test_one_command_rebuilds_the_shipped_model(shipped, tmp_path):
@@ -50,8 +72,8 @@ def test_one_command_rebuilds_the_shipped_model(shipped, tmp_path):
     assert np.allclose(rebuilt.feature_scale, model.feature_scale, rtol=1e-9)
 
 
-def test_untrained_shapes_go_to_the_fallback(shipped):
-    _, model = shipped
+def test_untrained_shapes_go_to_the_fallback(sphere_and_box_model):
+    model = sphere_and_box_model
     hand = CouplingModel.hand_tuned()
     routed = route_by_shape(model, hand)
     assert isinstance(routed, ShapeRoutedCoupling)

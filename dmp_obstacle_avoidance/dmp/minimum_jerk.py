@@ -1,6 +1,13 @@
 """Minimum-jerk profiles (Flash & Hogan 1985): the straight reach the default
-DMP is learnt from, and the via-point paths of the demonstration generator."""
+DMP is learnt from, and the via-point paths of the demonstration generators.
+
+Between rest at the start and rest at the goal, the path of least integrated
+squared jerk through via points at given times is piecewise quintic,
+continuous up to the fourth derivative at every via point (Flash & Hogan
+1985, appendix); one linear solve gives every piece's coefficients."""
 from __future__ import annotations
+
+from math import factorial
 
 import numpy as np
 
@@ -23,37 +30,53 @@ def minimum_jerk(t, start, goal, duration):
 def minimum_jerk_via(t, start, via, goal, t_via, duration):
     """Minimum-jerk path from rest at ``start`` through ``via`` at ``t_via`` to
     rest at ``goal`` (Flash & Hogan 1985): piecewise quintic, C4 at the via point."""
-    t1, t2 = float(t_via), float(duration - t_via)
+    return minimum_jerk_vias(t, start, [via], [t_via], goal, duration)
 
-    def rows(tau):  # value, 1st..4th derivative of [1, tau, ..., tau^5]
-        p = np.array([tau ** k for k in range(6)])
-        d1 = np.array([k * tau ** (k - 1) if k >= 1 else 0.0 for k in range(6)])
-        d2 = np.array([k * (k - 1) * tau ** (k - 2) if k >= 2 else 0.0 for k in range(6)])
-        d3 = np.array([k * (k - 1) * (k - 2) * tau ** (k - 3) if k >= 3 else 0.0 for k in range(6)])
-        d4 = np.array([k * (k - 1) * (k - 2) * (k - 3) * tau ** (k - 4) if k >= 4 else 0.0 for k in range(6)])
-        return p, d1, d2, d3, d4
 
-    A = np.zeros((12, 12))
-    b = np.zeros((12, 3))
-    p0, v0, a0, _, _ = rows(0.0)
-    p1, v1, a1, j1, s1 = rows(t1)
-    p2, v2, a2, _, _ = rows(t2)
-    A[0, :6], b[0] = p0, start
-    A[1, :6] = v0
-    A[2, :6] = a0
-    A[3, :6], b[3] = p1, via
-    A[4, 6:], b[4] = p0, via
-    A[5, 6:], b[5] = p2, goal
-    A[6, 6:] = v2
-    A[7, 6:] = a2
-    for r, (left, right) in enumerate([(v1, v0), (a1, a0), (j1, rows(0.0)[3]), (s1, rows(0.0)[4])]):
-        A[8 + r, :6], A[8 + r, 6:] = left, -right
+def _derivative_row(tau: float, order: int) -> np.ndarray:
+    """d^order/dtau^order of the monomials [1, tau, ..., tau^5]."""
+    row = np.zeros(6)
+    for k in range(order, 6):
+        row[k] = factorial(k) / factorial(k - order) * tau ** (k - order)
+    return row
+
+
+def minimum_jerk_vias(t, start, vias, via_times, goal, duration):
+    """Positions (T, n) of the minimum-jerk path from rest at ``start`` through
+    ``vias[i]`` at ``via_times[i]`` (increasing, inside (0, duration)) to rest at ``goal``."""
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    vias = np.asarray(vias, float).reshape(-1, len(start))
+    knots = np.concatenate([[0.0], np.asarray(via_times, float), [float(duration)]])
+    if len(knots) != len(vias) + 2 or np.any(np.diff(knots) <= 0.0):
+        raise ValueError("via_times must increase strictly inside (0, duration), one per via point")
+    pieces = len(knots) - 1
+    spans = np.diff(knots)
+    A = np.zeros((6 * pieces, 6 * pieces))
+    b = np.zeros((6 * pieces, len(start)))
+    r = 0
+    for order, value in ((0, start), (1, 0.0), (2, 0.0)):      # rest at the start
+        A[r, :6], b[r] = _derivative_row(0.0, order), value
+        r += 1
+    last = 6 * (pieces - 1)
+    for order, value in ((0, goal), (1, 0.0), (2, 0.0)):       # rest at the goal
+        A[r, last:last + 6], b[r] = _derivative_row(spans[-1], order), value
+        r += 1
+    for i, via in enumerate(vias):                             # through each via point, C4 there
+        left, right = 6 * i, 6 * (i + 1)
+        A[r, left:left + 6], b[r] = _derivative_row(spans[i], 0), via
+        A[r + 1, right:right + 6], b[r + 1] = _derivative_row(0.0, 0), via
+        r += 2
+        for order in range(1, 5):
+            A[r, left:left + 6] = _derivative_row(spans[i], order)
+            A[r, right:right + 6] = -_derivative_row(0.0, order)
+            r += 1
     coef = np.linalg.solve(A, b)
-    t = np.asarray(t, float)
-    out = np.empty((len(t), 3))
-    first = t <= t1
-    powers1 = np.vander(t[first], 6, increasing=True)
-    powers2 = np.vander(np.clip(t[~first] - t1, 0.0, t2), 6, increasing=True)
-    out[first] = powers1 @ coef[:6]
-    out[~first] = powers2 @ coef[6:]
+    t = np.clip(np.asarray(t, float), 0.0, float(duration))
+    piece = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, pieces - 1)
+    local = t - knots[piece]
+    powers = np.vander(local, 6, increasing=True)
+    out = np.empty((len(t), len(start)))
+    for p in range(pieces):
+        rows = piece == p
+        out[rows] = powers[rows] @ coef[6 * p:6 * p + 6]
     return out

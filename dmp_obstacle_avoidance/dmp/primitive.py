@@ -255,26 +255,32 @@ class DMP:
         """
         if len(demos) == 0:
             raise ValueError("fit_many needs at least one demo")
-        rows, targets, starts, goals, taus = [], [], [], [], []
+        # With amplitude scaling the forcing term is ``f(x) (g - y0)`` per axis, so the fit
+        # minimises its error in the demo's own units: a demo weighs in with its
+        # amplitude squared per axis, and an axis that barely moves (whose normalised
+        # target would be noise over a tiny amplitude) carries no weight.
+        grams = np.zeros((self.n_dims, self.n_basis, self.n_basis))
+        rhs = np.zeros((self.n_dims, self.n_basis))
+        starts, goals, taus = [], [], []
         for demo in demos:
             t, y, yd, ydd, tau = self._prepare_demo(*demo)
             y0, goal = y[0], y[-1]
             target = self.forcing_target(t, y, yd, ydd, tau, goal)
             scale = self._scale(y0, goal)
-            if self.amplitude_scaling:
-                # A dimension with no amplitude carries no shape information.
-                safe = np.where(np.abs(scale) > 1e-9, scale, np.inf)
-                target = target / safe
-            rows.append(self.basis(self.phase(t, tau)))
-            targets.append(target)
+            X = self.basis(self.phase(t, tau))
+            gram = X.T @ X
+            grams += scale[:, None, None] ** 2 * gram
+            rhs += scale[:, None] * (X.T @ target).T
             starts.append(y0)
             goals.append(goal)
             taus.append(tau)
-        X = np.vstack(rows)
-        T = np.vstack(targets)
-        gram = X.T @ X
-        gram[np.diag_indices_from(gram)] += self.regularization * max(1.0, np.trace(gram) / len(gram))
-        self.weights = np.linalg.solve(gram, X.T @ T).T
+        self.weights = np.zeros((self.n_dims, self.n_basis))
+        for axis in range(self.n_dims):
+            gram = grams[axis]
+            if not np.any(gram):
+                continue  # no demo moves along this axis: no shape to learn
+            gram[np.diag_indices_from(gram)] += self.regularization * max(1.0, np.trace(gram) / len(gram))
+            self.weights[axis] = np.linalg.solve(gram, rhs[axis])
         self.y0 = np.mean(starts, axis=0)
         self.goal = np.mean(goals, axis=0)
         self.tau = float(np.mean(taus))

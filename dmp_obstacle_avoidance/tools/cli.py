@@ -6,7 +6,7 @@
   ``out/demo/<scenario>/`` (report.md, path.png, clearance.png, a rosbag2).
   ``--offline``: no ROS, a DMP from the bundled demonstration unrolled past a
   sphere (hand-tuned eq. 5.1b and the Pastor term), plots to ``out/demo/offline``.
-* ``generate-demos``: a human-like demonstration set (fig. 7.3 set-up).
+* ``generate-demos``: a human-like demonstration set (random workspace scenes, or the fig. 7.3 set-up).
 * ``learn``: baseline DMP + coupling model from a demonstration set -> ``.npz``.
 * ``make-model``: rebuild the default model (``config/models/default_model.npz``).
 * ``evaluate``: the Table 7.1 analogue, fit and unrolling plots, per-trial metrics.
@@ -143,13 +143,18 @@ def _progress(message: str):
 
 def cmd_generate_demos(args) -> int:
     from dmp_obstacle_avoidance.learning.generator import SHAPES, generate_demo_set
+    from dmp_obstacle_avoidance.learning.workspace_demos import generate_workspace_demo_set
     from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
     shapes = args.shapes or list(SHAPES)
-    folder = generate_demo_set(args.out, seed=args.seed, n_subjects=args.subjects, shapes=shapes,
-                               repetitions=args.repetitions, mixed_modes=args.mixed_modes)
+    if args.layout == "workspace":
+        folder = generate_workspace_demo_set(args.out, seed=args.seed, n_subjects=args.subjects,
+                                             scenes_per_subject=args.scenes, shapes=shapes)
+    else:
+        folder = generate_demo_set(args.out, seed=args.seed, n_subjects=args.subjects, shapes=shapes,
+                                   repetitions=args.repetitions, mixed_modes=args.mixed_modes)
     demo_set = load_demo_set(folder)
     print(f"Wrote {len(demo_set.trials)} trials ({len(demo_set.baseline())} baseline, "
-          f"{len(demo_set.with_obstacles())} with obstacles: {', '.join(shapes)}) to {folder}")
+          f"{len(demo_set.with_obstacles())} with obstacles: {', '.join(shapes)}; {args.layout} layout) to {folder}")
     return 0
 
 
@@ -159,7 +164,9 @@ def cmd_learn(args) -> int:
     from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
     from dmp_obstacle_avoidance.coupling.features import FeatureBasis
     from dmp_obstacle_avoidance.coupling.model_files import save_model
+    values = _controller_values(args.params)  # before learning: a bad file is refused at once
     demo_set = load_demo_set(args.demos).select_shapes(args.shapes)
+    held = None
     if args.held_out_every > 0:  # the trials `dmp-oa evaluate` scores are kept out of training
         demo_set, held = demo_set.split(args.held_out_every)
         print(f"Holding out {len(held.trials)} obstacle trials (every {args.held_out_every}th) for evaluation")
@@ -170,13 +177,62 @@ def cmd_learn(args) -> int:
     dmp, model, reports, _ = learn_coupling(demo_set, basis, method=args.method, structure=args.structure,
                                             corrective_iterations=args.corrective, prior=args.prior,
                                             progress=_progress)
-    path = save_model(args.out, dmp, model, {"demos": str(args.demos), "shapes": args.shapes or "all",
-                                             "held_out_every": args.held_out_every})
     print(f"{'axis':<5} {'w_min':>10} {'w_max':>10} {'MSE':>9} {'active':>7}")
     for axis, r in zip("xyz", reports):
         print(f"{axis:<5} {r.w_min:>10.3g} {r.w_max:>10.3g} {r.mse:>9.3g} {r.active:>7d}")
-    print(f"Wrote {path} in {time.perf_counter() - start:.1f} s")
+    out = Path(args.out)
+    candidate = out.with_name(out.name + ".candidate.npz")
+    save_model(candidate, dmp, model, {"demos": str(args.demos), "shapes": args.shapes or "all",
+                                       "held_out_every": args.held_out_every})
+    try:
+        shipped = _check_held_out(candidate, held.trials if held else [], values, args.allow_collisions)
+    except BaseException:
+        candidate.unlink(missing_ok=True)
+        raise
+    if not shipped:
+        candidate.unlink(missing_ok=True)
+        return 1
+    candidate.replace(out)
+    print(f"Wrote {out} in {time.perf_counter() - start:.1f} s")
     return 0
+
+
+def _check_held_out(model_path: Path, trials, values: dict, allow_collisions: bool) -> bool:
+    """Unroll the held-out trials through the controller (the barrier on) with the model at
+    ``model_path``; False (and why) when one collides, unless ``allow_collisions``."""
+    from dmp_obstacle_avoidance.learning.held_out import summarise, unroll_trials, with_barrier
+    if not trials:
+        print("No held-out trials: the model is not checked by unrolling (--held-out-every 0)")
+        return True
+    choice, config = _controller_from(dict(values), model_path)
+    runs = unroll_trials(trials, choice.coupling, choice.dmp, with_barrier(config), progress=_progress)
+    figures = summarise(runs)
+    print(f"Held-out trials through the controller (barrier on): {figures['collisions']} of {len(runs)} collide, "
+          f"{figures['goal_misses']} miss the goal by 1 cm or more; NMSE per axis median "
+          f"{_rounded(figures['nmse_median'])}, worst {_rounded(figures['nmse_max'])}")
+    colliding = [r for r in runs if r.collides]
+    for run in colliding:
+        print(f"  collides: {run.trial.file} ({run.trial.obstacles[0].kind}), "
+              f"clearance {1000 * run.min_clearance:.1f} mm", file=sys.stderr)
+    if colliding and not allow_collisions:
+        print(f"error: not writing {model_path.name.replace('.candidate.npz', '')}: {len(colliding)} held-out "
+              "trials collide when unrolled through the controller (--allow-collisions writes it anyway)",
+              file=sys.stderr)
+        return False
+    return True
+
+
+def _rounded(values, digits: int = 3):
+    return [round(float(v), digits) for v in values]
+
+
+def _controller_values(params) -> dict:
+    """A controller parameter file's values (the shipped defaults without one)."""
+    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, defaults, load_parameter_file
+    try:
+        return load_parameter_file(params) if params else defaults(CONTROLLER)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
 
 
 def cmd_make_model(args) -> int:
@@ -191,7 +247,8 @@ def cmd_make_model(args) -> int:
 
 def cmd_evaluate(args) -> int:
     from dmp_obstacle_avoidance.tools.evaluation import write_report
-    report = write_report(args.model, args.demos, args.out, shapes=args.shapes, progress=_progress)
+    report = write_report(args.model, args.demos, args.out, shapes=args.shapes, progress=_progress,
+                          controller_values=_controller_values(args.params))
     print(f"Wrote {report}")
     return 0
 
@@ -215,12 +272,7 @@ def cmd_rollout(args) -> int:
     from dmp_obstacle_avoidance.control.rollout import rollout_scene
     from dmp_obstacle_avoidance.geometry.scenes import load_scene
     from dmp_obstacle_avoidance.learning.demonstrations import write_trial_csv
-    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, defaults, \
-        load_parameter_file
-    try:
-        values = load_parameter_file(args.params) if args.params else defaults(CONTROLLER)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    values = _controller_values(args.params)
     choice, config = _controller_from(values, args.model)
     out = Path(args.out)
     single_file = out.suffix == ".csv"  # the form before several scenes: --out FILE.csv for one scene
@@ -343,8 +395,13 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--subjects", type=int, default=4)
     gen.add_argument("--shapes", nargs="+", choices=["sphere", "cylinder", "ellipsoid", "box"])
-    gen.add_argument("--repetitions", type=int, default=2)
-    gen.add_argument("--mixed-modes", action="store_true", help="subjects differ in going over/around ellipsoids")
+    gen.add_argument("--layout", choices=["workspace", "fig7_3"], default="workspace",
+                     help="workspace: random scenes over the iiwa workspace (the default set); fig7_3: the "
+                          "thesis' two paths with three obstacle positions")
+    gen.add_argument("--scenes", type=int, default=60, help="workspace: random scenes per subject")
+    gen.add_argument("--repetitions", type=int, default=2, help="fig7_3: repetitions per path and obstacle")
+    gen.add_argument("--mixed-modes", action="store_true",
+                     help="fig7_3: subjects differ in going over/around ellipsoids")
     gen.set_defaults(func=cmd_generate_demos)
 
     learn = sub.add_parser("learn", help="learn a coupling model from a demonstration set")
@@ -361,6 +418,10 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--shapes", nargs="+", help="learn from trials with these obstacle shapes only")
     learn.add_argument("--held-out-every", type=int, default=5,
                        help="keep every n-th obstacle trial out of training (0: train on all)")
+    learn.add_argument("--params", help="controller parameter YAML the held-out trials are unrolled with "
+                                        "(default: the shipped defaults; the barrier is on)")
+    learn.add_argument("--allow-collisions", action="store_true",
+                       help="write the model even when held-out trials collide through the controller")
     learn.set_defaults(func=cmd_learn)
 
     make = sub.add_parser("make-model", help="rebuild the default model from the default generated demo set")
@@ -373,6 +434,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("demos")
     ev.add_argument("--out", required=True)
     ev.add_argument("--shapes", nargs="+")
+    ev.add_argument("--params", help="controller parameter YAML the held-out trials are unrolled with "
+                                     "(default: the shipped defaults)")
     ev.set_defaults(func=cmd_evaluate)
 
     bag = sub.add_parser("import-bag", help="append a rosbag2 recording (sqlite3 or MCAP) to a demonstration set")

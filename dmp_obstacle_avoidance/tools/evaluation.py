@@ -5,7 +5,10 @@
 * fig. 7.5 analogue: target and fitted coupling term per axis on a held-out trial;
 * fig. 7.8 analogue: the model unrolled against held-out demonstrations (3-D);
 * fig. 7.9 analogue: one scene unrolled at several movement durations;
-* per held-out trial: unrolled NMSE per axis, minimum clearance, goal error.
+* per held-out trial: unrolled NMSE per axis, minimum clearance, goal error;
+* the held-out trials through the controller the node runs (``learning.held_out``):
+  NMSE per axis of the learnt model and of the hand-tuned eq. 5.1b term, with
+  the collision barrier off and on.
 """
 from __future__ import annotations
 
@@ -41,7 +44,49 @@ def table_7_1(demo_set: DemoSet, basis, progress=None, held_out: DemoSet = None)
     return rows
 
 
-def write_report(model_path, demos, out, shapes=None, progress=None, held_out_every: int = None) -> Path:
+def controller_comparison(model_path, trials, values: dict, progress=None):
+    """Markdown lines: the held-out trials through ``ReactiveController.tick`` with the
+    controller parameters ``values`` -- the learnt model as the controller loads it
+    and the hand-tuned term of the same parameters, each with the barrier off and on --
+    and the per-trial rows of the learnt model with the barrier on."""
+    from dataclasses import replace
+    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
+    from dmp_obstacle_avoidance.learning.held_out import summarise, unroll_trials
+    from dmp_obstacle_avoidance.ros.parameter_tables import controller_config
+    parameters = CouplingParameters.from_mapping({**values, "model_file": str(model_path)})
+    learnt = build_coupling(parameters)
+    config = controller_config(values)
+    runs = {}
+    for name, coupling in (("learnt", learnt.coupling), ("hand-tuned eq. 5.1b", parameters.hand_tuned())):
+        for barrier in (False, True):
+            if progress:
+                progress(f"through the controller: {name}, barrier {'on' if barrier else 'off'}")
+            runs[name, barrier] = unroll_trials(trials, coupling, learnt.dmp, replace(config, barrier=barrier))
+    lines = ["## Held-out trials through the controller", "",
+             f"Each held-out trial as a scene (its start, goal, duration and obstacle from t = 0) through "
+             f"`ReactiveController.tick` at 1 kHz with a perfect tracker (`dmp-oa rollout`'s path) and the "
+             f"controller parameters given (obstacle inflation {config.obstacle_inflation:g} m). Learnt: "
+             f"{learnt.description}; hand-tuned: gamma {list(parameters.gamma)}. NMSE per axis against the "
+             "demonstration over its duration; a collision is the controlled point inside the obstacle.", "",
+             "| coupling | barrier | NMSE median x / y / z | NMSE p90 x / y / z | collisions | goal misses "
+             "(>= 1 cm) | min clearance [mm] |", "|---|---|---|---|---|---|---|"]
+    for (name, barrier), rs in runs.items():
+        f = summarise(rs)
+        lines.append(f"| {name} | {'on' if barrier else 'off'} | "
+                     f"{' / '.join(f'{v:.3f}' for v in f['nmse_median'])} | "
+                     f"{' / '.join(f'{v:.3f}' for v in f['nmse_p90'])} | {f['collisions']} of {f['trials']} | "
+                     f"{f['goal_misses']} | {1000 * f['min_clearance']:.1f} |")
+    lines += ["", "Per trial, learnt, barrier on:", "",
+              "| trial | shape | NMSE x | NMSE y | NMSE z | min clearance [mm] | goal error [mm] |",
+              "|---|---|---|---|---|---|---|"]
+    for r in runs["learnt", True]:
+        lines.append(f"| {r.trial.file} | {r.trial.obstacles[0].kind} | {r.nmse[0]:.3f} | {r.nmse[1]:.3f} | "
+                     f"{r.nmse[2]:.3f} | {1000 * r.min_clearance:.1f} | {1000 * r.goal_error:.2f} |")
+    return lines + [""], runs
+
+
+def write_report(model_path, demos, out, shapes=None, progress=None, held_out_every: int = None,
+                 controller_values: dict = None) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     dmp, model = load_model_file(model_path)
@@ -80,6 +125,12 @@ def write_report(model_path, demos, out, shapes=None, progress=None, held_out_ev
     lines += ["", f"Median NMSE per axis {np.round(np.median(nmse, axis=0), 3).tolist()}, "
               f"max {np.round(nmse.max(axis=0), 3).tolist()}; {collisions} of {len(results)} collide; "
               f"{sum(r.diverged for _, r in results)} diverge.", ""]
+
+    if controller_values is None:
+        from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, defaults
+        controller_values = defaults(CONTROLLER)
+    section, _ = controller_comparison(model_path, held.trials, controller_values, progress)
+    lines += section
 
     # fig. 7.5: target vs fit on one held-out trial
     trial = held.trials[0]

@@ -1,0 +1,93 @@
+"""Held-out demonstrations unrolled through the controller the node runs.
+
+A learnt model is judged the way it will be used (thesis 7.4: by unrolling,
+not by its fit): each held-out obstacle trial becomes a scene -- the trial's
+start, goal, duration and obstacle, present from the start -- and runs
+through ``control.rollout.rollout_scene``, i.e. ``ReactiveController.tick``
+with the controller's parameters (limits, inflation, coupling safety,
+routing of untrained shapes, collision barrier). Figures per trial: the
+unrolled NMSE per axis against the demonstration over its duration (the
+error's mean square over the demonstration's variance on that axis, thesis
+7.4), the minimum clearance of the controlled point to the obstacle (the
+demonstrator's hand is a point too) and the goal error.
+
+``dmp-oa learn`` refuses to ship a model whose held-out trials collide this
+way with the barrier on; ``dmp-oa evaluate`` reports the figures for the
+learnt model and, on the same trials, for the hand-tuned eq. 5.1b term.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.control.rollout import rollout_scene
+from dmp_obstacle_avoidance.dmp import derivatives
+from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
+from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
+from dmp_obstacle_avoidance.learning.demonstrations import Trial
+
+
+@dataclass
+class ControllerUnroll:
+    trial: Trial
+    y: np.ndarray             # (T, 3) setpoints at 1 kHz
+    nmse: np.ndarray          # (3,) over the demonstration's duration
+    min_clearance: float      # m, the controlled point to the trial's obstacles
+    goal_error: float         # m at the end of the run
+
+    @property
+    def collides(self) -> bool:
+        return not self.min_clearance > 0.0
+
+
+def trial_scene(trial: Trial) -> Scene:
+    """The trial as a scene: its (smoothed) start and goal, duration and obstacles from t = 0."""
+    y, _, _ = derivatives(trial.t, trial.y)
+    return Scene(y[0], y[-1], trial.duration, [TimedObstacle(ob, 0.0) for ob in trial.obstacles],
+                 name=trial.file.rsplit(".", 1)[0] or "trial")
+
+
+def unroll_trial(trial: Trial, coupling, dmp, config: Optional[ControllerConfig] = None) -> ControllerUnroll:
+    """One held-out trial through the controller's tick (perfect tracker, 1 kHz)."""
+    scene = trial_scene(trial)
+    run = rollout_scene(scene, coupling, dmp, config)
+    y_demo, _, _ = derivatives(trial.t, trial.y)
+    inside = run.t <= trial.duration
+    demo = np.column_stack([np.interp(run.t[inside], trial.t, y_demo[:, j]) for j in range(3)])
+    finite = bool(np.all(np.isfinite(run.y)))
+    if not finite:
+        return ControllerUnroll(trial, run.y, np.full(3, np.inf), -np.inf, np.inf)
+    error = run.y[inside] - demo
+    nmse = np.mean(error ** 2, axis=0) / np.maximum(np.var(demo, axis=0), 1e-12)
+    clearance = float(min_signed_distance(trial.obstacles, run.y).min())
+    return ControllerUnroll(trial, run.y, nmse, clearance, float(np.linalg.norm(run.y[-1] - scene.goal)))
+
+
+def unroll_trials(trials: Sequence[Trial], coupling, dmp, config: Optional[ControllerConfig] = None,
+                  progress=None) -> List[ControllerUnroll]:
+    out = []
+    for i, trial in enumerate(trials):
+        out.append(unroll_trial(trial, coupling, dmp, config))
+        if progress and (i + 1) % 25 == 0:
+            progress(f"unrolled {i + 1} of {len(trials)} held-out trials through the controller")
+    return out
+
+
+def with_barrier(config: Optional[ControllerConfig]) -> ControllerConfig:
+    """``config`` (default: the shipped one) with the collision barrier on."""
+    return replace(config or ControllerConfig(), barrier=True)
+
+
+def summarise(runs: Sequence[ControllerUnroll]) -> dict:
+    """Median and worst NMSE per axis, collisions, goal misses (>= 1 cm), minimum clearance."""
+    if not runs:
+        return {"trials": 0}
+    nmse = np.array([r.nmse for r in runs])
+    return {"trials": len(runs), "nmse_median": np.median(nmse, axis=0).tolist(),
+            "nmse_p90": np.percentile(nmse, 90, axis=0).tolist(), "nmse_max": nmse.max(axis=0).tolist(),
+            "collisions": int(sum(r.collides for r in runs)),
+            "goal_misses": int(sum(r.goal_error >= 0.01 for r in runs)),
+            "min_clearance": float(min(r.min_clearance for r in runs))}
