@@ -11,8 +11,8 @@ obstacle when it appears); the others are reported apart.
 Every run is ``control.rollout.rollout_scene`` -- ``ReactiveController.tick`` at
 1 kHz with a perfect tracker, the shipped ``ControllerConfig`` (limits,
 inflation, coupling safety, barrier) -- so the figures are the node's.
-Configurations: the shipped default controller (learnt model, cylinders
-hand-tuned, barrier on); the learnt model alone and the hand-tuned eq. 5.1b
+Configurations: the shipped default controller (learnt model, barrier on,
+tool and forearm points); the same with the controlled point only; the learnt model alone and the hand-tuned eq. 5.1b
 alone (barrier off); the barrier alone (no coupling); the Pastor steering term
 at gamma 1,000 and 10,000 (barrier off).
 
@@ -58,8 +58,10 @@ from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel, steering_term
 from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model_file
 
-CONFIGS = ("shipped default controller", "learnt alone", "hand-tuned alone", "barrier alone",
-           "Pastor gamma 1000", "Pastor gamma 10000")
+CONFIGS = ("shipped default controller", "shipped, controlled point only", "learnt alone", "hand-tuned alone",
+           "barrier alone", "Pastor gamma 1000", "Pastor gamma 10000")
+#: the tool and forearm points off (whole-arm avoidance): what this point-only judge measures
+POINT_ONLY = {"tool_point_offsets": [], "tool_point_radii": [], "forearm_point_offsets": [], "forearm_point_radii": []}
 
 
 class Pastor:
@@ -81,6 +83,7 @@ def configurations():
     off = ControllerConfig(barrier=False)
     return choice.dmp, {
         "shipped default controller": (choice.coupling, ControllerConfig()),
+        "shipped, controlled point only": (choice.coupling, ControllerConfig(**POINT_ONLY)),
         "learnt alone": (learnt, off),
         "hand-tuned alone": (CouplingParameters().hand_tuned(), off),
         "barrier alone": (CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)), ControllerConfig()),
@@ -160,8 +163,7 @@ def _init_sim():
     choice = build_coupling()
     on = defaults(IIWA_SIM)
     off = dict(on, link_avoidance=False)
-    point = ControllerConfig(tool_point_offsets=[], tool_point_radii=[], forearm_point_offsets=[],
-                             forearm_point_radii=[])
+    point = ControllerConfig(**POINT_ONLY)
     _STATE["dmp"], _STATE["coupling"] = choice.dmp, choice.coupling
     _STATE["sim"] = {SIM_CONFIGS[0]: (ClosedLoop(sim_config(on)), ControllerConfig()),
                      SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point)}
@@ -214,6 +216,7 @@ def summary_sim(rows):
             failures[r["closest_link"] or "none"] = failures.get(r["closest_link"] or "none", 0) + 1
     out.update(min_arm_clearance_mm=out.pop("min_clearance_mm"), closest_link_of_failures=failures,
                joint_limits_exceeded=sum(not r["limits_kept"] for r in rows),
+               joint_limits_exceeded_without_contact=sum(not r["limits_kept"] and not r["contact"] for r in rows),
                speed_x_real_time_median=round(float(np.median([r["speed"] for r in rows])), 1))
     return out
 

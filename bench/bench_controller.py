@@ -71,7 +71,7 @@ def barrier_cost():
 def obstacle_update():
     """An ellipsoid that moves (a new pose per update, as a 50 Hz stream sends it), with
     0 or 199 other obstacles half a metre away: the upsert plus the tick after it."""
-    dmp, model = build_coupling()[:2]  # the node's default: the learnt model, cylinders hand-tuned
+    dmp, model = build_coupling()[:2]  # the node's default: the learnt model (all four shapes)
     for others in (0, 199):
         c = ReactiveController(dmp=dmp, coupling=model, config=ControllerConfig(movement_duration=1000.0))
         c.warm_up()

@@ -39,7 +39,7 @@ def obstacles(n):
 
 def ours_controller(n, coupling="learnt", backend="compiled"):
     if coupling == "learnt":
-        dmp, model = build_coupling()[:2]  # the node's default: the learnt model, cylinders hand-tuned
+        dmp, model = build_coupling()[:2]  # the node's default: the learnt model (all four shapes)
     else:
         dmp, model = None, None  # the controller's default: hand-tuned eq. 5.1b
     c = ReactiveController(dmp=dmp, coupling=model,

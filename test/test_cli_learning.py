@@ -20,7 +20,7 @@ def test_learning_workflow(tmp_path):
     assert (demos / "manifest.yaml").is_file()
     r = dmp_oa("learn", demos, "--out", model)
     assert r.returncode == 0, r.stderr
-    assert "corrective iteration 2/2" in r.stdout and "Holding out 4 obstacle trials" in r.stdout
+    assert "corrective iteration 3/3" in r.stdout and "shared" in r.stdout and "Holding out 4 obstacle trials" in r.stdout
     # the model is written only after its held-out trials went through the controller without a collision
     assert "Held-out trials through the controller (barrier on): 0 of 4 collide" in r.stdout
     assert model.is_file() and not list(tmp_path.glob("*.candidate.npz"))

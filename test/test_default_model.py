@@ -56,7 +56,7 @@ def test_shipped_model_on_its_held_out_trials_through_the_controller(shipped):
     assert learnt_on["collisions"] == 0 and learnt_on["min_clearance"] > 0.0
     assert learnt_on["goal_misses"] <= 6   # goals the tool points cannot reach beside the obstacle
     # ... and follows the demonstrations more closely than the hand-tuned term does: the point of learning.
-    # README: NMSE median 0.283 / 0.009 / 0.158 against the hand-tuned 0.816 / 0.038 / 0.281
+    # README: NMSE median 0.297 / 0.007 / 0.132 against the hand-tuned 0.839 / 0.038 / 0.276
     assert np.all(np.array(learnt_on["nmse_median"]) < np.array(hand_on["nmse_median"])), (learnt_on, hand_on)
     off = ControllerConfig(barrier=False)
     learnt_off = summarise(unroll_trials(held.trials, choice.coupling, choice.dmp, off))

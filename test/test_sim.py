@@ -161,7 +161,7 @@ def test_one_solve_ik_equals_the_explicit_pseudo_inverse(sim):
         expected = J_pinv @ twist + (np.eye(7) - J_pinv @ J) @ (gain * (q_rest - q))
         out = [np.empty(7) for _ in range(3)]
         flags = damped_least_squares_step(J, twist, gain, q_rest, damping, np.full(7, 1e-6), q, np.zeros(7),
-                                          np.full(7, -10.0), np.full(7, 10.0), 0.001, *out, np.zeros(7))
+                                          np.full(7, -10.0), np.full(7, 10.0), 0.001, *out, np.zeros(7), 20.0)
         assert flags == 0
         np.testing.assert_allclose(out[1], expected, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(out[0], q + 0.001 * expected, rtol=0, atol=1e-15)

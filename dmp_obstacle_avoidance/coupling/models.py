@@ -133,13 +133,14 @@ class CouplingModel(FilteredCoupling):
 class ShapeRoutedCoupling(FilteredCoupling):
     """One coupling model per obstacle shape, and a fallback for the rest.
 
-    A single linear model cannot both go *over* obstacles and *around* them:
-    the mode is a hidden variable the features do not carry (thesis ch. 8).
-    Measured here: a model learnt from around-a-cylinder demonstrations still
-    lets 3-13 of 19 held-out trials touch the cylinder, while the over-mode
-    shapes learn cleanly (0 of 57). So a learnt model serves the shapes it was
-    trained on and every other obstacle gets ``fallback`` (the hand-tuned
-    eq. 5.1b). Features add over obstacles (eq. 5.1c), so routing is exact:
+    A learnt model serves the shapes it was trained on (its metadata says
+    which) and every other obstacle gets ``fallback`` (the hand-tuned
+    eq. 5.1b): a model taught on spheres alone has no business steering
+    around a cylinder. (On the fig. 7.3 set-up, where subjects go over every
+    shape but around the cylinder, the mode is a hidden variable the features
+    do not carry, thesis ch. 8: a model taught both let 3-13 of 19 held-out
+    cylinder trials touch it. The default workspace set passes every shape the
+    shorter way, so its model serves all four.) Features add over obstacles (eq. 5.1c), so routing is exact:
     ``C_t = sum_m W_m phi_m(obstacles of m)``, then one safety filter.
     """
 

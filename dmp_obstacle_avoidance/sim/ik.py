@@ -19,6 +19,7 @@ class IKGains:
     posture_gain: float = 2.0        # 1/s, null-space pull to the rest posture
     damping: float = 1e-3            # DLS damping lambda^2
     limit_margin: float = 0.05       # rad kept from the joint limits
+    limit_deceleration: float = 20.0  # rad/s^2 the reference may brake with before a joint limit
     velocity_scale: float = 0.9      # fraction of the URDF velocity limit used
 
 
@@ -70,7 +71,7 @@ class DifferentialIK:
             self.link_repulsion.joint_velocity(self._secondary)  # reads the kinematics computed above
         flags = damped_least_squares_step(J, twist, g.posture_gain, self.q_rest, g.damping, self._inverse_vmax,
                                           self.q_ref, self.qd_ref, self._lower, self._upper, dt, q, qd, qdd,
-                                          self._secondary)
+                                          self._secondary, g.limit_deceleration)
         self.q_ref, self.qd_ref, self.qdd_ref = q, qd, qdd
         return q, qd, qdd, _LIMIT_NAMES[flags]
 
@@ -80,13 +81,18 @@ _LIMIT_NAMES = ((), ("joint_velocity",), ("joint_position",), ("joint_velocity",
 
 @njit(cache=True)
 def damped_least_squares_step(J, twist, posture_gain, q_rest, damping, inverse_vmax, q_ref, qd_ref, lower, upper,
-                              dt, q_out, qd_out, qdd_out, secondary):
+                              dt, q_out, qd_out, qdd_out, secondary, limit_deceleration):
     """``qd = J# v + (I - J# J) z = z + J^T (J J^T + lambda^2 I)^-1 (v - J z)``
     with the null-space velocity ``z = k (q_rest - q) + secondary`` (the
     posture task plus, e.g., the links' obstacle repulsion): one 6 x 6 solve
     (LAPACK), no explicit pseudo-inverse or null-space projector. Then the
-    joint velocity limit (uniform scaling) and the joint position limits.
-    Returns flags: 1 velocity limited, 2 position limited."""
+    joint velocity limit (uniform scaling) and the joint position limits: a
+    joint's speed towards its limit is at most ``sqrt(2 a d)`` at ``d`` from it
+    (braking at ``limit_deceleration`` ends at the limit), so the reference
+    slows down before a limit instead of stopping in one tick -- a step the
+    torque-limited tracking would overshoot (measured: 4 mrad past q3's
+    limit, once in 193 random scenes). Returns flags: 1 velocity limited,
+    2 position limited."""
     n = q_ref.shape[0]
     z = posture_gain * (q_rest - q_ref) + secondary
     A = J @ J.T
@@ -102,6 +108,16 @@ def damped_least_squares_step(J, twist, posture_gain, q_rest, damping, inverse_v
         qd /= ratio
         flags |= 1
     for i in range(n):
+        if qd[i] > 0.0:
+            room = np.sqrt(2.0 * limit_deceleration * max(upper[i] - q_ref[i], 0.0))
+            if qd[i] > room:
+                qd[i] = room
+                flags |= 2
+        elif qd[i] < 0.0:
+            room = np.sqrt(2.0 * limit_deceleration * max(q_ref[i] - lower[i], 0.0))
+            if -qd[i] > room:
+                qd[i] = -room
+                flags |= 2
         target = q_ref[i] + dt * qd[i]
         clipped = min(max(target, lower[i]), upper[i])
         if clipped != target:

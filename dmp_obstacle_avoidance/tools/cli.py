@@ -410,8 +410,10 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--method", choices=["ridge", "ard", "ard_em", "bounded"], default="ridge",
                        help="ard: sequential evidence maximisation (Tipping & Faul 2003); ard_em: the EM "
                             "updates of eq. 5.12 (scikit-learn's); bounded: ARD selection + ridge refit")
-    learn.add_argument("--structure", choices=["per_axis", "shared"], default="per_axis")
-    learn.add_argument("--corrective", type=int, default=2, help="corrective (DAgger) iterations")
+    learn.add_argument("--structure", choices=["per_axis", "shared"], default="shared",
+                       help="shared: one gamma per vector feature for all axes (eq. 5.1b's form, rotation-"
+                            "equivariant; the default model's); per_axis: every axis on every component (thesis 5.2)")
+    learn.add_argument("--corrective", type=int, default=3, help="corrective (DAgger) iterations")
     learn.add_argument("--basis", help="feature basis YAML")
     learn.add_argument("--prior", choices=["none", "hand_tuned"], default="none",
                        help="ridge shrinks towards this model (hand_tuned: eq. 5.1b, gamma 1000, 1000, 10)")
@@ -426,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     make = sub.add_parser("make-model", help="rebuild the default model from the default generated demo set")
     make.add_argument("--out", help="model file (default: config/models/default_model.npz)")
-    make.add_argument("--demos", help="demo set folder (generated when missing; default: data/demos/default)")
+    make.add_argument("--demos", help="demo set folder (generated when missing; default: data/demos/workspace)")
     make.set_defaults(func=cmd_make_model)
 
     ev = sub.add_parser("evaluate", help="report: Table 7.1 analogue, fits, unrolled trials")
