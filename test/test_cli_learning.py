@@ -94,10 +94,11 @@ def test_learn_refuses_a_model_whose_held_out_trials_collide_through_the_control
                   "--scenes", 20).returncode == 0
     slow = tmp_path / "slow.yaml"
     slow.write_text("dmp_controller:\n  ros__parameters:\n    max_acceleration: 0.1\n")
-    r = dmp_oa("learn", demos, "--out", model, "--params", slow, "--corrective", 0)
+    r = dmp_oa("learn", demos, "--out", model, "--params", slow, "--corrective", 0, "--structure", "per_axis")
     assert r.returncode == 1 and "held-out trials collide" in r.stderr and "collides: s01_" in r.stderr
     assert not model.exists() and not list(tmp_path.glob("*.npz"))
-    r = dmp_oa("learn", demos, "--out", model, "--params", slow, "--corrective", 0, "--allow-collisions")
+    r = dmp_oa("learn", demos, "--out", model, "--params", slow, "--corrective", 0, "--structure", "per_axis",
+               "--allow-collisions")
     assert r.returncode == 0 and model.is_file() and "collides: s01_" in r.stderr
     bad = tmp_path / "bad.yaml"
     bad.write_text("dmp_controller:\n  ros__parameters:\n    max_acceleration: -1.0\n")

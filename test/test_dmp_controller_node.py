@@ -152,9 +152,10 @@ def test_follows_dmp_reacts_to_obstacle_and_delete_restores(client, tmp_path):
         assert stamps[first] - sent <= 2 * 0.001 + 0.010, stamps[first] - sent
         assert client.wait(lambda: float(client.status_value("coupling_norm")) > 0, 2.0)
         assert client.status_value("active_obstacles") == "1"
-        # C_t lifts the hand: the default model learnt to pass spheres *over* them (its demonstrations)
+        # C_t steers the hand away from the sphere, across its path: the sphere's centre is 1 cm above
+        # the path, so down (the default model passes an obstacle the shorter way, as its demonstrators did)
         coupling = np.array([float(v) for v in client.status_value("coupling").split(",")])
-        assert coupling[2] > 0.5 * np.linalg.norm(coupling[:2]), coupling
+        assert coupling[2] < -0.9 * np.linalg.norm(coupling), coupling
         assert np.linalg.norm(coupling) == pytest.approx(float(client.status_value("coupling_norm")), rel=1e-4)
         client.pub_obstacles.publish(MarkerArray(markers=[sphere_marker(ahead, 0.03, action=Marker.DELETE)]))
         assert client.wait(lambda: client.status_value("active_obstacles") == "0"

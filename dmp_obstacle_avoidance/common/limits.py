@@ -32,3 +32,12 @@ class LimitFlag(enum.IntFlag):
 
 
 _LIMITS = [f for f in LimitFlag if f not in (LimitFlag.NONE, LimitFlag.GOAL_REACHED)]
+
+
+#: 1/s: near ``max_velocity`` the acceleration along the velocity is held to
+#: ``SPEED_LIMIT_GAIN * (max_velocity - |v|)``, so the speed approaches its limit
+#: exponentially (time constant 50 ms) and the hard clip behind it has next to nothing
+#: to do: a clip alone steps the acceleration (measured: 1.7-2.1 m/s^2 in one tick when
+#: the barrier's sliding pushed a movement past the limit). The bound moves by at most
+#: ``SPEED_LIMIT_GAIN * max_acceleration * dt`` per tick (0.2 m/s^2 at the defaults).
+SPEED_LIMIT_GAIN = 20.0

@@ -21,6 +21,7 @@ import math
 
 from numba import njit
 
+from dmp_obstacle_avoidance.common.limits import SPEED_LIMIT_GAIN
 from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
 from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
 
@@ -133,7 +134,8 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
     dmp_step(dmp_w, dmp_c, dmp_h, dmp_p, state, dt, coupling, cfg[CF_PHASE_GAIN], measured[0:3], psi)
 
     # The limits act on the DMP state itself, so it continues from where the setpoint really is:
-    # jerk, then acceleration, then the collision barrier (within the acceleration limit), then speed.
+    # jerk, then acceleration, then the collision barrier (within the acceleration limit), then speed
+    # (approached smoothly, then clipped).
     acc = scratch[0:3]
     vel = scratch[3:6]
     for j in range(3):
@@ -158,10 +160,18 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
         flags |= barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3], oi, of,
                                 n_obs, cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_K0], cfg[CF_BARRIER_K1],
                                 cfg[CF_BARRIER_SLIDE], cfg[CF_BARRIER_ACTIVATION], max_acc)
+    max_vel = cfg[CF_MAX_VELOCITY]
+    speed = math.sqrt(setpoint[3] * setpoint[3] + setpoint[4] * setpoint[4] + setpoint[5] * setpoint[5])
+    if speed > 0.0:  # approach the speed limit smoothly (SPEED_LIMIT_GAIN), then clip what is left
+        along = (acc[0] * setpoint[3] + acc[1] * setpoint[4] + acc[2] * setpoint[5]) / speed
+        bound = SPEED_LIMIT_GAIN * (max_vel - speed)
+        if along > bound:
+            for j in range(3):
+                acc[j] = acc[j] - ((along - bound) / speed) * setpoint[3 + j]
+            flags |= F_VELOCITY
     for j in range(3):
         vel[j] = setpoint[3 + j] + acc[j] * dt
     v_norm = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
-    max_vel = cfg[CF_MAX_VELOCITY]
     if v_norm > max_vel:
         for j in range(3):
             vel[j] = vel[j] * (max_vel / v_norm)

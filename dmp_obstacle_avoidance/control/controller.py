@@ -26,7 +26,7 @@ from typing import Hashable, Optional
 
 import numpy as np
 
-from dmp_obstacle_avoidance.common.limits import LimitFlag
+from dmp_obstacle_avoidance.common.limits import SPEED_LIMIT_GAIN, LimitFlag
 from dmp_obstacle_avoidance.control.arm_points import forearm_offsets, tool_axis_world
 from dmp_obstacle_avoidance.control.barrier import BarrierConfig, filter_acceleration
 from dmp_obstacle_avoidance.common.vectors import finite_vector3, is_finite_vector3
@@ -638,7 +638,8 @@ class ReactiveController:
         previous_velocity, previous_acceleration = self.velocity, self.acceleration
         self.dmp.step(state, dt, coupling, y_measured=y_measured, alpha_phase=c.phase_stop_gain)
         # The limits act on the DMP state itself, so it continues from where the setpoint really is:
-        # jerk, then acceleration, then the collision barrier (within the acceleration limit), then speed.
+        # jerk, then acceleration, then the collision barrier (within the acceleration limit), then speed
+        # (approached smoothly, then clipped).
         velocity = state.yd
         acceleration = (velocity - previous_velocity) / dt
         if c.max_jerk > 0.0:
@@ -656,6 +657,13 @@ class ReactiveController:
                                                               obstacles, self._barrier_config(), c.max_acceleration,
                                                               goal=state.goal_target)
             flags |= barrier_flags
+        speed = float(np.sqrt(previous_velocity @ previous_velocity))
+        if speed > 0.0:  # approach the speed limit smoothly (SPEED_LIMIT_GAIN), then clip what is left
+            along = float(acceleration @ previous_velocity) / speed
+            bound = SPEED_LIMIT_GAIN * (c.max_velocity - speed)
+            if along > bound:
+                acceleration = acceleration - ((along - bound) / speed) * previous_velocity
+                flags |= LimitFlag.VELOCITY
         velocity = previous_velocity + acceleration * dt
         v_norm = float(np.sqrt(velocity @ velocity))
         if v_norm > c.max_velocity:
