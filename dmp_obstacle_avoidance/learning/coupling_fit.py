@@ -308,15 +308,21 @@ class UnrollResult:
     diverged: bool
 
 
+def unrolled_nmse(t, y, trial_t, trial_y, duration: float) -> np.ndarray:
+    """NMSE per axis (thesis 7.4) of an unrolled path ``(t, y)`` against the (smoothed)
+    demonstration ``(trial_t, trial_y)`` over its ``duration``: the error's mean square
+    over the demonstration's variance on that axis."""
+    inside = t <= duration
+    demo = np.column_stack([np.interp(t[inside], trial_t, trial_y[:, j]) for j in range(trial_y.shape[1])])
+    err = y[inside] - demo
+    return np.mean(err ** 2, axis=0) / np.maximum(np.var(demo, axis=0), 1e-12)
+
+
 def evaluate_trial(dmp: DMP, model: CouplingModel, trial: Trial, dt: float = 0.002) -> UnrollResult:
     y, _, _ = derivatives(trial.t, trial.y)
     start, goal, tau = y[0], y[-1], trial.duration
     traj = unroll(dmp, model, start, goal, tau, trial.obstacles, dt)
-    inside = traj.t <= tau
-    demo = np.column_stack([np.interp(traj.t[inside], trial.t, y[:, j]) for j in range(3)])
-    err = traj.y[inside] - demo
-    var = np.maximum(np.var(demo, axis=0), 1e-12)
-    nmse = np.mean(err ** 2, axis=0) / var
+    nmse = unrolled_nmse(traj.t, traj.y, trial.t, y, tau)
     finite = np.all(np.isfinite(traj.y))
     clearance = float(min_signed_distance(trial.obstacles, traj.y).min()) if finite else -np.inf
     goal_error = float(np.linalg.norm(traj.y[-1] - goal)) if finite else np.inf

@@ -27,6 +27,7 @@ from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.dmp import derivatives
 from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
 from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
+from dmp_obstacle_avoidance.learning.coupling_fit import unrolled_nmse
 from dmp_obstacle_avoidance.learning.demonstrations import Trial
 
 
@@ -54,14 +55,10 @@ def unroll_trial(trial: Trial, coupling, dmp, config: Optional[ControllerConfig]
     """One held-out trial through the controller's tick (perfect tracker, 1 kHz)."""
     scene = trial_scene(trial)
     run = rollout_scene(scene, coupling, dmp, config)
-    y_demo, _, _ = derivatives(trial.t, trial.y)
-    inside = run.t <= trial.duration
-    demo = np.column_stack([np.interp(run.t[inside], trial.t, y_demo[:, j]) for j in range(3)])
-    finite = bool(np.all(np.isfinite(run.y)))
-    if not finite:
+    if not np.all(np.isfinite(run.y)):
         return ControllerUnroll(trial, run.y, np.full(3, np.inf), -np.inf, np.inf)
-    error = run.y[inside] - demo
-    nmse = np.mean(error ** 2, axis=0) / np.maximum(np.var(demo, axis=0), 1e-12)
+    y_demo, _, _ = derivatives(trial.t, trial.y)
+    nmse = unrolled_nmse(run.t, run.y, trial.t, y_demo, trial.duration)
     clearance = float(min_signed_distance(trial.obstacles, run.y).min())
     return ControllerUnroll(trial, run.y, nmse, clearance, float(np.linalg.norm(run.y[-1] - scene.goal)))
 

@@ -185,7 +185,7 @@ def cmd_learn(args) -> int:
     save_model(candidate, dmp, model, {"demos": str(args.demos), "shapes": args.shapes or "all",
                                        "held_out_every": args.held_out_every})
     try:
-        shipped = _check_held_out(candidate, held.trials if held else [], values, args.allow_collisions)
+        shipped = _check_held_out(candidate, out.name, held.trials if held else [], values, args.allow_collisions)
     except BaseException:
         candidate.unlink(missing_ok=True)
         raise
@@ -197,7 +197,7 @@ def cmd_learn(args) -> int:
     return 0
 
 
-def _check_held_out(model_path: Path, trials, values: dict, allow_collisions: bool) -> bool:
+def _check_held_out(model_path: Path, name: str, trials, values: dict, allow_collisions: bool) -> bool:
     """Unroll the held-out trials through the controller (the barrier on) with the model at
     ``model_path``; False (and why) when one collides, unless ``allow_collisions``."""
     from dmp_obstacle_avoidance.learning.held_out import summarise, unroll_trials, with_barrier
@@ -215,7 +215,7 @@ def _check_held_out(model_path: Path, trials, values: dict, allow_collisions: bo
         print(f"  collides: {run.trial.file} ({run.trial.obstacles[0].kind}), "
               f"clearance {1000 * run.min_clearance:.1f} mm", file=sys.stderr)
     if colliding and not allow_collisions:
-        print(f"error: not writing {model_path.name.replace('.candidate.npz', '')}: {len(colliding)} held-out "
+        print(f"error: not writing {name}: {len(colliding)} held-out "
               "trials collide when unrolled through the controller (--allow-collisions writes it anyway)",
               file=sys.stderr)
         return False
