@@ -67,7 +67,8 @@ def make_obstacle(shape: str, center, scale: float = 1.0) -> Obstacle:
     raise ValueError(f"unknown shape {shape!r}; known: {', '.join(SHAPES)}")
 
 
-def _sample_times(duration, subject: Subject, rng):
+def sample_times(duration, subject: Subject, rng):
+    """The subject's sample times over ``duration``: its rate with timing jitter, increasing."""
     period = 1.0 / subject.rate_hz
     n = int(duration / period) + 1
     t = np.arange(n) * period + rng.normal(0.0, subject.jitter * period, n)
@@ -115,7 +116,7 @@ def generate_trials(seed: int = 0, n_subjects: int = 4, shapes: Sequence[str] = 
             for direction, (start, goal) in (("forward", (a, b)), ("backward", (b, a))):
                 for r in range(repetitions):
                     T = duration * subject.speed * (1.0 + rng.normal(0.0, 0.04))
-                    t = _sample_times(T, subject, rng)
+                    t = sample_times(T, subject, rng)
                     y = minimum_jerk(t, start, goal, T) + rng.normal(0.0, subject.noise, (len(t), 3))
                     trials.append(Trial(t=t, y=y, kind="baseline", subject=subject.name, path=p,
                                         direction=direction, file=f"{subject.name}_p{p}_{direction}_base_{r}.csv"))
@@ -131,7 +132,7 @@ def generate_trials(seed: int = 0, n_subjects: int = 4, shapes: Sequence[str] = 
                         mode = subject_modes[shape]
                         for r in range(repetitions):
                             T = duration * subject.speed * (1.0 + rng.normal(0.0, 0.04)) * 1.1
-                            t = _sample_times(T, subject, rng)
+                            t = sample_times(T, subject, rng)
                             clearance = subject.clearance * (1.0 + rng.normal(0.0, 0.1))
                             y = avoidance_path(t, start, goal, T, obstacle, mode, clearance, subject.side)
                             y = y + rng.normal(0.0, subject.noise, y.shape)

@@ -44,20 +44,21 @@ class ControllerUnroll:
         return not self.min_clearance > 0.0
 
 
-def trial_scene(trial: Trial) -> Scene:
-    """The trial as a scene: its (smoothed) start and goal, duration and obstacles from t = 0."""
-    y, _, _ = derivatives(trial.t, trial.y)
+def trial_scene(trial: Trial, smoothed: Optional[np.ndarray] = None) -> Scene:
+    """The trial as a scene: its start and goal (of ``smoothed``, the Savitzky-Golay positions,
+    computed when not given), duration and obstacles from t = 0."""
+    y = derivatives(trial.t, trial.y)[0] if smoothed is None else smoothed
     return Scene(y[0], y[-1], trial.duration, [TimedObstacle(ob, 0.0) for ob in trial.obstacles],
                  name=trial.file.rsplit(".", 1)[0] or "trial")
 
 
 def unroll_trial(trial: Trial, coupling, dmp, config: Optional[ControllerConfig] = None) -> ControllerUnroll:
     """One held-out trial through the controller's tick (perfect tracker, 1 kHz)."""
-    scene = trial_scene(trial)
+    y_demo, _, _ = derivatives(trial.t, trial.y)
+    scene = trial_scene(trial, y_demo)
     run = rollout_scene(scene, coupling, dmp, config)
     if not np.all(np.isfinite(run.y)):
         return ControllerUnroll(trial, run.y, np.full(3, np.inf), -np.inf, np.inf)
-    y_demo, _, _ = derivatives(trial.t, trial.y)
     nmse = unrolled_nmse(run.t, run.y, trial.t, y_demo, trial.duration)
     clearance = float(min_signed_distance(trial.obstacles, run.y).min())
     return ControllerUnroll(trial, run.y, nmse, clearance, float(np.linalg.norm(run.y[-1] - scene.goal)))

@@ -36,7 +36,7 @@ from dmp_obstacle_avoidance.control.random_scenes import DISTANCE, DURATION, SHA
 from dmp_obstacle_avoidance.dmp.minimum_jerk import minimum_jerk, minimum_jerk_profile, minimum_jerk_vias
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 from dmp_obstacle_avoidance.learning.demonstrations import Trial, write_demo_set
-from dmp_obstacle_avoidance.learning.generator import Subject, _sample_times, make_subjects
+from dmp_obstacle_avoidance.learning.generator import Subject, sample_times, make_subjects
 
 MAX_DETOUR = 0.18          # m: the largest shift off the straight path a subject makes
 LONG_OBSTACLE = 0.15       # m of straight path inside the obstacle's shadow: above it, two via points
@@ -178,7 +178,7 @@ def generate_workspace_trials(seed: int = 0, n_subjects: int = 4, scenes_per_sub
             if obstacle is None:
                 continue
             T = duration * subject.speed * (1.0 + rng.normal(0.0, 0.04))
-            t = _sample_times(T, subject, rng)
+            t = sample_times(T, subject, rng)
             passed = _clear_path(t, start, goal, T, obstacle, clearance)
             if passed is None:
                 continue  # too far round for a person: another scene
@@ -187,7 +187,7 @@ def generate_workspace_trials(seed: int = 0, n_subjects: int = 4, scenes_per_sub
             trials.append(_noisy(Trial(t=t, y=y, kind="obstacle", obstacles=[obstacle], subject=subject.name,
                                        path=made, mode=mode, file=f"{name}_{kind}.csv"), subject, rng))
             T0 = duration * subject.speed * (1.0 + rng.normal(0.0, 0.04))
-            t0 = _sample_times(T0, subject, rng)
+            t0 = sample_times(T0, subject, rng)
             trials.append(_noisy(Trial(t=t0, y=minimum_jerk(t0, start, goal, T0), kind="baseline",
                                        subject=subject.name, path=made, file=f"{name}_base.csv"), subject, rng))
             made += 1

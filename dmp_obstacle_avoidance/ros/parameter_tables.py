@@ -252,6 +252,16 @@ def load_parameter_file(path, node: str = "dmp_controller") -> dict:
     return values
 
 
+def controller_setup(values: dict, model_file=None):
+    """``(CouplingParameters, CouplingChoice, ControllerConfig)`` of a controller parameter set,
+    as the node builds them; ``model_file`` overrides the set's ``model_file``."""
+    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
+    if model_file:
+        values = {**values, "model_file": str(model_file)}
+    parameters = CouplingParameters.from_mapping(values)
+    return parameters, build_coupling(parameters), controller_config(values)
+
+
 def controller_config(values: dict):
     """The ``ControllerConfig`` of a controller parameter set (the table names it shares)."""
     from dmp_obstacle_avoidance.control.controller import ControllerConfig

@@ -204,7 +204,7 @@ def _check_held_out(model_path: Path, name: str, trials, values: dict, allow_col
     if not trials:
         print("No held-out trials: the model is not checked by unrolling (--held-out-every 0)")
         return True
-    choice, config = _controller_from(dict(values), model_path)
+    choice, config = _controller_from(values, model_path)
     runs = unroll_trials(trials, choice.coupling, choice.dmp, with_barrier(config), progress=_progress)
     figures = summarise(runs)
     print(f"Held-out trials through the controller (barrier on): {figures['collisions']} of {len(runs)} collide, "
@@ -256,14 +256,11 @@ def cmd_evaluate(args) -> int:
 def _controller_from(values: dict, model=None):
     """The coupling choice and the ``ControllerConfig`` of a controller parameter set (``model``
     overrides its ``model_file``); the choice's warnings go to stderr."""
-    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
-    from dmp_obstacle_avoidance.ros.parameter_tables import controller_config
-    if model:
-        values["model_file"] = str(model)
-    choice = build_coupling(CouplingParameters.from_mapping(values))
+    from dmp_obstacle_avoidance.ros.parameter_tables import controller_setup
+    _, choice, config = controller_setup(values, model)
     for warning in choice.warnings:
         print(f"warning: {warning}", file=sys.stderr)
-    return choice, controller_config(values)
+    return choice, config
 
 
 def cmd_rollout(args) -> int:

@@ -50,12 +50,9 @@ def controller_comparison(model_path, trials, values: dict, progress=None):
     and the hand-tuned term of the same parameters, each with the barrier off and on --
     and the per-trial rows of the learnt model with the barrier on."""
     from dataclasses import replace
-    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
     from dmp_obstacle_avoidance.learning.held_out import summarise, unroll_trials
-    from dmp_obstacle_avoidance.ros.parameter_tables import controller_config
-    parameters = CouplingParameters.from_mapping({**values, "model_file": str(model_path)})
-    learnt = build_coupling(parameters)
-    config = controller_config(values)
+    from dmp_obstacle_avoidance.ros.parameter_tables import controller_setup
+    parameters, learnt, config = controller_setup(values, model_path)
     runs = {}
     for name, coupling in (("learnt", learnt.coupling), ("hand-tuned eq. 5.1b", parameters.hand_tuned())):
         for barrier in (False, True):
