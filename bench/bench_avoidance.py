@@ -25,6 +25,17 @@ obstacle never within inflation + margin of it). ``overhead_lower_bound`` is, pe
 scene, the shortest path around the obstacle's inscribed sphere grown by the
 tool's inflation and the barrier margin (static, at its appearance pose):
 no avoidance that keeps the inflated tool clear can do better.
+``tool_overhead_bound`` is tighter and still rigorous: the nominal path up to
+the obstacle's appearance, then the shortest way from there to the goal
+around every ball inside the grown obstacle (``shortest_path_bound``),
+turning on the spot; over the fair scenes where neither the point at the
+appearance nor the goal is already within the tool's clearance (those are
+counted: no path keeps the tool clear there; ``..._blocked_at_0`` puts them
+at 0 %, ``..._static`` leaves out the moving obstacles, which the bound takes
+at their appearance pose, so only for static ones is it rigorous).
+``point_overhead_bound`` is
+the same for the bare point (the barrier margin only): what a judge of the
+point alone would allow if the tool did not have to stay clear.
 
 Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--workers 2]``
 (the controller defaults were tuned on ``random_scenes.TUNING_SEED`` only).
@@ -34,8 +45,9 @@ Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--wo
 cores closed at 1 kHz, PyBullet physics, the shipped YAMLs' defaults), and
 success is no contact of any link with the obstacle and the end effector within
 1 cm of the goal. Configurations: the shipped defaults (tool points in the
-controller, link avoidance in the IK) and whole-arm avoidance off (the
-controlled point alone avoids). Figures as offline plus the minimum arm
+controller, link avoidance in the IK), whole-arm avoidance off (the
+controlled point alone avoids) and the IK's link avoidance alone off (the
+controller's tool and forearm points still on), to tell what each part buys. Figures as offline plus the minimum arm
 clearance, the link that came closest (per failure) and the speed (simulated
 over wall time). ``arm_fair`` repeats them over the scenes where the arm itself
 was at least 3 cm from the obstacle when it appeared (an obstacle that appears
@@ -103,20 +115,59 @@ def inscribed_radius(ob) -> float:
     return float(min(ob.half))
 
 
-def detour_lower_bound(start, goal, center, radius) -> float:
-    """Shortest path from start to goal around a ball, over the straight distance, minus 1."""
-    straight = float(np.linalg.norm(goal - start))
+def ball_detour(start, goal, center, radius) -> float:
+    """Length of the shortest path from ``start`` to ``goal`` (both outside) around the ball."""
     d = goal - start
     s = float(np.clip((center - start) @ d / (d @ d), 0.0, 1.0))
     if np.linalg.norm(start + s * d - center) >= radius:
-        return 0.0
+        return float(np.linalg.norm(d))
+    a, b = float(np.linalg.norm(start - center)), float(np.linalg.norm(goal - center))
+    angle = math.acos(float(np.clip((start - center) @ (goal - center) / (a * b), -1.0, 1.0)))
+    arc = angle - math.acos(min(1.0, radius / a)) - math.acos(min(1.0, radius / b))
+    return (math.sqrt(max(a * a - radius * radius, 0.0)) + math.sqrt(max(b * b - radius * radius, 0.0))
+            + radius * max(arc, 0.0))
+
+
+def detour_lower_bound(start, goal, center, radius) -> float:
+    """Shortest path from start to goal around a ball, over the straight distance, minus 1."""
     a, b = np.linalg.norm(start - center), np.linalg.norm(goal - center)
     if a <= radius or b <= radius:
         return float("nan")
-    angle = math.acos(float(np.clip((start - center) @ (goal - center) / (a * b), -1.0, 1.0)))
-    arc = angle - math.acos(radius / a) - math.acos(radius / b)
-    length = math.sqrt(a * a - radius * radius) + math.sqrt(b * b - radius * radius) + radius * max(arc, 0.0)
-    return length / straight - 1.0
+    return ball_detour(start, goal, center, radius) / float(np.linalg.norm(goal - start)) - 1.0
+
+
+def shortest_path_bound(start, goal, body, rng, samples: int = 400) -> float:
+    """A length no path from ``start`` to ``goal`` outside the convex ``body`` can beat.
+
+    Every ball inside the body is an obstacle too, so the path is at least
+    as long as the way around the worst of them: balls centred on the
+    straight segment and at random points of the body, each of radius
+    ``-signed_distance`` (inside the body). Rigorous, and tighter than the
+    inscribed sphere at the centre for long boxes and cylinders."""
+    candidates = np.vstack([np.linspace(start, goal, 200), body.center[None],
+                            body.center + rng.uniform(-body.bounding_radius, body.bounding_radius, (samples, 3))])
+    depth = -np.asarray(body.signed_distance(candidates), float)
+    best = float(np.linalg.norm(goal - start))
+    for center, radius in zip(candidates[depth > 0], depth[depth > 0]):
+        best = max(best, ball_detour(start, goal, center, radius))
+    return best
+
+
+def overhead_bound_from_appearance(rs, clearance: float):
+    """Per scene, the least path overhead of any avoidance that keeps ``clearance``
+    from the obstacle (at its appearance pose): the nominal path up to the
+    appearance, then the shortest way round from there (turning on the spot:
+    a dynamic system does worse). ``None`` when the nominal point is already
+    within ``clearance`` at the appearance or the goal is: no path keeps it."""
+    timed = rs.scene.obstacles[0]
+    body = timed.obstacle.inflated(clearance)
+    k = min(int(np.searchsorted(rs.nominal_t, timed.appear)), len(rs.nominal_t) - 1)
+    here, goal = rs.nominal_y[k], np.asarray(rs.scene.goal, float)
+    if float(body.signed_distance(here)) < 0.0 or float(body.signed_distance(goal)) < 0.0:
+        return None
+    steps = np.linalg.norm(np.diff(rs.nominal_y, axis=0), axis=1)
+    rng = np.random.default_rng(0)
+    return (float(steps[:k].sum()) + shortest_path_bound(here, goal, body, rng)) / float(steps.sum()) - 1.0
 
 
 _STATE = {}
@@ -144,8 +195,10 @@ def run_scene(item):
                       "overhead": length / nominal_length - 1.0,
                       "peak_acc": float(np.linalg.norm(run.ydd, axis=1).max()) if finite else np.inf,
                       "barrier_ticks": int(run.limit_counts.get("barrier", 0))}
-    bound = detour_lower_bound(rs.scene.start, rs.scene.goal, timed.obstacle.center,
-                               inscribed_radius(timed.obstacle) + inflation)
+    bound = {"inscribed": detour_lower_bound(rs.scene.start, rs.scene.goal, timed.obstacle.center,
+                                             inscribed_radius(timed.obstacle) + inflation),
+             "tool": overhead_bound_from_appearance(rs, inflation),
+             "point": overhead_bound_from_appearance(rs, ControllerConfig().barrier_margin)}
     # can the inflated tool be at the goal at all? (an obstacle 3-4.5 cm from it: the barrier stops short)
     later = np.linspace(timed.appear, 2.0 * rs.scene.duration + 1.0, 80)
     goal_free = float(clearance_along(timed, later, np.repeat(rs.scene.goal[None], len(later), 0)).min()) >= inflation
@@ -154,7 +207,7 @@ def run_scene(item):
     return rs_index, rs.shape, rs.fair, bound, rows
 
 
-SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off")
+SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "link avoidance off (tool points on)")
 
 
 def _init_sim():
@@ -166,7 +219,8 @@ def _init_sim():
     point = ControllerConfig(**POINT_ONLY)
     _STATE["dmp"], _STATE["coupling"] = choice.dmp, choice.coupling
     _STATE["sim"] = {SIM_CONFIGS[0]: (ClosedLoop(sim_config(on)), ControllerConfig()),
-                     SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point)}
+                     SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point),
+                     SIM_CONFIGS[2]: (ClosedLoop(sim_config(off)), ControllerConfig())}
 
 
 def _arm_clearance_at_goal(loop, scene, max_distance=0.2) -> float:
@@ -282,11 +336,26 @@ def main():
     with multiprocessing.Pool(args.workers, initializer=_init) as pool:
         results = sorted(pool.imap_unordered(run_scene, list(enumerate(scenes)), chunksize=4))
     fair = [r for r in results if r[2]]
-    bounds = np.array([r[3] for r in fair if np.isfinite(r[3])])
+    bounds = np.array([r[3]["inscribed"] for r in fair if np.isfinite(r[3]["inscribed"])])
+    tool = np.array([r[3]["tool"] for r in fair if r[3]["tool"] is not None])
+    point = np.array([r[3]["point"] for r in fair if r[3]["point"] is not None])
+    # the blocked scenes at 0 %: the least the median over every fair scene can be
+    tool_all = np.concatenate([tool, np.zeros(len(fair) - len(tool))])
+    tool_static = np.array([r[3]["tool"] for r in fair if r[3]["tool"] is not None
+                            and not np.any(scenes[r[0]].scene.obstacles[0].obstacle.velocity)])
     emit("avoidance_scenes", seed=args.seed, scenes=len(results), fair=len(fair), unfair=len(results) - len(fair),
          moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
          overhead_lower_bound_pct_median=round(100 * float(np.median(bounds)), 2),
          overhead_lower_bound_pct_p90=round(100 * float(np.percentile(bounds, 90)), 2),
+         tool_bound_scenes=len(tool), tool_blocked_at_appearance_or_goal=len(fair) - len(tool),
+         tool_overhead_bound_pct_median=round(100 * float(np.median(tool)), 2),
+         tool_overhead_bound_pct_p90=round(100 * float(np.percentile(tool, 90)), 2),
+         tool_overhead_bound_blocked_at_0_pct_median=round(100 * float(np.median(tool_all)), 2),
+         tool_overhead_bound_blocked_at_0_pct_p90=round(100 * float(np.percentile(tool_all, 90)), 2),
+         tool_overhead_bound_static_pct_median=round(100 * float(np.median(tool_static)), 2),
+         tool_overhead_bound_static_pct_p90=round(100 * float(np.percentile(tool_static, 90)), 2),
+         point_overhead_bound_pct_median=round(100 * float(np.median(point)), 2),
+         point_overhead_bound_pct_p90=round(100 * float(np.percentile(point, 90)), 2),
          seconds=round(time.monotonic() - started, 1))
     for name in CONFIGS:
         emit("avoidance", configuration=name, seed=args.seed, **summary([r[4][name] for r in fair]))
