@@ -25,7 +25,7 @@ obstacle never within inflation + margin of it). ``overhead_lower_bound`` is, pe
 scene, the shortest path around the obstacle's inscribed sphere grown by the
 tool's inflation and the barrier margin (static, at its appearance pose):
 no avoidance that keeps the inflated tool clear can do better.
-``tool_overhead_bound`` is tighter and still rigorous: the nominal path up to
+``tool_overhead_bound`` is tighter: the nominal path up to
 the obstacle's appearance, then the shortest way from there to the goal
 around every ball inside the grown obstacle (``shortest_path_bound``),
 turning on the spot; over the fair scenes where neither the point at the
@@ -33,9 +33,9 @@ appearance nor the goal is already within the tool's clearance (those are
 counted: no path keeps the tool clear there; ``..._blocked_at_0`` puts them
 at 0 %, ``..._static`` leaves out the moving obstacles, which the bound takes
 at their appearance pose, so only for static ones is it rigorous).
-``point_overhead_bound`` is
-the same for the bare point (the barrier margin only): what a judge of the
-point alone would allow if the tool did not have to stay clear.
+``point_overhead_bound`` is the same for the bare point (the barrier margin
+only): what a judge of the point alone would allow if the tool did not have
+to stay clear.
 
 Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--workers 2]``
 (the controller defaults were tuned on ``random_scenes.TUNING_SEED`` only).
@@ -47,9 +47,9 @@ success is no contact of any link with the obstacle and the end effector within
 1 cm of the goal. Configurations: the shipped defaults (tool points in the
 controller, link avoidance in the IK), whole-arm avoidance off (the
 controlled point alone avoids) and the IK's link avoidance alone off (the
-controller's tool and forearm points still on), to tell what each part buys. Figures as offline plus the minimum arm
-clearance, the link that came closest (per failure) and the speed (simulated
-over wall time). ``arm_fair`` repeats them over the scenes where the arm itself
+controller's tool and forearm points still on), to tell what each part buys.
+Figures as offline plus the minimum arm clearance, the link that came
+closest (per failure) and the speed (simulated over wall time). ``arm_fair`` repeats them over the scenes where the arm itself
 was at least 3 cm from the obstacle when it appeared (an obstacle that appears
 on the forearm leaves nothing to avoid); ``arm_goal_free`` over those whose
 goal the arm can hold clear (its clearance at rest at the goal, flange down,
