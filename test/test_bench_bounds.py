@@ -1,0 +1,62 @@
+"""The overhead lower bounds ``bench/bench_avoidance.py`` reports against issue 13's targets:
+exact for a sphere, never longer than a path that really goes round, tighter than the
+inscribed sphere for a long box."""
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dmp_obstacle_avoidance.control.random_scenes import RandomScene
+from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
+from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+
+
+def _bench():
+    sys.path.insert(0, str(BENCH))  # the script imports its sibling _common
+    try:
+        spec = importlib.util.spec_from_file_location("bench_avoidance_under_test", BENCH / "bench_avoidance.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+    finally:
+        sys.path.remove(str(BENCH))
+
+
+bench = _bench()
+START, GOAL = np.array([0.3, 0.0, 0.4]), np.array([0.7, 0.0, 0.4])
+
+
+def polyline_length(points) -> float:
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def test_the_bound_around_a_sphere_is_the_tangent_arc_tangent_path():
+    sphere = Sphere([0.5, 0.0, 0.4], 0.08)
+    a, r = 0.2, 0.08  # start and goal 0.2 m either side of the centre, on one line
+    angle = np.pi - 2.0 * np.arccos(r / a)
+    exact = 2.0 * np.sqrt(a * a - r * r) + r * angle
+    bound = bench.shortest_path_bound(START, GOAL, sphere, np.random.default_rng(0))
+    assert abs(bound - exact) < 1e-9
+
+
+def test_the_bound_never_exceeds_a_path_that_goes_round_and_beats_the_inscribed_sphere():
+    long_box = Box([0.5, 0.0, 0.4], [0.24, 0.06, 0.06])  # along the path: the way over is long
+    grown = long_box.inflated(0.045)
+    over = np.array([START, [0.33, 0.0, 0.48], [0.67, 0.0, 0.48], GOAL])
+    dense = np.vstack([np.linspace(p, q, 200) for p, q in zip(over[:-1], over[1:])])
+    assert grown.signed_distance(dense).min() >= 0.0  # a feasible way round
+    bound = bench.shortest_path_bound(START, GOAL, grown, np.random.default_rng(0))
+    inscribed = bench.ball_detour(START, GOAL, long_box.center, bench.inscribed_radius(long_box) + 0.045)
+    assert inscribed < bound <= polyline_length(over)
+    assert bound > float(np.linalg.norm(GOAL - START)) * 1.02
+
+
+def test_no_bound_when_the_goal_is_within_the_clearance():
+    near_goal = Sphere([0.7, 0.0, 0.45], 0.03)  # its surface 2 cm from the goal
+    scene = Scene(START, GOAL, 1.0, [TimedObstacle(near_goal, 0.0)], name="near_goal")
+    rs = RandomScene(scene, np.linspace(0.0, 1.0, 11), np.linspace(START, GOAL, 11), True, 0.2)
+    assert bench.overhead_bound_from_appearance(rs, 0.045) is None  # no path keeps the tool clear
+    assert bench.overhead_bound_from_appearance(rs, 0.005) >= 0.0
