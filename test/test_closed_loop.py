@@ -70,6 +70,31 @@ def test_the_null_space_moves_the_elbow_away_with_the_end_effector_still():
     assert on.closest_link in ("lbr_iiwa_link_3", "lbr_iiwa_link_4", "lbr_iiwa_link_5")
 
 
+def test_a_box_under_the_forearms_path_is_avoided_by_the_null_space_with_the_end_effector_path_unchanged():
+    """A box below and beside the forearm, on the side the reach sweeps it to, clear of the
+    end effector and its tool: without link avoidance the forearm hits it; with it the elbow
+    swivels away (null space only) and the end-effector path stays within 1 cm of the free one.
+    The controller's forearm points are off so that only the IK can avoid."""
+    config = ControllerConfig(forearm_point_offsets=[], forearm_point_radii=[])
+    with ClosedLoop() as closed:
+        free = closed.run(Scene(START, GOAL, 2.0, [], name="free"), NO_COUPLING, config=config)
+        _, elbow, wrist = capsule_segments(closed.simulator.arm.model, closed.simulator.arm.data,
+                                           free.q[len(free.q) // 2])[1]
+    box = Box(elbow + 0.35 * (wrist - elbow) + np.array([0.0, 0.05, -0.10]), [0.06, 0.06, 0.06])
+    timed = TimedObstacle(box, 0.0)
+    assert clearance_along(timed, free.t, free.y).min() > 0.1  # far from the end-effector path
+    scene = Scene(START, GOAL, 2.0, [timed], name="box_under_the_forearm")
+    runs = {}
+    for enabled in (True, False):
+        with ClosedLoop(SimConfig(link_avoidance=LinkAvoidanceConfig(enabled=enabled))) as closed:
+            runs[enabled] = closed.run(scene, NO_COUPLING, config=config)
+    on, off = runs[True], runs[False]
+    assert off.contact and off.closest_link in ("lbr_iiwa_link_4", "lbr_iiwa_link_5")
+    assert on.success and on.min_clearance > 0.01, (on.min_clearance, on.closest_link)
+    n = min(len(on.y), len(free.y))
+    assert np.linalg.norm(on.y[:n] - free.y[:n], axis=1).max() < 0.01
+
+
 def test_joint_limits_are_never_exceeded(loop):
     """The shipped scenarios and a few random scenes (not the tuning seed), every millisecond."""
     dmp = None

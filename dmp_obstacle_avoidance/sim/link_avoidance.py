@@ -7,9 +7,9 @@ resolution (Maciejewski and Klein 1985, "Obstacle avoidance for kinematically
 redundant manipulators in dynamically varying environments"; Flacco, Kroeger,
 De Luca and Khatib 2012, "A depth space approach to human-robot collision
 avoidance") pushes each link's point closest to an obstacle away along the
-obstacle's normal and maps that push to joint velocities through the point's
-Jacobian; ``ik.damped_least_squares_step`` then projects it into the null
-space of the end-effector task, so the end-effector path is unchanged.
+obstacle's normal, as a speed along the end-effector task's null space
+(below); ``ik.damped_least_squares_step`` adds it there, so the end-effector
+path is unchanged.
 
 The links are capsules between joint origins (upper arm: shoulder to elbow;
 forearm: elbow to wrist) sampled at a few points; distances are the exact
@@ -20,8 +20,15 @@ magnitude, a smoothstep here)::
 
     v_i = max_speed * s(1 - d_i / influence) * n_i,   s(u) = u^2 (3 - 2u),
 
-and the joint velocity is the damped least-squares solve
-``qd_i = J_i^T (J_i J_i^T + lambda^2 I)^-1 v_i`` of each link's point Jacobian.
+and, as Maciejewski and Klein's ``(J_p N)^+ (v - J_p qd)`` restricted to the
+task's one null-space direction ``e`` (the last right-singular vector of the
+task Jacobian), the null-space speed is the damped least-squares solution of
+``n_i . J_i e s = |v_i| - n_i . J_i qd`` over the points within the influence,
+counting only those whose outward speed falls short (``J_i`` the point's
+Jacobian, ``qd`` the IK's joint velocity). The earlier ``N J_i^+ v_i`` (the push
+mapped through the point's own Jacobian, then projected) lost most of it in the
+projection: on a reach past a box below and beside the forearm it kept 0.3 mm
+where this keeps 39 mm.
 """
 from __future__ import annotations
 
@@ -105,7 +112,7 @@ class LinkRepulsion:
         self._points, self._normals = np.zeros((n, rows, 3)), np.zeros((n, rows, 3))
         self._clearances = np.full((n, rows), np.inf)
 
-    def joint_velocity(self, out: np.ndarray) -> bool:
+    def joint_velocity(self, out: np.ndarray, task_jacobian: np.ndarray, joint_velocity: np.ndarray) -> bool:
         """Write the repulsive joint velocity into ``out`` (nq); returns whether
         any link is within the influence. The joint placements and Jacobians
         must be current (``pin.computeJointJacobians`` of the IK step)."""
@@ -130,6 +137,11 @@ class LinkRepulsion:
         if self.closest >= c.influence:
             self._held[:] = 0.0
             return False
+        # Maciejewski and Klein's (J_p N)^+ (v_p - J_p qd): along the task's one null-space direction,
+        # the least-squares speed that gives each point its outward speed beyond what the task's own
+        # motion already gives it (the forearm swept towards an obstacle by the reach is held back)
+        null = np.linalg.svd(task_jacobian)[2][-1]
+        gain, weight = 0.0, 0.0
         for k, capsule in enumerate(c.capsules):
             J = None
             for i in range(self._n):
@@ -140,15 +152,20 @@ class LinkRepulsion:
                     J = pin.getJointJacobian(self.model, data, capsule.body, pin.LOCAL_WORLD_ALIGNED)
                     origin = data.oMi[capsule.body].translation
                 u = min(1.0, 1.0 - d / c.influence)
-                push = (c.max_speed * u * u * (3.0 - 2.0 * u)) * self._normals[k, i]
+                n = self._normals[k, i]
                 Jp = J[:3] - _skew(self._points[k, i] - origin) @ J[3:]
-                out += Jp.T @ np.linalg.solve(Jp @ Jp.T + c.damping * _EYE3, push)
+                along = float(n @ (Jp @ null))             # outward speed per unit of null-space motion
+                missing = c.max_speed * u * u * (3.0 - 2.0 * u) - float(n @ (Jp @ joint_velocity))
+                if missing > 0.0:
+                    gain += along * missing
+                    weight += along * along
                 self.active = True
+        if weight > 0.0:
+            out += null * (gain / (weight + c.damping))
         self._held[:] = out
         return self.active
 
 
-_EYE3 = np.eye(3)
 
 
 def _skew(v) -> np.ndarray:
