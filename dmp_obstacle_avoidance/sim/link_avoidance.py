@@ -25,9 +25,13 @@ task's one null-space direction ``e`` (the last right-singular vector of the
 task Jacobian), the null-space speed is the damped least-squares solution of
 ``n_i . J_i e s = |v_i| - n_i . J_i qd`` over the points within the influence,
 counting only those whose outward speed falls short (``J_i`` the point's
-Jacobian, ``qd`` the IK's joint velocity). The earlier ``N J_i^+ v_i`` (the push
-mapped through the point's own Jacobian, then projected) lost most of it in the
-projection: on a reach past a box below and beside the forearm it kept 0.3 mm
+Jacobian, ``qd`` the IK's whole current joint velocity). Maciejewski and
+Klein subtract only the task's part ``J^+ xdot``; subtracting all of ``qd``,
+the push already under way included, makes the push a feedback on each
+point's outward speed that cannot overshoot: with the task's part alone the
+elbow test pushed so hard that the held end effector moved 10.5 mm. The
+earlier ``N J_i^+ v_i`` (the push mapped through the point's own Jacobian,
+then projected) lost most of it in the projection: on a reach past a box below and beside the forearm it kept 0.3 mm
 where this keeps 39 mm.
 """
 from __future__ import annotations
@@ -64,7 +68,7 @@ class LinkAvoidanceConfig:
     enabled: bool = True
     influence: float = 0.12      # m of clearance where the push starts
     max_speed: float = 0.5       # m/s at contact
-    damping: float = 1e-3        # lambda^2 of the point Jacobian solve
+    damping: float = 1e-3        # added to sum (n . J_p e)^2 of the null-space speed's least squares (m^2)
     samples: int = 7             # points per capsule
     every: int = 4               # IK steps per update (250 Hz at 1 kHz): a slow secondary task, held between
     capsules: Sequence[LinkCapsule] = field(default_factory=lambda: list(IIWA_CAPSULES))
@@ -113,9 +117,12 @@ class LinkRepulsion:
         self._clearances = np.full((n, rows), np.inf)
 
     def joint_velocity(self, out: np.ndarray, task_jacobian: np.ndarray, joint_velocity: np.ndarray) -> bool:
-        """Write the repulsive joint velocity into ``out`` (nq); returns whether
-        any link is within the influence. The joint placements and Jacobians
-        must be current (``pin.computeJointJacobians`` of the IK step)."""
+        """Write the repulsive joint velocity into ``out`` (nq, along the null
+        space of ``task_jacobian``, the IK's 6 x nq end-effector Jacobian);
+        returns whether any link is within the influence. ``joint_velocity`` is
+        the IK's current joint velocity, whose outward speed the push completes. The
+        joint placements and Jacobians must be current
+        (``pin.computeJointJacobians`` of the IK step)."""
         c = self.config
         if not c.enabled or self._n == 0:
             out[:] = 0.0
@@ -138,8 +145,8 @@ class LinkRepulsion:
             self._held[:] = 0.0
             return False
         # Maciejewski and Klein's (J_p N)^+ (v_p - J_p qd): along the task's one null-space direction,
-        # the least-squares speed that gives each point its outward speed beyond what the task's own
-        # motion already gives it (the forearm swept towards an obstacle by the reach is held back)
+        # the least-squares speed that gives each point the outward speed the arm's current motion
+        # lacks (a forearm swept towards an obstacle by the reach is held back)
         null = np.linalg.svd(task_jacobian)[2][-1]
         gain, weight = 0.0, 0.0
         for k, capsule in enumerate(c.capsules):
@@ -164,8 +171,6 @@ class LinkRepulsion:
             out += null * (gain / (weight + c.damping))
         self._held[:] = out
         return self.active
-
-
 
 
 def _skew(v) -> np.ndarray:
