@@ -34,15 +34,14 @@ def closed_loop(scenarios=("sphere_mid_motion", "box", "cylinder_around", "movin
     """``dmp-oa simulate``'s loop (controller + simulator cores, simulated time), one scene at a
     time: simulated seconds per wall second, with whole-arm avoidance on and off."""
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
-    from dmp_obstacle_avoidance.control.controller import ControllerConfig
+    from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig
     from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
     from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
     from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig
     from dmp_obstacle_avoidance.sim.simulator import SimConfig
     choice = build_coupling()
     scenes = [load_scene(scenario_path(name)) for name in scenarios]
-    point_only = ControllerConfig(tool_point_offsets=[], tool_point_radii=[], forearm_point_offsets=[],
-                                  forearm_point_radii=[])
+    point_only = ControllerConfig(**ARM_POINTS_OFF)
     for label, sim_config, config in (("whole arm", SimConfig(), ControllerConfig()),
                                       ("point only", SimConfig(link_avoidance=LinkAvoidanceConfig(enabled=False)),
                                        point_only)):

@@ -37,8 +37,11 @@ dmp_controller:
     tool_axis: [0.0, 0.0, -1.0]             # end-effector frame, towards the wrist
     tool_orientation: [0.0, 1.0, 0.0, 0.0]  # (x, y, z, w) until ee_state brings the measured one
     tool_points_coupling: false             # the coupling acts on the tool points too (the barrier always does)
-    forearm_point_offsets: [0.0, 0.08, 0.16]  # m from the wrist towards the elbow: the forearm (link 5) as spheres,
-    forearm_point_radii: [0.07, 0.07, 0.07]   # placed by a planar elbow-up model of the arm:
+    forearm_point_offsets: [0.0, 0.16]        # m from the wrist towards the elbow: the forearm (link 5) as spheres,
+    forearm_point_radii: [0.07, 0.07]         # placed by a planar elbow-up model of the arm:
+    housing_point_offsets: [-0.02, 0.03, 0.08]  # m: the joint-6 housing on one side of the forearm (link 5),
+    housing_point_radii: [0.055, 0.055, 0.055]  # placed as the forearm points, then sideways along the
+    housing_sideways: 0.045                     # wrist joint's axis (tool axis x towards the elbow)
     wrist_offset: 0.13                        # m up the tool axis to the wrist centre
     shoulder: [0.0, 0.0, 0.36]                # m, the shoulder (joint 2)
     upper_arm_length: 0.42                    # m

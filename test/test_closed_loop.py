@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dmp_obstacle_avoidance.closed_loop.simulation import CSV_COLUMNS, ClosedLoop
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.control.random_scenes import clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel
@@ -18,7 +18,7 @@ from dmp_obstacle_avoidance.sim.simulator import SimConfig
 
 #: no coupling: what avoids is the barrier (on the tool points) and the IK's link avoidance
 NO_COUPLING = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
-POINT_ONLY = dict(tool_point_offsets=[], tool_point_radii=[], forearm_point_offsets=[], forearm_point_radii=[])
+POINT_ONLY = ARM_POINTS_OFF
 START, GOAL = np.array([0.55, -0.25, 0.45]), np.array([0.55, 0.25, 0.45])
 
 
@@ -75,7 +75,8 @@ def test_a_box_under_the_forearms_path_is_avoided_by_the_null_space_with_the_end
     end effector and its tool: without link avoidance the forearm hits it; with it the elbow
     swivels away (null space only) and the end-effector path stays within 1 cm of the free one.
     The controller's forearm points are off so that only the IK can avoid."""
-    config = ControllerConfig(forearm_point_offsets=[], forearm_point_radii=[])
+    config = ControllerConfig(forearm_point_offsets=[], forearm_point_radii=[], housing_point_offsets=[],
+                              housing_point_radii=[])
     with ClosedLoop() as closed:
         free = closed.run(Scene(START, GOAL, 2.0, [], name="free"), NO_COUPLING, config=config)
         _, elbow, wrist = capsule_segments(closed.simulator.arm.model, closed.simulator.arm.data,
@@ -123,18 +124,28 @@ def test_tool_points_touch_exactly_when_their_shifted_copies_do():
     obstacles = controller.obstacles()
     config = controller.config
     n_tool, n_forearm = len(config.tool_point_offsets), len(config.forearm_point_offsets)
-    assert n_tool and n_forearm and len(obstacles) == 1 + n_tool + n_forearm
+    n_housing = len(config.housing_point_offsets)
+    assert n_tool and n_forearm and n_housing and len(obstacles) == 1 + n_tool + n_forearm + n_housing
     assert controller.coupling_obstacles == 1
     points = controller.tool_points
     offsets = points[1:, :3] - points[0, :3]
     np.testing.assert_allclose(offsets[:n_tool], np.outer(config.tool_point_offsets, [0.0, 0.0, 1.0]), atol=1e-12)
     # the forearm points: from the wrist above the flange towards the shoulder's axis (x = y = 0), rising
     wrist = np.array([0.0, 0.0, config.wrist_offset])
-    towards_elbow = offsets[n_tool + 1:] - wrist
+    towards_elbow = offsets[n_tool + 1:n_tool + n_forearm] - wrist
     assert np.all(towards_elbow[:, 0] < -0.05) and np.all(towards_elbow[:, 2] > 0.0)
     np.testing.assert_allclose(np.linalg.norm(towards_elbow, axis=1), config.forearm_point_offsets[1:], atol=1e-9)
+    # the housing points: as far along the forearm as configured, then sideways, square to the tool axis and
+    # to the forearm (the reach is in the x-z plane here: sideways is along y)
+    direction = towards_elbow[0] / np.linalg.norm(towards_elbow[0])
+    housing = offsets[n_tool + n_forearm:] - wrist
+    np.testing.assert_allclose(housing @ direction, config.housing_point_offsets, atol=1e-9)
+    sideways = housing - np.outer(housing @ direction, direction)
+    np.testing.assert_allclose(np.abs(sideways[:, 1]), config.housing_sideways, atol=1e-9)
+    np.testing.assert_allclose(sideways[:, [0, 2]], 0.0, atol=1e-9)
     # the radius is the clearance a point keeps: the barrier keeps its margin from the copy grown by the rest
-    radii = np.array(list(config.tool_point_radii) + list(config.forearm_point_radii)) - config.barrier_margin
+    radii = np.array(list(config.tool_point_radii) + list(config.forearm_point_radii)
+                     + list(config.housing_point_radii)) - config.barrier_margin
     rng = np.random.default_rng(3)
     for y in rng.uniform([0.4, -0.1, 0.3], [0.6, 0.2, 0.6], (200, 3)):
         for copy, offset, radius in zip(obstacles[1:], offsets, radii):
@@ -157,6 +168,44 @@ def test_the_forearm_model_matches_the_iiwa(loop):
         assert np.linalg.norm(ee + [0.0, 0.0, config.wrist_offset] - wrist) < 0.005
         estimate = elbow_position(wrist, config.shoulder, config.upper_arm_length, config.forearm_length)
         assert np.linalg.norm(estimate - elbow) < 0.03, (target, estimate, elbow)
+
+
+def _stl_vertices(path) -> np.ndarray:
+    """The vertices of a binary STL (the iiwa's collision meshes)."""
+    data = path.read_bytes()
+    count = int.from_bytes(data[80:84], "little")
+    facets = np.frombuffer(data[84:84 + 50 * count], dtype=np.dtype([("normal", "<3f4"), ("vertices", "<9f4"),
+                                                                       ("attribute", "<u2")]))
+    return facets["vertices"].reshape(-1, 3).astype(float)
+
+
+def test_the_housing_points_cover_link_5_beside_the_wrist(loop):
+    """Link 5 carries joint 6 in a housing on one side of the forearm: every vertex of its
+    collision mesh by the wrist (link frame z > 6 cm) lies within 1.5 cm of the controller's
+    spheres (measured 10-12 mm; the spheres over-reach elsewhere); without the housing points
+    some lie over 3 cm out (measured 34-37 mm)."""
+    import pybullet as pb
+    import pybullet_data
+    from pathlib import Path
+    mesh = _stl_vertices(Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "meshes" / "link_5.stl")
+    mesh = mesh[mesh[:, 2] > 0.06]
+    sim, world = loop.simulator, loop.simulator.world
+    link_5 = world.link_names.index("lbr_iiwa_link_5")
+
+    def worst_gap(config, q):
+        controller = ReactiveController(config=config)
+        _, orientation = world.ee_pose()
+        controller.update_measurement(sim.arm.ee_position(q), np.zeros(3), 0.0, orientation=orientation)
+        spheres = controller.tool_points
+        state = pb.getLinkState(world.robot, link_5, computeForwardKinematics=True, physicsClientId=world.client)
+        vertices = mesh @ np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3).T + np.array(state[4])
+        gaps = np.linalg.norm(vertices[:, None, :] - spheres[None, :, :3], axis=2) - spheres[None, :, 3]
+        return float(gaps.min(axis=1).max())
+    for target in ([0.55, -0.3, 0.45], [0.4, 0.3, 0.3], [0.6, 0.1, 0.6], [0.35, -0.35, 0.5], [0.5, 0.0, 0.25]):
+        sim.place_at(target)
+        q = sim.world.joint_state()[0]
+        assert worst_gap(ControllerConfig(), q) < 0.015, target
+        assert worst_gap(ControllerConfig(housing_point_offsets=[], housing_point_radii=[]), q) > 0.03, target
 
 
 def test_a_bad_orientation_is_refused_and_keeps_the_last():

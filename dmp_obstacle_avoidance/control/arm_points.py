@@ -8,7 +8,10 @@ controller keeps clear besides the controlled point itself.
   elbow-up model of the arm -- the shoulder, the upper-arm and forearm
   lengths, the elbow in the vertical plane through the shoulder axis and the
   wrist (the iiwa's posture with its redundant swivel at rest). They move with
-  the reach, so the controller re-places them as the setpoint moves.
+  the reach, so the controller re-places them as the setpoint moves. A point
+  may also sit *sideways*, along the wrist joint's axis (``tool axis x
+  towards the elbow``): the iiwa's link 5 carries joint 6 in a housing on one
+  side of the forearm, up to 10 cm off its axis, and nothing on the other.
 
 Each point ``p = y + o`` with radius ``r`` is kept clear through the
 controlled point ``y``: it touches an obstacle exactly when ``y`` touches the
@@ -54,14 +57,24 @@ def elbow_position(wrist, shoulder, upper_arm: float, forearm: float) -> np.ndar
 
 
 def forearm_offsets(position, axis_world, wrist_offset: float, shoulder, upper_arm: float, forearm: float,
-                    distances) -> np.ndarray:
+                    distances, sideways=None) -> np.ndarray:
     """``(m, 3)`` offsets from the controlled point of the points at ``distances``
-    from the wrist towards the elbow (the wrist is ``wrist_offset`` up the tool axis)."""
+    from the wrist towards the elbow (the wrist is ``wrist_offset`` up the tool axis)
+    and ``sideways`` (default 0) along ``tool axis x towards the elbow``: the wrist
+    joint's axis (the iiwa's joint 6), on the side of its housing."""
     distances = np.asarray(distances, float)
     if distances.size == 0:
         return np.zeros((0, 3))
-    wrist_from_point = wrist_offset * np.asarray(axis_world, float)
+    axis_world = np.asarray(axis_world, float)
+    wrist_from_point = wrist_offset * axis_world
     wrist = np.asarray(position, float) + wrist_from_point
     towards_elbow = elbow_position(wrist, shoulder, upper_arm, forearm) - wrist
     towards_elbow /= max(float(np.linalg.norm(towards_elbow)), 1e-9)
-    return wrist_from_point + np.outer(distances, towards_elbow)
+    offsets = wrist_from_point + np.outer(distances, towards_elbow)
+    if sideways is not None and len(sideways):
+        side = np.cross(axis_world, towards_elbow)
+        norm = float(np.linalg.norm(side))
+        # a tool axis along the forearm (the wrist stretched straight) leaves the side undefined: none then
+        side = side / norm if norm > 1e-6 else np.zeros(3)
+        offsets = offsets + np.outer(np.asarray(sideways, float), side)
+    return offsets

@@ -44,9 +44,20 @@ MODES = tuple(Mode)
 #: over-reach the links by at most ~1 cm.
 TOOL_POINT_OFFSETS = (0.02, 0.04, 0.06, 0.08, 0.10)
 TOOL_POINT_RADII = (0.045, 0.055, 0.063, 0.065, 0.07)
-#: The iiwa's forearm near the wrist (link 5, about 7 cm in radius), which null-space motion barely moves.
-FOREARM_POINT_OFFSETS = (0.0, 0.08, 0.16)
-FOREARM_POINT_RADII = (0.07, 0.07, 0.07)
+#: The iiwa's forearm near the wrist (link 5, about 7 cm in radius), which null-space motion barely moves:
+#: the wrist and, 16 cm from it, the forearm's round part (between them link 5 is only the housing below).
+FOREARM_POINT_OFFSETS = (0.0, 0.16)
+FOREARM_POINT_RADII = (0.07, 0.07)
+#: The iiwa's joint-6 housing: link 5 carries joint 6 on one side of the forearm, 3-10 cm off its axis from 5 cm
+#: past the wrist to 10 cm towards the elbow (link_5.stl), and nothing on the other side. Spheres that far
+#: sideways, along the wrist joint's axis (tool axis x towards the elbow; the controller's elbow model places it
+#: within 1 mm of the simulated iiwa's on the IK's postures), at these distances from the wrist towards the elbow.
+HOUSING_POINT_OFFSETS = (-0.02, 0.03, 0.08)
+HOUSING_POINT_RADII = (0.055, 0.055, 0.055)
+HOUSING_SIDEWAYS = 0.045
+#: Every arm point off: the controlled point alone avoids (whole-arm avoidance off).
+ARM_POINTS_OFF = {"tool_point_offsets": [], "tool_point_radii": [], "forearm_point_offsets": [],
+                  "forearm_point_radii": [], "housing_point_offsets": [], "housing_point_radii": []}
 #: The forearm points are re-placed when the setpoint moved this far (m): they turn slowly with the reach,
 #: and each re-placement re-packs the copies.
 FOREARM_TOLERANCE = 0.005
@@ -98,6 +109,11 @@ class ControllerConfig:
     # defaults: the iiwa (shoulder = joint 2, elbow = joint 4, wrist = joint 6 13 cm above the flange face).
     forearm_point_offsets: list = field(default_factory=lambda: list(FOREARM_POINT_OFFSETS))  # m from the wrist
     forearm_point_radii: list = field(default_factory=lambda: list(FOREARM_POINT_RADII))      # m
+    # The joint-6 housing beside the forearm: spheres placed as the forearm points, then sideways along the
+    # wrist joint's axis.
+    housing_point_offsets: list = field(default_factory=lambda: list(HOUSING_POINT_OFFSETS))  # m from the wrist
+    housing_point_radii: list = field(default_factory=lambda: list(HOUSING_POINT_RADII))      # m
+    housing_sideways: float = HOUSING_SIDEWAYS  # m along tool axis x towards the elbow
     wrist_offset: float = 0.13          # m up the tool axis from the controlled point to the wrist centre
     shoulder: list = field(default_factory=lambda: [0.0, 0.0, 0.36])  # m, world
     upper_arm_length: float = 0.42      # m, shoulder to elbow
@@ -131,7 +147,7 @@ class ControllerConfig:
             raise ValueError(f"feature_source must be 'dmp' or 'measured', got {self.feature_source!r}")
         self.barrier = bool(self.barrier)
         self.tool_points_coupling = bool(self.tool_points_coupling)
-        for points in ("tool_point", "forearm_point"):
+        for points in ("tool_point", "forearm_point", "housing_point"):
             offsets = np.asarray(getattr(self, f"{points}_offsets"), float).reshape(-1)
             radii = np.asarray(getattr(self, f"{points}_radii"), float).reshape(-1)
             if offsets.shape != radii.shape or not (np.all(np.isfinite(offsets)) and np.all(np.isfinite(radii))) \
@@ -140,9 +156,9 @@ class ControllerConfig:
                                  "(radii >= 0)")
             setattr(self, f"{points}_offsets", offsets.tolist())
             setattr(self, f"{points}_radii", radii.tolist())
-        for name in ("wrist_offset", "upper_arm_length", "forearm_length"):
+        for name in ("wrist_offset", "upper_arm_length", "forearm_length", "housing_sideways"):
             value = float(getattr(self, name))
-            if not math.isfinite(value) or value < 0:
+            if not math.isfinite(value) or (value < 0 and name != "housing_sideways"):
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
             setattr(self, name, value)
         finite_vector3(self.shoulder, "shoulder")
@@ -406,14 +422,16 @@ class ReactiveController:
         axis = tool_axis_world(self._tool_quaternion if self._tool_quaternion is not None else c.tool_orientation,
                                c.tool_axis)
         offsets = np.outer(np.asarray(c.tool_point_offsets, float), axis)
-        if c.forearm_point_offsets:
+        if c.forearm_point_offsets or c.housing_point_offsets:
             if position is None:
                 position = self.position if self.position is not None else self.measured_position
             position = np.zeros(3) if position is None else position
             self._forearm_placed_at = np.array(position, float)
+            sideways = [0.0] * len(c.forearm_point_offsets) + [c.housing_sideways] * len(c.housing_point_offsets)
             offsets = np.vstack([offsets, forearm_offsets(position, axis, c.wrist_offset, c.shoulder,
                                                           c.upper_arm_length, c.forearm_length,
-                                                          c.forearm_point_offsets)])
+                                                          c.forearm_point_offsets + c.housing_point_offsets,
+                                                          sideways)])
         if self._tool_offsets is None or offsets.shape != self._tool_offsets.shape or \
                 (len(offsets) and float(np.abs(offsets - self._tool_offsets).max()) > TOOL_POINT_TOLERANCE):
             self._tool_offsets = offsets
@@ -424,7 +442,7 @@ class ReactiveController:
         points, and re-select the obstacles near enough to get arm-point copies."""
         p = self.position
         placed = self._forearm_placed_at
-        if self._config.forearm_point_offsets and (placed is None or (p[0] - placed[0]) ** 2 + (
+        if (self._config.forearm_point_offsets or self._config.housing_point_offsets) and (placed is None or (p[0] - placed[0]) ** 2 + (
                 p[1] - placed[1]) ** 2 + (p[2] - placed[2]) ** 2 > FOREARM_TOLERANCE ** 2):
             self._place_arm_points(position=p)
         near_at = self._near_at
@@ -457,7 +475,7 @@ class ReactiveController:
 
     def _arm_point_radii(self) -> tuple:
         c = self._config
-        return tuple(c.tool_point_radii) + tuple(c.forearm_point_radii)
+        return tuple(c.tool_point_radii) + tuple(c.forearm_point_radii) + tuple(c.housing_point_radii)
 
     @property
     def tool_points(self) -> np.ndarray:
@@ -478,7 +496,7 @@ class ReactiveController:
             return self._tool_offsets
         self._tool_config_version = version
         geometry = (tuple(c.tool_point_offsets), tuple(c.tool_axis), tuple(c.forearm_point_offsets),
-                    c.wrist_offset, tuple(c.shoulder), c.upper_arm_length, c.forearm_length)
+                    tuple(c.housing_point_offsets), c.housing_sideways, c.wrist_offset, tuple(c.shoulder), c.upper_arm_length, c.forearm_length)
         if self._tool_offsets is None or geometry != self._tool_geometry:
             self._tool_geometry, self._tool_offsets = geometry, None
             self._place_arm_points()

@@ -136,10 +136,17 @@ CONTROLLER = _table(
       "brings one", "", (-1.0, 1.0), length=4, live=True),
     P("tool_points_coupling", False, "the coupling term acts on the tool points too (the barrier always does)",
       live=True),
-    P("forearm_point_offsets", [0.0, 0.08, 0.16], "the forearm as spheres from the wrist towards the elbow "
+    P("forearm_point_offsets", [0.0, 0.16], "the forearm as spheres from the wrist towards the elbow "
       "(placed by a planar elbow-up model: shoulder, upper_arm_length, forearm_length; defaults: the iiwa)",
       "m", (0.0, 1.0), live=True),
-    P("forearm_point_radii", [0.07, 0.07, 0.07], "radius of each forearm point", "m", (0.0, 0.5), live=True),
+    P("forearm_point_radii", [0.07, 0.07], "radius of each forearm point", "m", (0.0, 0.5), live=True),
+    P("housing_point_offsets", [-0.02, 0.03, 0.08], "the wrist joint's housing beside the forearm (the iiwa's "
+      "link 5 carries joint 6 on one side) as spheres: placed as the forearm points at these distances from "
+      "the wrist towards the elbow, then housing_sideways along the wrist joint's axis", "m", (-1.0, 1.0),
+      live=True),
+    P("housing_point_radii", [0.055, 0.055, 0.055], "radius of each housing point", "m", (0.0, 0.5), live=True),
+    P("housing_sideways", 0.045, "the housing points' distance along the wrist joint's axis (tool axis x "
+      "towards the elbow)", "m", (-1.0, 1.0), live=True),
     P("wrist_offset", 0.13, "the wrist centre's distance up the tool axis from the controlled point", "m",
       (0.0, 1.0), live=True),
     P("shoulder", [0.0, 0.0, 0.36], "the shoulder (the arm's second joint) in the world", "m", (-5.0, 5.0),

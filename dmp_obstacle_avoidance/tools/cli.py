@@ -298,6 +298,7 @@ def cmd_simulate(args) -> int:
     """Each scene through the controller and the arm simulator cores, closed in
     simulated time (closed_loop.simulation): the arm judged, not a point."""
     import time
+    from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
     from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
     from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, IIWA_SIM, defaults, \
@@ -310,14 +311,15 @@ def cmd_simulate(args) -> int:
         raise CliError(str(exc)) from None
     choice, config = _controller_from(values, args.model)
     if args.no_arm_avoidance:
-        config.tool_point_offsets, config.tool_point_radii = [], []
-        config.forearm_point_offsets, config.forearm_point_radii = [], []
+        for name, value in ARM_POINTS_OFF.items():
+            setattr(config, name, value)
         sim_values["link_avoidance"] = False
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"Coupling: {choice.description}; controller {values['rate_hz']:g} Hz, physics "
           f"{sim_values['physics_rate_hz']:g} Hz; barrier {'on' if config.barrier else 'off'}, "
-          f"{len(config.tool_point_offsets)} tool and {len(config.forearm_point_offsets)} forearm points, link "
+          f"{len(config.tool_point_offsets)} tool, {len(config.forearm_point_offsets)} forearm and "
+          f"{len(config.housing_point_offsets)} housing points, link "
           f"avoidance "
           f"{'on' if sim_values['link_avoidance'] else 'off'}")
     with ClosedLoop(sim_config(sim_values)) as loop:
