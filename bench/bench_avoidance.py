@@ -53,7 +53,11 @@ closest (per failure) and the speed (simulated over wall time). ``arm_fair`` rep
 was at least 3 cm from the obstacle when it appeared (an obstacle that appears
 on the forearm leaves nothing to avoid); ``arm_goal_free`` over those whose
 goal the arm can hold clear (its clearance at rest at the goal, flange down,
-with the obstacle at its last pose, at least 1 cm).
+with the obstacle at its last pose, at least 1 cm). ``success_upper_bound`` is what no controller
+can beat on these scenes: a fair scene is infeasible when the obstacle appears on the arm (every
+configuration moves alike until then, so the contact is nobody's doing) or when the flange, which
+the end-effector pose fixes, penetrates it by more than the goal tolerance at the goal throughout the
+settling window; ``avoidance_sim_feasible`` repeats the figures over the others.
 """
 import argparse
 import math
@@ -63,7 +67,7 @@ import time
 import numpy as np
 from _common import emit
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import SHAPES, TUNING_SEED, clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
@@ -73,7 +77,7 @@ from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load
 CONFIGS = ("shipped default controller", "shipped, controlled point only", "learnt alone", "hand-tuned alone",
            "barrier alone", "Pastor gamma 1000", "Pastor gamma 10000")
 #: the tool and forearm points off (whole-arm avoidance): what this point-only judge measures
-POINT_ONLY = {"tool_point_offsets": [], "tool_point_radii": [], "forearm_point_offsets": [], "forearm_point_radii": []}
+POINT_ONLY = ARM_POINTS_OFF
 
 
 class Pastor:
@@ -235,6 +239,32 @@ def _arm_clearance_at_goal(loop, scene, max_distance=0.2) -> float:
     return float(distance)
 
 
+def _flange_blocked_at_goal(loop, scene, tolerance=0.01) -> bool:
+    """Whether the flange (link 7, fixed by the end-effector pose with the orientation held) penetrates
+    the obstacle by more than ``tolerance`` with the end effector at the goal, throughout the settling
+    window (``[duration, 2 duration + 1]``): then no end effector within ``tolerance`` of the goal keeps
+    link 7 clear (PyBullet's penetration depth is the shortest translation that separates the two)."""
+    import pybullet as pb
+    timed = scene.obstacles[0]
+    sim = loop.simulator
+    world = sim.world
+    sim.place_at(scene.goal)
+    blocked = True
+    for t in np.linspace(scene.duration, 2.0 * scene.duration + 1.0, 12):
+        ob = timed.at(t)
+        if ob is None:
+            blocked = False
+            break
+        sim.set_obstacles({"goal": ob})
+        points = pb.getClosestPoints(world.robot, world.bodies["goal"][0], 2.0 * tolerance,
+                                     linkIndexA=world.ee_link, physicsClientId=world.client)
+        if min((p[8] for p in points), default=np.inf) >= -tolerance:
+            blocked = False
+            break
+    sim.set_obstacles({})
+    return blocked
+
+
 def run_scene_sim(item):
     rs_index, rs = item
     timed = rs.scene.obstacles[0]
@@ -254,9 +284,14 @@ def run_scene_sim(item):
                       "arm_clearance_at_appearance": float(run.clearance[appear]),
                       "speed": float(run.t[-1] / wall)}
     goal_clearance = _arm_clearance_at_goal(_STATE["sim"][SIM_CONFIGS[0]][0], rs.scene)
+    flange_blocked = _flange_blocked_at_goal(_STATE["sim"][SIM_CONFIGS[0]][0], rs.scene)
+    # before the obstacle appears every configuration moves alike: touching then is nobody's doing
+    contact_at_appearance = rows[SIM_CONFIGS[1]]["arm_clearance_at_appearance"] <= 0.0
     for row in rows.values():
         row["arm_fair"] = rows[SIM_CONFIGS[1]]["arm_clearance_at_appearance"] >= 0.03
         row["arm_goal_free"] = goal_clearance >= 0.01
+        row["contact_at_appearance"], row["flange_blocked_at_goal"] = contact_at_appearance, flange_blocked
+        row["feasible"] = not (contact_at_appearance or flange_blocked)
     return rs_index, rs.shape, rs.fair, None, rows
 
 
@@ -282,12 +317,17 @@ def main_sim(args, scenes, started):
     emit("avoidance_sim_scenes", seed=args.seed, scenes=len(results), fair=len(fair),
          unfair=len(results) - len(fair), arm_fair=sum(r[4][SIM_CONFIGS[0]]["arm_fair"] for r in fair),
          arm_goal_free=sum(r[4][SIM_CONFIGS[0]]["arm_goal_free"] for r in fair),
+         infeasible_contact_at_appearance=sum(r[4][SIM_CONFIGS[0]]["contact_at_appearance"] for r in fair),
+         infeasible_flange_blocked_at_goal=sum(r[4][SIM_CONFIGS[0]]["flange_blocked_at_goal"] for r in fair),
+         success_upper_bound=round(sum(r[4][SIM_CONFIGS[0]]["feasible"] for r in fair) / max(len(fair), 1), 4),
          moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
          seconds=round(time.monotonic() - started, 1))
     for name in SIM_CONFIGS:
         emit("avoidance_sim", configuration=name, seed=args.seed, **summary_sim([r[4][name] for r in fair]))
         emit("avoidance_sim_arm_fair", configuration=name, seed=args.seed,
              **summary_sim([r[4][name] for r in fair if r[4][name]["arm_fair"]]))
+        emit("avoidance_sim_feasible", configuration=name, seed=args.seed,
+             **summary_sim([r[4][name] for r in fair if r[4][name]["feasible"]]))
         emit("avoidance_sim_arm_goal_free", configuration=name, seed=args.seed,
              **summary_sim([r[4][name] for r in fair if r[4][name]["arm_fair"] and r[4][name]["arm_goal_free"]]))
         for kind in SHAPES:

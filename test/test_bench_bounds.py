@@ -60,3 +60,24 @@ def test_no_bound_when_the_goal_is_within_the_clearance():
     rs = RandomScene(scene, np.linspace(0.0, 1.0, 11), np.linspace(START, GOAL, 11), True, 0.2)
     assert bench.overhead_bound_from_appearance(rs, 0.045) is None  # no path keeps the tool clear
     assert bench.overhead_bound_from_appearance(rs, 0.005) >= 0.0
+
+
+def test_the_flange_blocks_a_goal_only_when_it_stays_inside_the_obstacle_by_more_than_the_tolerance():
+    """The --sim upper bound's second test: a sphere round the flange at the goal blocks it; one
+    that only grazes the flange (inside by less than the 1 cm tolerance), or that leaves before
+    the settling window ends, does not."""
+    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
+    goal = np.array([0.55, 0.1, 0.4])
+    with ClosedLoop(judge_process=False) as loop:
+        loop.simulator.place_at(goal)
+        flange = loop.simulator.world.ee_pose()[0]
+
+        def blocked(obstacle, vanish=np.inf):
+            scene = Scene(START, goal, 1.0, [TimedObstacle(obstacle, 0.0, vanish)], name="flange")
+            return bench._flange_blocked_at_goal(loop, scene)
+        assert blocked(Sphere(flange, 0.05))
+        # beside the flange (about 5 cm in radius): 2 cm inside it blocks, 5 mm inside does not
+        assert blocked(Sphere(flange + [0.08, 0.0, 0.0], 0.05))
+        assert not blocked(Sphere(flange + [0.097, 0.0, 0.0], 0.05))
+        assert not blocked(Sphere(flange, 0.05), vanish=1.5)
+        assert not blocked(Sphere(flange + [0.3, 0.0, 0.0], 0.05))
