@@ -37,8 +37,10 @@ def probe_points(rng, ob, n=300):
 @pytest.mark.parametrize("kind", ["sphere", "ellipsoid", "cylinder", "box"])
 def test_geometry_equals_numpy_shapes(kind):
     rng = np.random.default_rng(7)
-    for _ in range(5):
+    for trial in range(8):
         ob = random_obstacle(rng, kind)
+        if trial >= 5:  # swept by a ball (the arm points' barrier copies)
+            ob = ob.rounded(float(rng.uniform(0.01, 0.07)), center=ob.center + rng.normal(0, 0.05, 3))
         row = obstacle_row(ob)
         code = geometry.KIND_CODES[kind]
         out = np.empty(3)
@@ -233,6 +235,7 @@ def test_barrier_filters_agree():
         obstacles = [random_obstacle(rng, kind, center=rng.uniform([0.4, -0.1, 0.4], [0.6, 0.1, 0.6]))
                      for kind in rng.choice(["sphere", "ellipsoid", "cylinder", "box"], rng.integers(1, 5))]
         obstacles = [ob.moved(velocity=rng.normal(0, 0.1, 3)) if rng.random() < 0.3 else ob for ob in obstacles]
+        obstacles = [ob.rounded(0.03) if rng.random() < 0.3 else ob for ob in obstacles]
         target = obstacles[0]
         y = target.closest_point(target.center + rng.normal(0, 1, 3)) + rng.normal(0, 0.03, 3)
         yd = rng.normal(0, 0.5, 3) + 0.5 * (target.center - y) / np.linalg.norm(target.center - y)

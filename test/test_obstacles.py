@@ -126,3 +126,26 @@ def test_quaternion_matrix_equals_scipy():
     from dmp_obstacle_avoidance.geometry.shapes import quaternion_matrix
     for q in Rotation.random(200, random_state=0).as_quat():
         np.testing.assert_allclose(quaternion_matrix(q), Rotation.from_quat(q).as_matrix(), rtol=0, atol=1e-14)
+
+
+def test_rounded_is_the_shape_swept_by_a_ball():
+    """``rounded(r)``: every point at distance r from the box is on the surface, corners too, where
+    ``inflated(r)`` (a larger box, its corner 0.73 r beyond) still holds the point 0.42 r deep; the pose, the velocity and
+    the rounding survive moving."""
+    box = Box([0.5, 0.1, 0.4], [0.1, 0.06, 0.04], orientation=Rotation.random(random_state=4).as_quat())
+    r = 0.05
+    body = box.rounded(r)
+    rng = np.random.default_rng(5)
+    probes = box.to_world(rng.normal(size=(500, 3)) * 0.1)
+    np.testing.assert_allclose(body.signed_distance(probes), box.signed_distance(probes) - r, atol=1e-12)
+    corner = box.to_world(box.half + r * np.ones(3) / np.sqrt(3.0))
+    assert body.signed_distance(corner) == pytest.approx(0.0, abs=1e-12)
+    assert box.inflated(r).signed_distance(corner) == pytest.approx(-(1.0 - 1.0 / np.sqrt(3.0)) * r, abs=1e-12)
+    np.testing.assert_allclose(body.closest_point(corner), box.to_world(box.half), atol=1e-12)
+    assert body.bounding_radius == pytest.approx(box.bounding_radius + r)
+    shifted = box.moved(velocity=[0.0, 0.1, 0.0]).rounded(r, center=[0.0, 0.0, 0.0])
+    later = shifted.at_time(0.5).moved(orientation=[0.0, 0.0, 0.0, 1.0])
+    assert later.rounding == r and np.allclose(later.center, [0.0, 0.05, 0.0])
+    assert not box.same_as(body)
+    with pytest.raises(ValueError, match="rounding"):
+        box.rounded(-0.01)

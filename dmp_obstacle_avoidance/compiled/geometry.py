@@ -7,7 +7,8 @@ its kind code; every query is O(1) compiled work. The numpy shapes of
 
 Row layout: centre (3), rotation matrix row-major (9; world = R local + c),
 velocity (3), size (3: sphere r, r, r; ellipsoid semi-axes; cylinder radius,
-half height, 0; box half edges), bounding radius (1).
+half height, 0; box half edges), bounding radius (1), rounding (1: the radius of the ball the
+shape is swept by, ``Obstacle.rounded``; the signed distance is the shape's less it).
 """
 from __future__ import annotations
 
@@ -24,7 +25,8 @@ OB_ROTATION = 3
 OB_VELOCITY = 12
 OB_SIZE = 15
 OB_BOUND = 18
-OB_WIDTH = 19
+OB_ROUND = 19
+OB_WIDTH = 20
 
 #: Same cap as ``obstacles.ELLIPSOID_MAX_ITERATIONS``.
 ELLIPSOID_MAX_ITERATIONS = 80
@@ -207,7 +209,7 @@ def ray_length(kind, row, w):
 def signed_distance(kind, row, p):
     q = np.empty(3)
     to_local(row, p, q)
-    return local_signed_distance(kind, row, q)
+    return local_signed_distance(kind, row, q) - row[OB_ROUND]
 
 
 @njit(cache=True)

@@ -14,7 +14,8 @@ from dmp_obstacle_avoidance.geometry.shapes import SHAPES, Box, Cylinder, Ellips
 from dmp_obstacle_avoidance.compiled.coupling import (MF_AXIS, MF_GOAL_SCALE, MF_WIDTH, MI_CENTER, MI_CLOSEST, MI_NB, MI_NEAREST, MI_NK,
                        MI_NK3, MI_NSURF, MI_PI_MINUS, MI_RADIAL3, MI_RELATIVE, MI_SQUARED, MI_TAU_SCALED,
                        MI_WIDTH)
-from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES, OB_BOUND, OB_CENTER, OB_ROTATION, OB_SIZE, OB_VELOCITY, OB_WIDTH
+from dmp_obstacle_avoidance.compiled.geometry import (KIND_CODES, OB_BOUND, OB_CENTER, OB_ROTATION, OB_ROUND, OB_SIZE,
+                                                      OB_VELOCITY, OB_WIDTH)
 from dmp_obstacle_avoidance.compiled.tick import DP_ALPHA_GOAL, DP_ALPHA_X, DP_ALPHA_Z, DP_AMPLITUDE, DP_BETA_Z, DP_SUBSTEPS, DP_WIDTH
 
 
@@ -111,6 +112,7 @@ def obstacle_row(ob) -> np.ndarray:
     else:
         raise ValueError(f"cannot pack obstacle {ob!r}")
     row[OB_BOUND] = ob.bounding_radius
+    row[OB_ROUND] = ob.rounding
     return row
 
 

@@ -524,7 +524,8 @@ class ReactiveController:
             margin = key[1]
             same_margin = self._obstacles_key is not None and self._obstacles_key[1] == margin
             same_tool = self._obstacles_key is not None and self._obstacles_key[1] == margin \
-                and self._obstacles_key[-1] == c.barrier_margin  # copies reusable
+                and self._obstacles_key[-1] == c.barrier_margin \
+                and self._obstacles_key[4] == c.tool_points_coupling  # copies reusable (same growth)
             previous = self._inflated if same_margin else {}
             previous_tool = self._tool_copies if same_tool else {}
             self._inflated, self._tool_copies = {}, {}
@@ -544,9 +545,13 @@ class ReactiveController:
                     if j < len(before) and before[j][1] == radius and np.array_equal(before[j][0], offset):
                         copies.append(before[j])
                     else:
-                        # the radius is the clearance the point keeps: the barrier's margin is inside it
-                        copies.append((offset, radius, ob.inflated(max(radius - c.barrier_margin, 0.0),
-                                                                   center=ob.center - offset)))
+                        # the radius is the clearance the point keeps: the barrier's margin is inside it.
+                        # Barrier-only copies are the exact Minkowski sum (a box grown into a larger box
+                        # over-reaches at its corners by 0.73 r); copies the coupling's features also see
+                        # keep the grown shape, whose surface and ray points are exact.
+                        grow = ob.inflated if c.tool_points_coupling else ob.rounded
+                        copies.append((offset, radius, grow(max(radius - c.barrier_margin, 0.0),
+                                                            center=ob.center - offset)))
                 self._tool_copies[id(ob)] = (ob, copies)
             points = [grown for _, grown in self._inflated.values()]
             tool = [copy for _, copies in self._tool_copies.values() for _, _, copy in copies]

@@ -20,6 +20,7 @@ velocity of the coupling features.
 from __future__ import annotations
 
 import copy
+import math
 from typing import Sequence
 
 import numpy as np
@@ -89,6 +90,8 @@ class Obstacle:
         self.rotation = quaternion_matrix(self.orientation)
         self._surface_cache = {}
         self._distance_memo = (None, 0.0)
+        #: m: the body is the shape swept by a ball of this radius (``rounded``); 0 for a plain shape
+        self.rounding = 0.0
 
     # -------------------------------------------------------------- frames
     def to_local(self, p) -> np.ndarray:
@@ -112,15 +115,19 @@ class Obstacle:
         return _DIAGONALS / np.sqrt(3.0)
 
     @property
-    def bounding_radius(self) -> float:
+    def _core_bounding_radius(self) -> float:
         raise NotImplementedError
+
+    @property
+    def bounding_radius(self) -> float:
+        return self._core_bounding_radius + self.rounding
 
     def _params(self) -> dict:
         raise NotImplementedError
 
     # ------------------------------------------------------------- queries
     def signed_distance(self, p):
-        return self._local_signed_distance(self.to_local(p))
+        return self._local_signed_distance(self.to_local(p)) - self.rounding
 
     def distance_to(self, point) -> float:
         """``signed_distance`` of one fixed point (e.g. the goal), memoised for
@@ -138,6 +145,8 @@ class Obstacle:
         return self.to_world(w * self._ray_length(w)[..., None])
 
     def closest_point(self, p):
+        """The nearest point of the shape (of its core when ``rounded``: the direction from it
+        to an outside ``p`` is the rounded body's normal there too)."""
         return self.to_world(self._local_closest(self.to_local(p)))
 
     def surface_points(self, n: int) -> np.ndarray:
@@ -161,10 +170,12 @@ class Obstacle:
     # ---------------------------------------------------------- life cycle
     def moved(self, center=None, orientation=None, velocity=None) -> "Obstacle":
         """A copy at a new pose (or velocity), same size."""
-        return type(self)(center=self.center if center is None else center,
-                          orientation=self.orientation if orientation is None else orientation,
-                          velocity=self.velocity if velocity is None else velocity,
-                          **self._params())
+        moved = type(self)(center=self.center if center is None else center,
+                           orientation=self.orientation if orientation is None else orientation,
+                           velocity=self.velocity if velocity is None else velocity,
+                           **self._params())
+        moved.rounding = self.rounding
+        return moved
 
     def inflated(self, margin: float, center=None) -> "Obstacle":
         """The same shape grown by ``margin`` metres on every side (for an end
@@ -179,9 +190,21 @@ class Obstacle:
         return type(self)(center=self.center if center is None else center, orientation=self.orientation,
                           velocity=self.velocity, **params)
 
+    def rounded(self, radius: float, center=None) -> "Obstacle":
+        """The shape swept by a ball of ``radius``: its Minkowski sum with the ball, whose signed
+        distance is exactly the shape's less ``radius`` (``inflated`` grows a box into a larger box,
+        which over-reaches at its edges and corners by up to ``(sqrt(3) - 1) radius``). At ``center``
+        when given. For the collision barrier's distances (``signed_distance``, ``closest_point``,
+        ``bounding_radius``); the surface and ray points stay the core's."""
+        if radius < 0.0 or not math.isfinite(radius):
+            raise ValueError(f"a rounding radius must be finite and >= 0, got {radius}")
+        body = self.moved(center=center)
+        body.rounding = self.rounding + float(radius)
+        return body
+
     def same_as(self, other: "Obstacle") -> bool:
         """The same shape, size, pose and velocity (a re-sent marker)."""
-        if type(other) is not type(self):
+        if type(other) is not type(self) or other.rounding != self.rounding:
             return False
         if not (np.array_equal(self.center, other.center) and np.array_equal(self.orientation, other.orientation)
                 and np.array_equal(self.velocity, other.velocity)):
@@ -228,7 +251,7 @@ class Ellipsoid(Obstacle):
         return {"semi_axes": self.semi_axes.copy()}
 
     @property
-    def bounding_radius(self):
+    def _core_bounding_radius(self):
         return float(self.semi_axes.max())
 
     def _ray_length(self, w):
@@ -325,7 +348,7 @@ class Box(Obstacle):
         return {"size": self.size.copy()}
 
     @property
-    def bounding_radius(self):
+    def _core_bounding_radius(self):
         return float(np.linalg.norm(self.half))
 
     def _corner_directions(self):
@@ -369,7 +392,7 @@ class Cylinder(Obstacle):
         return {"radius": self.radius, "height": self.height}
 
     @property
-    def bounding_radius(self):
+    def _core_bounding_radius(self):
         return float(np.hypot(self.radius, self.height / 2.0))
 
     def _corner_directions(self):
