@@ -55,9 +55,11 @@ on the forearm leaves nothing to avoid); ``arm_goal_free`` over those whose
 goal the arm can hold clear (its clearance at rest at the goal, flange down,
 with the obstacle at its last pose, at least 1 cm). ``success_upper_bound`` is what no controller
 can beat on these scenes: a fair scene is infeasible when the obstacle appears on the arm (every
-configuration moves alike until then, so the contact is nobody's doing) or when the flange, which
+configuration moves alike until then, so the contact is nobody's doing), when the flange, which
 the end-effector pose fixes, penetrates it by more than the goal tolerance at the goal throughout the
-settling window; ``avoidance_sim_feasible`` repeats the figures over the others.
+settling window, or when the goal is out of the flange-down arm's reach (``wrist_reach``: the wrist
+nearer the shoulder than the elbow's limit allows); ``avoidance_sim_feasible`` repeats the figures
+over the others.
 """
 import argparse
 import math
@@ -164,7 +166,7 @@ def overhead_bound_from_appearance(rs, clearance: float):
     a dynamic system does worse). ``None`` when the nominal point is already
     within ``clearance`` at the appearance or the goal is: no path keeps it."""
     timed = rs.scene.obstacles[0]
-    body = timed.obstacle.inflated(clearance)
+    body = timed.obstacle.rounded(clearance)  # the exact clearance: the shape swept by a ball
     k = min(int(np.searchsorted(rs.nominal_t, timed.appear)), len(rs.nominal_t) - 1)
     here, goal = rs.nominal_y[k], np.asarray(rs.scene.goal, float)
     if float(body.signed_distance(here)) < 0.0 or float(body.signed_distance(goal)) < 0.0:
@@ -225,6 +227,7 @@ def _init_sim():
     _STATE["sim"] = {SIM_CONFIGS[0]: (ClosedLoop(sim_config(on)), ControllerConfig()),
                      SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point),
                      SIM_CONFIGS[2]: (ClosedLoop(sim_config(off)), ControllerConfig())}
+    _STATE["reach"] = wrist_reach(_STATE["sim"][SIM_CONFIGS[0]][0])
 
 
 def _arm_clearance_at_goal(loop, scene, max_distance=0.2) -> float:
@@ -265,6 +268,32 @@ def _flange_blocked_at_goal(loop, scene, tolerance=0.01) -> bool:
     return blocked
 
 
+def wrist_reach(loop):
+    """``(shoulder, wrist_from_point, nearest, farthest)``: the iiwa's shoulder (joint 2), the wrist
+    centre (joint 6) from the end effector with the orientation held, and the shoulder-to-wrist
+    distances its elbow's URDF limits allow. The shoulder (joints 1-3) and the wrist (joints 5-7)
+    are spherical and the elbow (joint 4) has no offset, so that distance depends on the elbow
+    angle alone: ``sqrt(a^2 + b^2 + 2 a b cos q4)``."""
+    import pinocchio as pin
+    sim = loop.simulator
+    arm = sim.arm
+    q = sim.ik.q_ref.copy()
+    pin.forwardKinematics(arm.model, arm.data, q)
+    shoulder, elbow, wrist = (arm.data.oMi[j].translation.copy() for j in (2, 4, 6))
+    a, b = float(np.linalg.norm(elbow - shoulder)), float(np.linalg.norm(wrist - elbow))
+    bend = max(abs(float(arm.lower[3])), abs(float(arm.upper[3])))
+    nearest = math.sqrt(a * a + b * b + 2.0 * a * b * math.cos(bend))
+    return shoulder, wrist - arm.ee_position(q), nearest, a + b
+
+
+def _goal_out_of_reach(scene, reach, tolerance=0.01) -> bool:
+    """No end effector within ``tolerance`` of the goal, orientation held, is reachable: its wrist
+    would be nearer the shoulder than the elbow's limit allows, or farther than the arm's length."""
+    shoulder, wrist_from_point, nearest, farthest = reach
+    distance = float(np.linalg.norm(np.asarray(scene.goal, float) + wrist_from_point - shoulder))
+    return distance + tolerance < nearest or distance - tolerance > farthest
+
+
 def run_scene_sim(item):
     rs_index, rs = item
     timed = rs.scene.obstacles[0]
@@ -285,13 +314,15 @@ def run_scene_sim(item):
                       "speed": float(run.t[-1] / wall)}
     goal_clearance = _arm_clearance_at_goal(_STATE["sim"][SIM_CONFIGS[0]][0], rs.scene)
     flange_blocked = _flange_blocked_at_goal(_STATE["sim"][SIM_CONFIGS[0]][0], rs.scene)
+    out_of_reach = _goal_out_of_reach(rs.scene, _STATE["reach"])
     # before the obstacle appears every configuration moves alike: touching then is nobody's doing
     contact_at_appearance = rows[SIM_CONFIGS[1]]["arm_clearance_at_appearance"] <= 0.0
     for row in rows.values():
         row["arm_fair"] = rows[SIM_CONFIGS[1]]["arm_clearance_at_appearance"] >= 0.03
         row["arm_goal_free"] = goal_clearance >= 0.01
         row["contact_at_appearance"], row["flange_blocked_at_goal"] = contact_at_appearance, flange_blocked
-        row["feasible"] = not (contact_at_appearance or flange_blocked)
+        row["goal_out_of_reach"] = out_of_reach
+        row["feasible"] = not (contact_at_appearance or flange_blocked or out_of_reach)
     return rs_index, rs.shape, rs.fair, None, rows
 
 
@@ -319,6 +350,8 @@ def main_sim(args, scenes, started):
          arm_goal_free=sum(r[4][SIM_CONFIGS[0]]["arm_goal_free"] for r in fair),
          infeasible_contact_at_appearance=sum(r[4][SIM_CONFIGS[0]]["contact_at_appearance"] for r in fair),
          infeasible_flange_blocked_at_goal=sum(r[4][SIM_CONFIGS[0]]["flange_blocked_at_goal"] for r in fair),
+         infeasible_goal_out_of_reach=sum(r[4][SIM_CONFIGS[0]]["goal_out_of_reach"] for r in fair),
+         infeasible=sum(not r[4][SIM_CONFIGS[0]]["feasible"] for r in fair),
          success_upper_bound=round(sum(r[4][SIM_CONFIGS[0]]["feasible"] for r in fair) / max(len(fair), 1), 4),
          moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
          seconds=round(time.monotonic() - started, 1))

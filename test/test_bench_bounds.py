@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from dmp_obstacle_avoidance.control.random_scenes import RandomScene
 from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
@@ -44,7 +45,7 @@ def test_the_bound_around_a_sphere_is_the_tangent_arc_tangent_path():
 
 def test_the_bound_never_exceeds_a_path_that_goes_round_and_beats_the_inscribed_sphere():
     long_box = Box([0.5, 0.0, 0.4], [0.24, 0.06, 0.06])  # along the path: the way over is long
-    grown = long_box.inflated(0.045)
+    grown = long_box.rounded(0.045)
     over = np.array([START, [0.33, 0.0, 0.48], [0.67, 0.0, 0.48], GOAL])
     dense = np.vstack([np.linspace(p, q, 200) for p, q in zip(over[:-1], over[1:])])
     assert grown.signed_distance(dense).min() >= 0.0  # a feasible way round
@@ -81,3 +82,20 @@ def test_the_flange_blocks_a_goal_only_when_it_stays_inside_the_obstacle_by_more
         assert not blocked(Sphere(flange + [0.097, 0.0, 0.0], 0.05))
         assert not blocked(Sphere(flange, 0.05), vanish=1.5)
         assert not blocked(Sphere(flange + [0.3, 0.0, 0.0], 0.05))
+
+
+def test_a_goal_out_of_the_flange_down_arms_reach_is_one_the_ik_cannot_reach_either():
+    """The --sim upper bound's third test: a goal low and near the base puts the wrist nearer
+    the shoulder than the elbow's limit allows (the IK stops centimetres off); one in the
+    middle of the workspace is in reach (the IK gets there)."""
+    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
+    with ClosedLoop(judge_process=False) as loop:
+        reach = bench.wrist_reach(loop)
+        shoulder, wrist_from_point, nearest, farthest = reach
+        np.testing.assert_allclose(shoulder, [0.0, 0.0, 0.36], atol=1e-9)
+        assert 0.40 < nearest < 0.42 and farthest == pytest.approx(0.82)
+        for goal, out in (([0.37, 0.06, 0.28], True), ([0.5, 0.1, 0.4], False), ([0.6, -0.2, 0.5], False)):
+            scene = Scene(START, np.array(goal), 1.0, [], name="reach")
+            assert bench._goal_out_of_reach(scene, reach) is out
+            error = loop.simulator.place_at(goal)
+            assert (error > 0.01) if out else (error < 1e-3), (goal, error)
