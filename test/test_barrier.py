@@ -4,7 +4,7 @@ with the goal straight behind an obstacle, no acceleration steps, and no effect 
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
@@ -93,6 +93,28 @@ def test_far_obstacles_leave_the_movement_alone():
     without = rollout_scene(alone, ZERO)
     assert with_box.limit_counts.get("barrier", 0) == 0
     assert np.array_equal(with_box.y, without.y)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
+    """A straight reach passing 6 cm from a box's edge, beyond the 4.5 cm the point keeps: the
+    barrier keeps the obstacle's exact growth (the box swept by a ball), which the path only nears
+    (it bends it by 13 mm, braking the approach early); the box grown into a larger box (as the
+    coupling's features see it, and as the barrier does with ``tool_points_coupling``) reaches
+    over the path at the edge and pushes it aside by 36 mm."""
+    start, goal = np.array([0.3, 0.0, 0.4]), np.array([0.7, 0.0, 0.4])
+    edge = 0.06 / np.sqrt(2.0)  # the box's edge (along x) 6 cm from the path, diagonally below and beside it
+    box = Box([0.5, -edge - 0.03, 0.4 - edge - 0.03], [0.1, 0.06, 0.06])
+    scene = Scene(start, goal, 1.5, [TimedObstacle(box, 0.0)])
+    free = rollout_scene(Scene(start, goal, 1.5, []), ZERO, config=ControllerConfig(backend=backend))
+    deviation = {}
+    for exact in (True, False):
+        config = ControllerConfig(backend=backend, tool_points_coupling=not exact, **ARM_POINTS_OFF)
+        run = rollout_scene(scene, ZERO, config=config)
+        n = min(len(run.y), len(free.y))
+        deviation[exact] = float(np.linalg.norm(run.y[:n] - free.y[:n], axis=1).max())
+        assert float(clearance_along(scene.obstacles[0], run.t, run.y).min()) > 0.045 - 1e-3
+    assert deviation[True] < 0.5 * deviation[False] and deviation[False] > 0.025, deviation
 
 
 @pytest.mark.parametrize("backend", ["numpy", "compiled"])

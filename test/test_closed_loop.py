@@ -125,8 +125,9 @@ def test_tool_points_touch_exactly_when_their_shifted_copies_do():
     config = controller.config
     n_tool, n_forearm = len(config.tool_point_offsets), len(config.forearm_point_offsets)
     n_housing = len(config.housing_point_offsets)
-    assert n_tool and n_forearm and n_housing and len(obstacles) == 1 + n_tool + n_forearm + n_housing
-    assert controller.coupling_obstacles == 1
+    # the coupling's grown obstacle, the barrier's exact one (the same for a sphere), then a copy per arm point
+    assert n_tool and n_forearm and n_housing and len(obstacles) == 2 + n_tool + n_forearm + n_housing
+    assert controller.coupling_obstacles == 1 and controller.barrier_first == 1
     points = controller.tool_points
     offsets = points[1:, :3] - points[0, :3]
     np.testing.assert_allclose(offsets[:n_tool], np.outer(config.tool_point_offsets, [0.0, 0.0, 1.0]), atol=1e-12)
@@ -148,7 +149,7 @@ def test_tool_points_touch_exactly_when_their_shifted_copies_do():
                      + list(config.housing_point_radii)) - config.barrier_margin
     rng = np.random.default_rng(3)
     for y in rng.uniform([0.4, -0.1, 0.3], [0.6, 0.2, 0.6], (200, 3)):
-        for copy, offset, radius in zip(obstacles[1:], offsets, radii):
+        for copy, offset, radius in zip(obstacles[2:], offsets, radii):
             assert copy.signed_distance(y) == pytest.approx(float(sphere.signed_distance(y + offset)) - radius,
                                                             abs=1e-9)
 

@@ -16,7 +16,7 @@ from dmp_obstacle_avoidance.compiled.barrier import ACTIVATION
 from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_K0, CF_BARRIER_K1,
                    CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_MAX_JERK, CF_COUPLING_MAX, CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
-                   CF_COUPLING_OBSTACLES, CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH, CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
+                   CF_BARRIER_FIRST, CF_COUPLING_OBSTACLES, CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH, CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
                    ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD, moving_tick)
 
 _STATE_FIELDS = (("y", ST_Y), ("yd", ST_YD), ("ydd", ST_YDD), ("goal", ST_GOAL),
@@ -91,6 +91,7 @@ class CompiledTick:
             self._obstacle_list = obstacles
             self.obstacles = PackedObstacles(obstacles, self.coupling, controller.coupling_obstacles)
         self.cfg[CF_COUPLING_OBSTACLES] = controller.coupling_obstacles
+        self.cfg[CF_BARRIER_FIRST] = controller.barrier_first
 
     def _adopt(self, owner, views):
         for name, view in views:
@@ -132,7 +133,7 @@ class CompiledTick:
         state[ST_GOAL:ST_GOAL + 3] = state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3] = (0.7, 0.0, 0.5)
         state[ST_X], state[ST_TAU] = 1.0, 1.0
         cfg[CF_DT], cfg[CF_MAX_VELOCITY], cfg[CF_MAX_ACCELERATION] = 0.001, 1.0, 10.0
-        cfg[CF_COUPLING_OBSTACLES] = len(obstacles)
+        cfg[CF_COUPLING_OBSTACLES], cfg[CF_BARRIER_FIRST] = len(obstacles), 0
         cfg[CF_WORKSPACE_MIN:CF_WORKSPACE_MIN + 3], cfg[CF_WORKSPACE_MAX:CF_WORKSPACE_MAX + 3] = -2.0, 2.0
         d, c = self.dmp, self.coupling
         moving_tick(d.weights, d.centers, d.widths, d.params, state, setpoint, measured, cfg,

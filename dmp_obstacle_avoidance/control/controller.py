@@ -222,7 +222,7 @@ class ReactiveController:
         self.coupling = coupling if coupling is not None else CouplingParameters().hand_tuned()
         self.registry = ObstacleRegistry(timeout=self._config.obstacle_timeout, estimate_velocity=True)
         self._obstacles = []
-        self._inflated = {}             # id(registry obstacle) -> (it, its inflated copy)
+        self._inflated = {}             # id(registry obstacle) -> (it, its inflated copy, its rounded copy)
         self._obstacles_key = None
         self._tool_copies = {}          # id(registry obstacle) -> (it, its copies for the tool points)
         self._tool_offsets = None       # (m, 3) world offsets of the tool points from the controlled point
@@ -235,7 +235,8 @@ class ReactiveController:
         self._near_at = None
         self._near_registry = -1
         self._near_version = 0
-        self.coupling_obstacles = 0     # the first this many of obstacles() are the coupling's; the barrier sees all
+        self.coupling_obstacles = 0     # the first this many of obstacles() are the coupling's
+        self.barrier_first = 0          # the barrier's are obstacles()[barrier_first:]
         self.mode = Mode.WAITING
         self.reason = Reason.NO_STATE
         self.state = None               # DMPState of the running (or paused) movement
@@ -510,7 +511,10 @@ class ReactiveController:
         touches the shifted copy, so the coupling and the barrier keep every
         point clear through the controlled point (orientation held; the
         points move rigidly with it). The first ``coupling_obstacles`` are
-        the coupling's (all with ``tool_points_coupling``). Cached per
+        the coupling's (all with ``tool_points_coupling``), the barrier's are
+        those from ``barrier_first``: unless the coupling sees the copies too,
+        it keeps the point out of the obstacles' exact growth (``rounded``),
+        listed after the coupling's grown ones. Cached per
         version; an unchanged obstacle keeps its copies, so an update of one
         marker among many re-builds, and re-packs, one."""
         c = self._config
@@ -529,10 +533,11 @@ class ReactiveController:
             previous = self._inflated if same_margin else {}
             previous_tool = self._tool_copies if same_tool else {}
             self._inflated, self._tool_copies = {}, {}
+            exact = not c.tool_points_coupling  # the barrier's own copies: exact (rounded) growth
             for ob in self.registry.obstacles():
                 grown = previous.get(id(ob))
-                if grown is None or grown[0] is not ob:
-                    grown = (ob, ob.inflated(margin))
+                if grown is None or grown[0] is not ob or (grown[2] is None) == exact:
+                    grown = (ob, ob.inflated(margin), ob.rounded(margin) if exact else None)
                 self._inflated[id(ob)] = grown
                 if self._near is not None and id(ob) not in self._near:
                     continue  # far: no copies
@@ -553,10 +558,17 @@ class ReactiveController:
                         copies.append((offset, radius, grow(max(radius - c.barrier_margin, 0.0),
                                                             center=ob.center - offset)))
                 self._tool_copies[id(ob)] = (ob, copies)
-            points = [grown for _, grown in self._inflated.values()]
+            points = [grown for _, grown, _ in self._inflated.values()]
             tool = [copy for _, copies in self._tool_copies.values() for _, _, copy in copies]
-            self._obstacles = points + tool
-            self.coupling_obstacles = len(self._obstacles) if c.tool_points_coupling else len(points)
+            if exact:
+                # the coupling's features see the grown shape (its surface and ray points are exact); the
+                # barrier keeps the point out of the exact one, which is smaller at edges and corners
+                rounded = [body for _, _, body in self._inflated.values()]
+                self._obstacles = points + rounded + tool
+                self.coupling_obstacles = self.barrier_first = len(points)
+            else:
+                self._obstacles = points + tool
+                self.coupling_obstacles, self.barrier_first = len(self._obstacles), 0
             self._obstacles_key = key
         return self._obstacles
 
@@ -675,10 +687,10 @@ class ReactiveController:
         if a_norm > c.max_acceleration:
             acceleration = acceleration * (c.max_acceleration / a_norm)
             flags |= LimitFlag.ACCELERATION
-        if c.barrier and obstacles:
+        if c.barrier and len(obstacles) > self.barrier_first:
             acceleration, barrier_flags = filter_acceleration(acceleration, self.position, previous_velocity,
-                                                              obstacles, self._barrier_config(), c.max_acceleration,
-                                                              goal=state.goal_target)
+                                                              obstacles[self.barrier_first:], self._barrier_config(),
+                                                              c.max_acceleration, goal=state.goal_target)
             flags |= barrier_flags
         speed = float(np.sqrt(previous_velocity @ previous_velocity))
         if speed > 0.0:  # approach the speed limit smoothly (SPEED_LIMIT_GAIN), then clip what is left

@@ -252,7 +252,7 @@ class DmpControllerNode(Node):
             "at_rest": str(c.at_rest).lower(), "movement": str(c.movement_index), "pauses": str(c.pauses),
             "phase": f"{sp.phase:.4f}" if sp is not None else "nan",
             "active_obstacles": str(len(c.registry.obstacles())),
-            "arm_point_obstacles": str(len(c.obstacles())),  # the barrier's: an obstacle per arm point too
+            "arm_point_obstacles": str(len(c.obstacles()) - c.barrier_first),  # the barrier's: one per arm point too
             "coupling_norm": f"{float(np.linalg.norm(c.last_coupling)):.6g}",
             "coupling": ",".join(f"{float(v):.6g}" for v in c.last_coupling),
             "limits_hit": ",".join(f"{k}={v}" for k, v in sorted(c.limit_counts.items())),
