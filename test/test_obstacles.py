@@ -129,9 +129,9 @@ def test_quaternion_matrix_equals_scipy():
 
 
 def test_rounded_is_the_shape_swept_by_a_ball():
-    """``rounded(r)``: every point at distance r from the box is on the surface, corners too, where
-    ``inflated(r)`` (a larger box, its corner 0.73 r beyond) still holds the point 0.42 r deep; the pose, the velocity and
-    the rounding survive moving."""
+    """``rounded(r)``: every point at distance r from the box is on the surface, corners too,
+    where ``inflated(r)`` (a larger box, its corner 0.73 r beyond) still holds the point 0.42 r
+    deep; the pose, the velocity and the rounding survive moving."""
     box = Box([0.5, 0.1, 0.4], [0.1, 0.06, 0.04], orientation=Rotation.random(random_state=4).as_quat())
     r = 0.05
     body = box.rounded(r)

@@ -443,8 +443,9 @@ class ReactiveController:
         points, and re-select the obstacles near enough to get arm-point copies."""
         p = self.position
         placed = self._forearm_placed_at
-        if (self._config.forearm_point_offsets or self._config.housing_point_offsets) and (placed is None or (p[0] - placed[0]) ** 2 + (
-                p[1] - placed[1]) ** 2 + (p[2] - placed[2]) ** 2 > FOREARM_TOLERANCE ** 2):
+        reach_placed = self._config.forearm_point_offsets or self._config.housing_point_offsets
+        if reach_placed and (placed is None or (p[0] - placed[0]) ** 2 + (p[1] - placed[1]) ** 2
+                             + (p[2] - placed[2]) ** 2 > FOREARM_TOLERANCE ** 2):
             self._place_arm_points(position=p)
         near_at = self._near_at
         if near_at is None or (p[0] - near_at[0]) ** 2 + (p[1] - near_at[1]) ** 2 + (p[2] - near_at[2]) ** 2 \
@@ -497,7 +498,8 @@ class ReactiveController:
             return self._tool_offsets
         self._tool_config_version = version
         geometry = (tuple(c.tool_point_offsets), tuple(c.tool_axis), tuple(c.forearm_point_offsets),
-                    tuple(c.housing_point_offsets), c.housing_sideways, c.wrist_offset, tuple(c.shoulder), c.upper_arm_length, c.forearm_length)
+                    tuple(c.housing_point_offsets), c.housing_sideways, c.wrist_offset, tuple(c.shoulder),
+                    c.upper_arm_length, c.forearm_length)
         if self._tool_offsets is None or geometry != self._tool_geometry:
             self._tool_geometry, self._tool_offsets = geometry, None
             self._place_arm_points()
