@@ -35,7 +35,9 @@ at 0 %, ``..._static`` leaves out the moving obstacles, which the bound takes
 at their appearance pose, so only for static ones is it rigorous).
 ``point_overhead_bound`` is the same for the bare point (the barrier margin
 only): what a judge of the point alone would allow if the tool did not have
-to stay clear.
+to stay clear. ``tool_acceleration_bound`` (``acceleration_lower_bound``) is the
+least peak acceleration that can keep the tool clear from the nominal state at
+the appearance: its p90, and the share of fair scenes where it exceeds 5 m/s^2.
 
 Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--workers 2]``
 (the controller defaults were tuned on ``random_scenes.TUNING_SEED`` only).
@@ -179,6 +181,23 @@ def overhead_bound_from_appearance(rs, clearance: float):
 _STATE = {}
 
 
+def acceleration_lower_bound(rs, clearance: float, horizon: float = 1.0, samples: int = 1000) -> float:
+    """The least peak acceleration that can keep ``clearance`` from the obstacle after it appears.
+
+    With ``|a| <= A`` from the nominal state ``(p, v)`` at the appearance, the point at time ``t``
+    later lies in the ball ``B(p + v t, A t^2 / 2)``; when that ball is inside the obstacle grown
+    by ``clearance`` (its signed distance there at most ``-A t^2 / 2``), contact cannot be avoided.
+    So ``A >= max_t 2 (clearance - d(p + v t)) / t^2`` (moving obstacles at their velocity): v^2 / 2D
+    head-on at distance D. Rigorous, and weak: it ignores that the path must stay clear at every t."""
+    timed = rs.scene.obstacles[0]
+    t, y = rs.nominal_t, rs.nominal_y
+    k = min(int(np.searchsorted(t, timed.appear)), len(t) - 2)
+    velocity = (y[k + 1] - y[max(k - 1, 0)]) / (t[k + 1] - t[max(k - 1, 0)])
+    later = np.linspace(horizon / samples, horizon, samples)
+    depth = clearance - clearance_along(timed, t[k] + later, y[k] + np.outer(later, velocity))
+    return float(np.max(np.where(depth > 0.0, 2.0 * depth / later ** 2, 0.0)))
+
+
 def _init():
     _STATE["dmp"], _STATE["configs"] = configurations()
 
@@ -204,7 +223,8 @@ def run_scene(item):
     bound = {"inscribed": detour_lower_bound(rs.scene.start, rs.scene.goal, timed.obstacle.center,
                                              inscribed_radius(timed.obstacle) + inflation),
              "tool": overhead_bound_from_appearance(rs, inflation),
-             "point": overhead_bound_from_appearance(rs, ControllerConfig().barrier_margin)}
+             "point": overhead_bound_from_appearance(rs, ControllerConfig().barrier_margin),
+             "tool_acceleration": acceleration_lower_bound(rs, inflation)}
     # can the inflated tool be at the goal at all? (an obstacle 3-4.5 cm from it: the barrier stops short)
     later = np.linspace(timed.appear, 2.0 * rs.scene.duration + 1.0, 80)
     goal_free = float(clearance_along(timed, later, np.repeat(rs.scene.goal[None], len(later), 0)).min()) >= inflation
@@ -429,6 +449,9 @@ def main():
          tool_overhead_bound_static_pct_p90=round(100 * float(np.percentile(tool_static, 90)), 2),
          point_overhead_bound_pct_median=round(100 * float(np.median(point)), 2),
          point_overhead_bound_pct_p90=round(100 * float(np.percentile(point, 90)), 2),
+         tool_acceleration_bound_p90=round(float(np.percentile([r[3]["tool_acceleration"] for r in fair], 90)), 2),
+         tool_acceleration_bound_above_5_share=round(float(np.mean([r[3]["tool_acceleration"] > 5.0
+                                                                     for r in fair])), 4),
          seconds=round(time.monotonic() - started, 1))
     for name in CONFIGS:
         emit("avoidance", configuration=name, seed=args.seed, **summary([r[4][name] for r in fair]))

@@ -99,3 +99,18 @@ def test_a_goal_out_of_the_flange_down_arms_reach_is_one_the_ik_cannot_reach_eit
             assert bench._goal_out_of_reach(scene, reach) is out
             error = loop.simulator.place_at(goal)
             assert (error > 0.01) if out else (error < 1e-3), (goal, error)
+
+
+def test_the_acceleration_bound_is_the_braking_deceleration_head_on():
+    """Heading at 1 m/s straight at a sphere 3 cm away: no acceleration below v^2 / 2D (16.7 m/s^2)
+    keeps the point out; heading away, none is needed."""
+    t = np.linspace(0.0, 1.0, 1001)
+    towards = np.outer(t, [1.0, 0.0, 0.0]) + START
+    sphere = Sphere(START + [0.08, 0.0, 0.0], 0.05)
+    scene = Scene(START, GOAL, 1.0, [TimedObstacle(sphere, 0.0)], name="head_on")
+    rs = RandomScene(scene, t, towards, True, 0.03)
+    assert bench.acceleration_lower_bound(rs, 0.0) == pytest.approx(1.0 / (2 * 0.03), rel=1e-3)
+    # 1 cm of clearance is 1 cm less room: v^2 / 2 (D - 1 cm)
+    assert bench.acceleration_lower_bound(rs, 0.01) == pytest.approx(1.0 / (2 * 0.02), rel=1e-3)
+    away = RandomScene(scene, t, START - np.outer(t, [1.0, 0.0, 0.0]), True, 0.03)
+    assert bench.acceleration_lower_bound(away, 0.0) == 0.0
