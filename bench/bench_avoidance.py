@@ -27,7 +27,8 @@ tool's inflation and the barrier margin (static, at its appearance pose):
 no avoidance that keeps the inflated tool clear can do better.
 ``tool_overhead_bound`` is tighter: the nominal path up to
 the obstacle's appearance, then the shortest way from there to the goal
-around every ball inside the grown obstacle (``shortest_path_bound``),
+around every ball inside the obstacle grown exactly (``Obstacle.rounded``;
+``shortest_path_bound``),
 turning on the spot; over the fair scenes where neither the point at the
 appearance nor the goal is already within the tool's clearance (those are
 counted: no path keeps the tool clear there; ``..._blocked_at_0`` puts them
@@ -80,8 +81,6 @@ from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load
 
 CONFIGS = ("shipped default controller", "shipped, controlled point only", "learnt alone", "hand-tuned alone",
            "barrier alone", "Pastor gamma 1000", "Pastor gamma 10000")
-#: the tool and forearm points off (whole-arm avoidance): what this point-only judge measures
-POINT_ONLY = ARM_POINTS_OFF
 
 
 class Pastor:
@@ -103,7 +102,7 @@ def configurations():
     off = ControllerConfig(barrier=False)
     return choice.dmp, {
         "shipped default controller": (choice.coupling, ControllerConfig()),
-        "shipped, controlled point only": (choice.coupling, ControllerConfig(**POINT_ONLY)),
+        "shipped, controlled point only": (choice.coupling, ControllerConfig(**ARM_POINTS_OFF)),
         "learnt alone": (learnt, off),
         "hand-tuned alone": (CouplingParameters().hand_tuned(), off),
         "barrier alone": (CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)), ControllerConfig()),
@@ -178,9 +177,6 @@ def overhead_bound_from_appearance(rs, clearance: float):
     return (float(steps[:k].sum()) + shortest_path_bound(here, goal, body, rng)) / float(steps.sum()) - 1.0
 
 
-_STATE = {}
-
-
 def acceleration_lower_bound(rs, clearance: float, horizon: float = 1.0, samples: int = 1000) -> float:
     """The least peak acceleration that can keep ``clearance`` from the obstacle after it appears.
 
@@ -196,6 +192,9 @@ def acceleration_lower_bound(rs, clearance: float, horizon: float = 1.0, samples
     later = np.linspace(horizon / samples, horizon, samples)
     depth = clearance - clearance_along(timed, t[k] + later, y[k] + np.outer(later, velocity))
     return float(np.max(np.where(depth > 0.0, 2.0 * depth / later ** 2, 0.0)))
+
+
+_STATE = {}
 
 
 def _init():
@@ -242,7 +241,7 @@ def _init_sim():
     choice = build_coupling()
     on = defaults(IIWA_SIM)
     off = dict(on, link_avoidance=False)
-    point = ControllerConfig(**POINT_ONLY)
+    point = ControllerConfig(**ARM_POINTS_OFF)
     _STATE["dmp"], _STATE["coupling"] = choice.dmp, choice.coupling
     _STATE["sim"] = {SIM_CONFIGS[0]: (ClosedLoop(sim_config(on)), ControllerConfig()),
                      SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point),

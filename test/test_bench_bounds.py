@@ -1,6 +1,7 @@
-"""The overhead lower bounds ``bench/bench_avoidance.py`` reports against issue 13's targets:
-exact for a sphere, never longer than a path that really goes round, tighter than the
-inscribed sphere for a long box."""
+"""The bounds ``bench/bench_avoidance.py`` reports. Against issue 13's targets: the overhead
+bound, exact for a sphere, never longer than a path that really goes round, tighter than the
+inscribed sphere for a long box; the acceleration bound, the braking deceleration head-on.
+Against issue 14's: the --sim upper bound's flange and reach tests."""
 import importlib.util
 import sys
 from pathlib import Path

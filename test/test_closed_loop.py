@@ -18,7 +18,6 @@ from dmp_obstacle_avoidance.sim.simulator import SimConfig
 
 #: no coupling: what avoids is the barrier (on the tool points) and the IK's link avoidance
 NO_COUPLING = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
-POINT_ONLY = ARM_POINTS_OFF
 START, GOAL = np.array([0.55, -0.25, 0.45]), np.array([0.55, 0.25, 0.45])
 
 
@@ -36,7 +35,7 @@ def test_tall_cylinder_beside_the_wrist_path_is_avoided(loop):
     scene = Scene(START, GOAL, 2.0, [TimedObstacle(tall, 0.0)], name="tall_cylinder")
     free = loop.run(Scene(START, GOAL, 2.0, [], name="free"), NO_COUPLING)
     assert clearance_along(scene.obstacles[0], free.t, free.y).min() > 0.035  # the point's own path is clear
-    point_only = loop.run(scene, NO_COUPLING, config=ControllerConfig(**POINT_ONLY))
+    point_only = loop.run(scene, NO_COUPLING, config=ControllerConfig(**ARM_POINTS_OFF))
     assert point_only.contact, "without the tool points the wrist should touch the cylinder"
     assert point_only.closest_link in ("lbr_iiwa_link_6", "lbr_iiwa_link_7")
     whole = loop.run(scene, NO_COUPLING)
@@ -149,6 +148,8 @@ def test_tool_points_touch_exactly_when_their_shifted_copies_do():
                      + list(config.housing_point_radii)) - config.barrier_margin
     rng = np.random.default_rng(3)
     for y in rng.uniform([0.4, -0.1, 0.3], [0.6, 0.2, 0.6], (200, 3)):
+        assert obstacles[1].signed_distance(y) == pytest.approx(
+            float(sphere.signed_distance(y)) - config.obstacle_inflation, abs=1e-12)
         for copy, offset, radius in zip(obstacles[2:], offsets, radii):
             assert copy.signed_distance(y) == pytest.approx(float(sphere.signed_distance(y + offset)) - radius,
                                                             abs=1e-9)

@@ -156,11 +156,14 @@ class ControllerConfig:
                                  "(radii >= 0)")
             setattr(self, f"{points}_offsets", offsets.tolist())
             setattr(self, f"{points}_radii", radii.tolist())
-        for name in ("wrist_offset", "upper_arm_length", "forearm_length", "housing_sideways"):
+        for name in ("wrist_offset", "upper_arm_length", "forearm_length"):
             value = float(getattr(self, name))
-            if not math.isfinite(value) or (value < 0 and name != "housing_sideways"):
+            if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
             setattr(self, name, value)
+        self.housing_sideways = float(self.housing_sideways)  # either side of the forearm
+        if not math.isfinite(self.housing_sideways):
+            raise ValueError(f"housing_sideways must be finite, got {self.housing_sideways}")
         finite_vector3(self.shoulder, "shoulder")
         axis = finite_vector3(self.tool_axis, "tool_axis")
         if float(np.linalg.norm(axis)) < 1e-6:
@@ -222,6 +225,7 @@ class ReactiveController:
         self.coupling = coupling if coupling is not None else CouplingParameters().hand_tuned()
         self.registry = ObstacleRegistry(timeout=self._config.obstacle_timeout, estimate_velocity=True)
         self._obstacles = []
+        self._barrier_obstacles = []    # obstacles()[barrier_first:], kept with it
         self._inflated = {}             # id(registry obstacle) -> (it, its inflated copy, its rounded copy)
         self._obstacles_key = None
         self._tool_copies = {}          # id(registry obstacle) -> (it, its copies for the tool points)
@@ -571,6 +575,7 @@ class ReactiveController:
             else:
                 self._obstacles = points + tool
                 self.coupling_obstacles, self.barrier_first = len(self._obstacles), 0
+            self._barrier_obstacles = self._obstacles[self.barrier_first:]
             self._obstacles_key = key
         return self._obstacles
 
@@ -689,9 +694,9 @@ class ReactiveController:
         if a_norm > c.max_acceleration:
             acceleration = acceleration * (c.max_acceleration / a_norm)
             flags |= LimitFlag.ACCELERATION
-        if c.barrier and len(obstacles) > self.barrier_first:
+        if c.barrier and self._barrier_obstacles:
             acceleration, barrier_flags = filter_acceleration(acceleration, self.position, previous_velocity,
-                                                              obstacles[self.barrier_first:], self._barrier_config(),
+                                                              self._barrier_obstacles, self._barrier_config(),
                                                               c.max_acceleration, goal=state.goal_target)
             flags |= barrier_flags
         speed = float(np.sqrt(previous_velocity @ previous_velocity))

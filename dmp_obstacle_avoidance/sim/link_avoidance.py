@@ -31,8 +31,8 @@ the push already under way included, makes the push a feedback on each
 point's outward speed that cannot overshoot: with the task's part alone the
 elbow test pushed so hard that the held end effector moved 10.5 mm. The
 earlier ``N J_i^+ v_i`` (the push mapped through the point's own Jacobian,
-then projected) lost most of it in the projection: on a reach past a box below and beside the forearm it kept 0.3 mm
-where this keeps 39 mm.
+then projected) lost most of it in the projection: on a reach past a box
+below and beside the forearm it kept 0.3 mm where this keeps 39 mm.
 """
 from __future__ import annotations
 

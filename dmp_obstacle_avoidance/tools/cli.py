@@ -312,7 +312,7 @@ def cmd_simulate(args) -> int:
     choice, config = _controller_from(values, args.model)
     if args.no_arm_avoidance:
         for name, value in ARM_POINTS_OFF.items():
-            setattr(config, name, value)
+            setattr(config, name, list(value))
         sim_values["link_avoidance"] = False
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
