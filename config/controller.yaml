@@ -26,6 +26,7 @@ dmp_controller:
     barrier_k0: 100.0           # h'' + k1 h' + k0 h >= 0 (Nguyen & Sreenath 2016), lambda^2 ...
     barrier_k1: 20.0            # ... and 2 lambda: a double pole at -10 /s
     barrier_slide: 1.0          # blocked push -> sliding around the obstacle (no deadlock behind it)
+    barrier_curvature: true     # h'' with its curvature term: the point may curve round the obstacle
     workspace_min: [-0.9, -0.9, 0.05]
     workspace_max: [0.9, 0.9, 1.2]
     ee_timeout: 0.05            # s: stale ee_state -> pause the movement (DMP frozen), brake the setpoint;

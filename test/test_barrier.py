@@ -1,10 +1,13 @@
 """The collision barrier (control.barrier, compiled.barrier) through the controller's tick:
 its guarantee on random scenes with a coupling that pushes *into* the obstacle, no deadlock
 with the goal straight behind an obstacle, no acceleration steps, and no effect far away."""
+import dataclasses
+
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig
+from dmp_obstacle_avoidance.control.barrier import curvature_term
+from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
@@ -99,9 +102,10 @@ def test_far_obstacles_leave_the_movement_alone():
 def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
     """A straight reach passing 6 cm from a box's edge, beyond the 4.5 cm the point keeps: the
     barrier keeps the obstacle's exact growth (the box swept by a ball), which the path only nears
-    (it bends it by 13 mm, braking the approach early); the box grown into a larger box (as the
-    coupling's features see it, and as the barrier does with ``tool_points_coupling``) reaches
-    over the path at the edge and pushes it aside by 36 mm."""
+    (it bends it by 5 mm; 13 mm without the curvature term, braking the approach early); the box
+    grown into a larger box (as the coupling's features see it, and as the barrier does with
+    ``tool_points_coupling``) reaches over the path at the edge and pushes it aside by 23 mm
+    (36 mm without the curvature term)."""
     start, goal = np.array([0.3, 0.0, 0.4]), np.array([0.7, 0.0, 0.4])
     edge = 0.06 / np.sqrt(2.0)  # the box's edge (along x) 6 cm from the path, diagonally below and beside it
     box = Box([0.5, -edge - 0.03, 0.4 - edge - 0.03], [0.1, 0.06, 0.06])
@@ -114,7 +118,7 @@ def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
         n = min(len(run.y), len(free.y))
         deviation[exact] = float(np.linalg.norm(run.y[:n] - free.y[:n], axis=1).max())
         assert float(clearance_along(scene.obstacles[0], run.t, run.y).min()) > 0.045 - 1e-3
-    assert deviation[True] < 0.5 * deviation[False] and deviation[False] > 0.025, deviation
+    assert deviation[True] < 0.5 * deviation[False] and deviation[False] > 0.015, deviation
 
 
 @pytest.mark.parametrize("backend", ["numpy", "compiled"])
@@ -127,3 +131,66 @@ def test_a_moving_obstacle_is_avoided_by_its_relative_velocity(backend):
     clearance = clearance_along(scene.obstacles[0], run.t, run.y)
     assert clearance.min() > 0.04 and run.limit_counts.get("barrier", 0) > 100
     assert np.linalg.norm(run.y[-1] - scene.goal) < 0.01
+
+
+def test_the_curvature_term_is_the_distance_hessian_along_the_velocity():
+    """``u^T (Hess d) u``: ``|u_t|^2 / r`` beside a sphere (its distance's Hessian is
+    ``(I - n n^T) / r``), zero along a box's face and along the normal, and zero within the
+    difference's step of the surface, where it would reach inside."""
+    sphere = Sphere([0.5, 0.0, 0.5], 0.06)
+    y = np.array([0.5, 0.0, 0.65])
+    u = np.array([0.6, 0.2, -0.3])
+    tangential = u[:2] @ u[:2]
+    d = float(sphere.signed_distance(y))
+    assert curvature_term(sphere, y, u, d) == pytest.approx(tangential / 0.15, rel=1e-4)
+    grown = sphere.rounded(0.045)
+    assert curvature_term(grown, y, u, float(grown.signed_distance(y))) == pytest.approx(tangential / 0.15, rel=1e-4)
+    box = Box([0.5, 0.0, 0.5], [0.2, 0.2, 0.1])
+    above = np.array([0.52, 0.01, 0.6])
+    assert abs(curvature_term(box, above, np.array([0.5, -0.3, 0.0]), 0.05)) < 1e-6
+    assert abs(curvature_term(sphere, y, np.array([0.0, 0.0, -1.0]), d)) < 1e-6
+    assert curvature_term(sphere, np.array([0.5, 0.0, 0.5615]), u, 0.0015) == 0.0
+
+
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_with_the_curvature_term_the_point_follows_a_sphere_round(backend):
+    """Head-on past a 6 cm sphere (start, centre and goal on one line). The condition with the
+    curvature term is h'' itself, so the point may curve round the grown sphere as its surface
+    curves away: its path is within 5 % of the shortest way round (tangent, arc, tangent;
+    measured 3.7 %) and it passes within 1 cm of the 5 cm it keeps. With ``n . a`` alone (a
+    sufficient condition) every curve towards the sphere is refused, the point leaves along
+    each tangent and the path is 10 % longer than the shortest, never nearer than 7 cm."""
+    start, goal = np.array([0.5, -0.3, 0.45]), np.array([0.5, 0.3, 0.45])
+    sphere = Sphere([0.5, 0.0, 0.45], 0.06)
+    scene = Scene(start, goal, 1.5, [TimedObstacle(sphere, 0.0)])
+    config = ControllerConfig(backend=backend, **ARM_POINTS_OFF)
+    kept, far = sphere.radius + config.obstacle_inflation + config.barrier_margin, 0.3
+    shortest = 2.0 * np.sqrt(far ** 2 - kept ** 2) + kept * (np.pi - 2.0 * np.arccos(kept / far))
+    overhead, closest = {}, {}
+    for curvature in (True, False):
+        run = rollout_scene(scene, ZERO, config=dataclasses.replace(config, barrier_curvature=curvature))
+        overhead[curvature] = float(np.linalg.norm(np.diff(run.y, axis=0), axis=1).sum()) / shortest - 1.0
+        closest[curvature] = float(clearance_along(scene.obstacles[0], run.t, run.y).min())
+        assert np.linalg.norm(run.y[-1] - goal) < 0.01
+    assert 0.0 <= overhead[True] < 0.05 and 0.045 < closest[True] < 0.06, (overhead, closest)
+    assert overhead[False] > 0.08 and closest[False] > 0.07, (overhead, closest)
+
+
+def test_the_curvature_term_is_kept_for_the_points_that_move_with_the_controlled_point():
+    """The curvature term takes the point's velocity to be the controlled point's. That holds for
+    the controlled point and the tool points (fixed offsets along the held tool axis), whose
+    barrier copies come first and get the term, not for the forearm and housing points, whose
+    offsets turn with the arm."""
+    config = ControllerConfig()
+    c = ReactiveController(config=config)
+    c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
+    c.tick(0.001, 0.001)
+    for k, x in enumerate((0.45, 0.55)):
+        c.upsert_obstacle(("a", k), Sphere([x, 0.0, 0.5], 0.05), 0.0)
+    barrier = c.obstacles()[c.barrier_first:]
+    tool, arm = len(config.tool_point_offsets), len(config.forearm_point_offsets + config.housing_point_offsets)
+    assert c.curvature_rows == 2 * (1 + tool) and len(barrier) == 2 * (1 + tool + arm)
+    tool_radii = sorted(r - config.barrier_margin for r in config.tool_point_radii) * 2
+    assert sorted(ob.rounding for ob in barrier[2:c.curvature_rows]) == sorted(tool_radii)
+    arm_radii = sorted(r - config.barrier_margin for r in config.forearm_point_radii + config.housing_point_radii) * 2
+    assert sorted(ob.rounding for ob in barrier[c.curvature_rows:]) == sorted(arm_radii)

@@ -245,7 +245,7 @@ def test_barrier_filters_agree():
         pob = PackedObstacles(obstacles, pack_coupling(_models()["routed"]))
         acc = a_nominal.copy()
         flags = barrier_filter(acc, y, yd, goal, pob.oi, pob.of, pob.n, config.margin, config.k0, config.k1,
-                               config.slide, ACTIVATION, 10.0)
+                               config.slide, pob.n if config.curvature else 0, ACTIVATION, 10.0)
         np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-9, err_msg=f"trial {trial}")
         assert flags == int(ref_flags), trial
         acted += bool(flags)

@@ -14,6 +14,7 @@ GRADIENT_STEP = 1e-6   # control.barrier.GRADIENT_STEP
 SWEEPS = 30            # control.barrier.SWEEPS
 ACTIVATION = 0.3       # control.barrier.ACTIVATION
 ESCAPE_MIN = 0.02         # control.barrier.ESCAPE_MIN
+CURVATURE_STEP = 1e-3  # control.barrier.CURVATURE_STEP
 F_BARRIER, F_BARRIER_BRAKE = 128, 256
 
 
@@ -49,6 +50,23 @@ def distance_and_normal(kind, row, y, n):
     for j in range(3):
         n[j] /= norm
     return d
+
+
+@njit(cache=True)
+def curvature_term(kind, row, y, u, d):
+    """``control.barrier.curvature_term``: ``u^T (Hess d) u`` by a second difference along ``u``."""
+    speed_squared = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    if d <= 2.0 * CURVATURE_STEP or speed_squared < 1e-18:
+        return 0.0
+    scale = CURVATURE_STEP / math.sqrt(speed_squared)
+    p = np.empty(3)
+    for j in range(3):
+        p[j] = y[j] + scale * u[j]
+    plus = signed_distance(kind, row, p)
+    for j in range(3):
+        p[j] = y[j] - scale * u[j]
+    second = (plus - 2.0 * d + signed_distance(kind, row, p)) / (CURVATURE_STEP * CURVATURE_STEP)
+    return speed_squared * min(max(second, 0.0), 1.0 / d)
 
 
 @njit(cache=True)
@@ -106,14 +124,16 @@ def _project(acc, normals, bounds, m):
 
 
 @njit(cache=True)
-def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, activation, max_acc):
-    """Filter ``acc`` in place; returns the barrier flags."""
+def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curvature_rows, activation, max_acc):
+    """Filter ``acc`` in place; returns the barrier flags. The first ``curvature_rows`` obstacles get
+    the curvature term (``control.barrier.barrier_conditions``)."""
     normals = np.empty((max(n_obs, 1), 3))
     bounds = np.empty(max(n_obs, 1))
     centers = np.empty((max(n_obs, 1), 3))
     m = 0
     violated = False
     n = np.empty(3)
+    relative = np.empty(3)
     for i in range(n_obs):
         # the bounding sphere first: d >= |y - c| - bound, so a far obstacle is skipped without its distance
         gap = math.sqrt((y[0] - of[i, OB_CENTER]) ** 2 + (y[1] - of[i, OB_CENTER + 1]) ** 2
@@ -127,9 +147,12 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, activ
         hdot = 0.0
         na = 0.0
         for j in range(3):
-            hdot += n[j] * (yd[j] - of[i, OB_VELOCITY + j])
+            relative[j] = yd[j] - of[i, OB_VELOCITY + j]
+            hdot += n[j] * relative[j]
             na += n[j] * acc[j]
         b = -k1 * hdot - k0 * h
+        if i < curvature_rows:
+            b -= curvature_term(oi[i, 0], of[i], y, relative, d)
         if na < b:
             violated = True
         for j in range(3):

@@ -13,8 +13,9 @@ import numpy as np
 
 from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
 from dmp_obstacle_avoidance.compiled.barrier import ACTIVATION
-from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_K0, CF_BARRIER_K1,
-                   CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_MAX_JERK, CF_COUPLING_MAX, CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
+from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_CURVATURE,
+                   CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_MAX_JERK, CF_COUPLING_MAX,
+                   CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
                    CF_BARRIER_FIRST, CF_COUPLING_OBSTACLES, CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH,
                    CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
@@ -93,6 +94,7 @@ class CompiledTick:
             self.obstacles = PackedObstacles(obstacles, self.coupling, controller.coupling_obstacles)
         self.cfg[CF_COUPLING_OBSTACLES] = controller.coupling_obstacles
         self.cfg[CF_BARRIER_FIRST] = controller.barrier_first
+        self.cfg[CF_BARRIER_CURVATURE] = controller.curvature_rows if config.barrier_curvature else 0
 
     def _adopt(self, owner, views):
         for name, view in views:

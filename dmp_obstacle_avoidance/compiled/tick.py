@@ -39,7 +39,8 @@ CF_MAX_JERK, CF_BARRIER, CF_BARRIER_MARGIN, CF_BARRIER_K0, CF_BARRIER_K1, CF_BAR
     CF_BARRIER_SLIDE = range(17, 24)
 CF_COUPLING_OBSTACLES = 24  # the first this many obstacles are the coupling's
 CF_BARRIER_FIRST = 25       # the barrier's are the obstacles from this one on
-CF_WIDTH = 26
+CF_BARRIER_CURVATURE = 26   # the first this many barrier rows keep the curvature term of h''
+CF_WIDTH = 27
 
 # limits.LimitFlag bit values, repeated here so the kernel needs no Python objects
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE, F_COUPLING_CLAMP, F_COUPLING_NONFINITE, \
@@ -161,7 +162,8 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
     if cfg[CF_BARRIER] != 0.0 and n_obs > first:
         flags |= barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3],
                                 oi[first:], of[first:], n_obs - first, cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_K0],
-                                cfg[CF_BARRIER_K1], cfg[CF_BARRIER_SLIDE], cfg[CF_BARRIER_ACTIVATION], max_acc)
+                                cfg[CF_BARRIER_K1], cfg[CF_BARRIER_SLIDE], int(cfg[CF_BARRIER_CURVATURE]),
+                                cfg[CF_BARRIER_ACTIVATION], max_acc)
     max_vel = cfg[CF_MAX_VELOCITY]
     speed = math.sqrt(setpoint[3] * setpoint[3] + setpoint[4] * setpoint[4] + setpoint[5] * setpoint[5])
     if speed > 0.0:  # approach the speed limit smoothly (SPEED_LIMIT_GAIN), then clip what is left

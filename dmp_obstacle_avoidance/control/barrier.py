@@ -10,11 +10,23 @@ barrier condition of Nguyen and Sreenath 2016 (see also Ames et al. 2019,
 
     h_i'' + k1 h_i' + k0 h_i >= 0,   h_i' = n_i . (ydot - pdot_i),
 
-with ``n_i = grad d_i``. For a convex obstacle ``d_i`` is convex outside it,
-so ``h_i'' = n_i . a + u^T (Hess d_i) u >= n_i . a`` (obstacle acceleration
-zero): the linear condition ``n_i . a >= b_i = -k1 h_i' - k0 h_i`` is
-sufficient. With ``k1 = 2 lambda, k0 = lambda^2`` (a double pole at
-``-lambda``) and ``h' + lambda h >= 0`` at the start, ``h`` stays >= 0.
+with ``n_i = grad d_i``. With the obstacle's acceleration zero and ``u`` the
+velocity relative to it, ``h_i'' = n_i . a + u^T (Hess d_i) u`` exactly, so the
+condition is linear in the command: ``n_i . a >= b_i = -k1 h_i' - k0 h_i -
+u^T (Hess d_i) u`` (``curvature_term``: a second difference of ``d_i`` along
+``u``). For a convex obstacle ``d_i`` is convex outside it and the curvature
+term is >= 0: it is how fast the surface curves away from a point moving past
+it, which lets the point curve round the obstacle at the clearance it keeps.
+Dropping it (``curvature=False``) leaves ``n_i . a >= -k1 h_i' - k0 h_i``,
+sufficient but conservative: it refuses every curve towards the obstacle, so
+a point sliding past leaves along the tangent and the DMP has to pull it back
+(on the tuning scenes the median detour was 20 % of the path, against 14 %
+with the term). The term takes the point's velocity to be ``yd``: the
+controller keeps it for the controlled point and the tool points (rigid
+offsets along the held tool axis), not for the forearm and housing points,
+whose offsets turn with the arm (``curvature_rows``). With ``k1 = 2 lambda,
+k0 = lambda^2`` (a double pole at ``-lambda``) and ``h' + lambda h >= 0`` at
+the start, ``h`` stays >= 0.
 
 The filtered acceleration is the closest to the nominal one that meets every
 condition: ``min |a - a_nom|^2 s.t. n_i . a >= b_i`` -- the closed-form
@@ -32,7 +44,7 @@ motion, so a goal straight behind an obstacle does not deadlock.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -46,6 +58,8 @@ GRADIENT_STEP = 1e-6
 SWEEPS = 30
 #: Obstacles whose barrier is above this (m) get no condition: far away, it cannot bind.
 ACTIVATION = 0.3
+#: Step (m) of the second difference that gives the distance's curvature along the velocity.
+CURVATURE_STEP = 1e-3
 
 
 #: Below this size of the escape direction (dimensionless), the fallback axes are used.
@@ -61,6 +75,7 @@ class BarrierConfig:
     k0: float = 100.0          # 1/s^2 (lambda^2)
     k1: float = 20.0           # 1/s   (2 lambda)
     slide: float = 1.0         # the blocked push turned into tangential acceleration (0 = pure projection)
+    curvature: bool = True     # keep the u^T (Hess d) u term of h'' (exact), not only n . a (sufficient)
 
 
 def distance_and_normal(obstacle: Obstacle, y: np.ndarray):
@@ -87,11 +102,34 @@ def distance_and_normal(obstacle: Obstacle, y: np.ndarray):
     return d, n / norm
 
 
-def barrier_conditions(obstacles: Sequence[Obstacle], y, yd, config: BarrierConfig, centers=None):
+def curvature_term(obstacle: Obstacle, y, u, d: float) -> float:
+    """``u^T (Hess d) u`` at ``y``: the second difference of the signed distance
+    along ``u`` (the velocity relative to the obstacle), times ``|u|^2``.
+
+    Outside a convex body the distance is convex, so this is >= 0, and at most
+    ``|u_t|^2 / d`` (the distance to the body's nearest point alone curves that
+    much). It is what ``h''`` gains when the point moves past the body: the
+    part of its path that curves away from the surface on its own. Zero
+    within ``CURVATURE_STEP`` of the surface, where the difference would reach
+    inside."""
+    speed_squared = float(u @ u)
+    if d <= 2.0 * CURVATURE_STEP or speed_squared < 1e-18:
+        return 0.0
+    e = CURVATURE_STEP * u / np.sqrt(speed_squared)
+    second = (float(obstacle.signed_distance(y + e)) - 2.0 * d + float(obstacle.signed_distance(y - e))) \
+        / CURVATURE_STEP ** 2
+    return speed_squared * min(max(second, 0.0), 1.0 / d)
+
+
+def barrier_conditions(obstacles: Sequence[Obstacle], y, yd, config: BarrierConfig, centers=None,
+                       curvature_rows: Optional[int] = None):
     """``(normals (m, 3), bounds (m,))`` of the conditions ``n . a >= b``; the
-    obstacles' centres are appended to ``centers`` when it is a list."""
+    obstacles' centres are appended to ``centers`` when it is a list. The
+    curvature term (``config.curvature``) is kept for the first
+    ``curvature_rows`` obstacles (all when ``None``): those whose point moves
+    with ``yd``."""
     normals, bounds = [], []
-    for ob in obstacles:
+    for index, ob in enumerate(obstacles):
         # the bounding sphere first: d >= |y - c| - bound, so a far obstacle is skipped without its distance
         if float(np.sqrt((y - ob.center) @ (y - ob.center))) - ob.bounding_radius - config.margin > ACTIVATION:
             continue
@@ -99,9 +137,13 @@ def barrier_conditions(obstacles: Sequence[Obstacle], y, yd, config: BarrierConf
         h = d - config.margin
         if h > ACTIVATION:
             continue
-        hdot = float(n @ (yd - ob.velocity))
+        relative = yd - ob.velocity
+        hdot = float(n @ relative)
         normals.append(n)
-        bounds.append(-config.k1 * hdot - config.k0 * h)
+        bound = -config.k1 * hdot - config.k0 * h
+        if config.curvature and (curvature_rows is None or index < curvature_rows):
+            bound -= curvature_term(ob, y, relative, d)
+        bounds.append(bound)
         if centers is not None:
             centers.append(ob.center)
     return np.array(normals).reshape(-1, 3), np.array(bounds)
@@ -151,7 +193,7 @@ def escape_tangent(n, y, center, goal) -> np.ndarray:
 
 
 def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config: BarrierConfig,
-                        max_acceleration: float, goal=None):
+                        max_acceleration: float, goal=None, curvature_rows: Optional[int] = None):
     """``(acceleration, LimitFlag)``: the barrier-filtered command.
 
     Where a condition binds, the push it blocks (``b_i - n_i . a_nominal``)
@@ -165,7 +207,7 @@ def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config:
         return a_nominal, LimitFlag.NONE
     y, yd = np.asarray(y, float), np.asarray(yd, float)
     centers = []
-    normals, bounds = barrier_conditions(obstacles, y, yd, config, centers)
+    normals, bounds = barrier_conditions(obstacles, y, yd, config, centers, curvature_rows)
     if len(bounds) == 0 or np.all(normals @ a_nominal >= bounds):
         return a_nominal, LimitFlag.NONE
     start = a_nominal

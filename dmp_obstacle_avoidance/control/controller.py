@@ -97,6 +97,8 @@ class ControllerConfig:
     barrier_k0: float = 100.0           # 1/s^2: h'' + k1 h' + k0 h >= 0 (lambda^2 of a double pole)
     barrier_k1: float = 20.0            # 1/s (2 lambda)
     barrier_slide: float = 1.0          # blocked push turned into sliding along the obstacle (no deadlock)
+    barrier_curvature: bool = True      # the barrier counts how the surface curves away (exact h'';
+                                        # the controlled point and the tool points)
     max_jerk: float = 1000.0            # m/s^3: clip on the acceleration's change per tick; 0 = none
     # The tool and wrist as spheres along the tool axis (the controlled point itself is the first,
     # with radius obstacle_inflation); defaults cover the iiwa's flange (link 7) and wrist (link 6).
@@ -146,6 +148,7 @@ class ControllerConfig:
         if self.feature_source not in ("dmp", "measured"):
             raise ValueError(f"feature_source must be 'dmp' or 'measured', got {self.feature_source!r}")
         self.barrier = bool(self.barrier)
+        self.barrier_curvature = bool(self.barrier_curvature)
         self.tool_points_coupling = bool(self.tool_points_coupling)
         for points in ("tool_point", "forearm_point", "housing_point"):
             offsets = np.asarray(getattr(self, f"{points}_offsets"), float).reshape(-1)
@@ -241,6 +244,7 @@ class ReactiveController:
         self._near_version = 0
         self.coupling_obstacles = 0     # the first this many of obstacles() are the coupling's
         self.barrier_first = 0          # the barrier's are obstacles()[barrier_first:]
+        self.curvature_rows = 0         # the first this many of the barrier's get its curvature term
         self.mode = Mode.WAITING
         self.reason = Reason.NO_STATE
         self.state = None               # DMPState of the running (or paused) movement
@@ -565,16 +569,22 @@ class ReactiveController:
                                                             center=ob.center - offset)))
                 self._tool_copies[id(ob)] = (ob, copies)
             points = [grown for _, grown, _ in self._inflated.values()]
-            tool = [copy for _, copies in self._tool_copies.values() for _, _, copy in copies]
+            # the tool points' copies first: those points move rigidly with the controlled point, so
+            # the barrier's curvature term (along the controlled point's velocity) holds for them too
+            n_tool = len(c.tool_point_offsets)
+            rigid = [copy for _, copies in self._tool_copies.values() for _, _, copy in copies[:n_tool]]
+            tool = rigid + [copy for _, copies in self._tool_copies.values() for _, _, copy in copies[n_tool:]]
             if exact:
                 # the coupling's features see the grown shape (its surface and ray points are exact); the
                 # barrier keeps the point out of the exact one, which is smaller at edges and corners
                 rounded = [body for _, _, body in self._inflated.values()]
                 self._obstacles = points + rounded + tool
                 self.coupling_obstacles = self.barrier_first = len(points)
+                self.curvature_rows = len(rounded) + len(rigid)
             else:
                 self._obstacles = points + tool
                 self.coupling_obstacles, self.barrier_first = len(self._obstacles), 0
+                self.curvature_rows = len(points) + len(rigid)
             self._barrier_obstacles = self._obstacles[self.barrier_first:]
             self._obstacles_key = key
         return self._obstacles
@@ -697,7 +707,8 @@ class ReactiveController:
         if c.barrier and self._barrier_obstacles:
             acceleration, barrier_flags = filter_acceleration(acceleration, self.position, previous_velocity,
                                                               self._barrier_obstacles, self._barrier_config(),
-                                                              c.max_acceleration, goal=state.goal_target)
+                                                              c.max_acceleration, goal=state.goal_target,
+                                                              curvature_rows=self.curvature_rows)
             flags |= barrier_flags
         speed = float(np.sqrt(previous_velocity @ previous_velocity))
         if speed > 0.0:  # approach the speed limit smoothly (SPEED_LIMIT_GAIN), then clip what is left
@@ -726,7 +737,7 @@ class ReactiveController:
     def _barrier_config(self) -> BarrierConfig:
         c = self._config
         return BarrierConfig(enabled=c.barrier, margin=c.barrier_margin, k0=c.barrier_k0, k1=c.barrier_k1,
-                             slide=c.barrier_slide)
+                             slide=c.barrier_slide, curvature=c.barrier_curvature)
 
     def _moving_step_compiled(self, dt: float) -> int:
         return self._compiled.step(self, dt)

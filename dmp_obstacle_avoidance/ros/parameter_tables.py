@@ -114,6 +114,10 @@ CONTROLLER = _table(
     P("barrier_k1", 20.0, "barrier gain k1 (2 lambda)", "1/s", (0.0, 1e3), live=True),
     P("barrier_slide", 1.0, "share of the push the barrier blocks that becomes sliding along the obstacle "
       "(towards the goal; no deadlock behind an obstacle); 0 = the plain projection", "", (0.0, 10.0), live=True),
+    P("barrier_curvature", True, "the barrier's condition keeps the curvature term u^T (Hess d) u of h'' (exact "
+      "for convex obstacles: the point may curve round an obstacle as its surface curves away) for the "
+      "controlled point and the tool points, which move with it; false = n . a alone, sufficient, but it "
+      "flings the point off along each tangent", live=True),
     P("workspace_min", [-0.9, -0.9, 0.05], "workspace box lower corner", "m", (-5.0, 5.0), length=3, live=True),
     P("workspace_max", [0.9, 0.9, 1.2], "workspace box upper corner", "m", (-5.0, 5.0), length=3, live=True),
     P("ee_timeout", 0.05, "pause the movement when ee_state is older (the setpoint brakes to rest at "
