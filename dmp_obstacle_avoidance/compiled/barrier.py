@@ -130,6 +130,12 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curva
     normals = np.empty((max(n_obs, 1), 3))
     bounds = np.empty(max(n_obs, 1))
     centers = np.empty((max(n_obs, 1), 3))
+    # rows whose curvature term is still owed, with their obstacle and distance: the term only lowers a
+    # bound, so a row the nominal command meets without it needs it only if some row binds
+    owed_row = np.empty(max(n_obs, 1), np.int64)
+    owed_obstacle = np.empty(max(n_obs, 1), np.int64)
+    owed_distance = np.empty(max(n_obs, 1))
+    n_owed = 0
     m = 0
     violated = False
     n = np.empty(3)
@@ -152,7 +158,11 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curva
             na += n[j] * acc[j]
         b = -k1 * hdot - k0 * h
         if i < curvature_rows:
-            b -= curvature_term(oi[i, 0], of[i], y, relative, d)
+            if na < b:
+                b -= curvature_term(oi[i, 0], of[i], y, relative, d)
+            else:
+                owed_row[n_owed], owed_obstacle[n_owed], owed_distance[n_owed] = m, i, d
+                n_owed += 1
         if na < b:
             violated = True
         for j in range(3):
@@ -162,6 +172,11 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curva
         m += 1
     if not violated:
         return 0
+    for k in range(n_owed):
+        i = owed_obstacle[k]
+        for j in range(3):
+            relative[j] = yd[j] - of[i, OB_VELOCITY + j]
+        bounds[owed_row[k]] -= curvature_term(oi[i, 0], of[i], y, relative, owed_distance[k])
     nominal = acc.copy()
     if slide > 0.0:
         tangent = np.empty(3)
