@@ -135,8 +135,8 @@ def test_a_moving_obstacle_is_avoided_by_its_relative_velocity(backend):
 
 def test_the_curvature_term_is_the_distance_hessian_along_the_velocity():
     """``u^T (Hess d) u``: ``|u_t|^2 / r`` beside a sphere (its distance's Hessian is
-    ``(I - n n^T) / r``), zero along a box's face and along the normal, and zero within the
-    difference's step of the surface, where it would reach inside."""
+    ``(I - n n^T) / r``), zero along a box's face and along the normal, and zero within twice the
+    difference's step of the surface, where it would reach near or inside it."""
     sphere = Sphere([0.5, 0.0, 0.5], 0.06)
     y = np.array([0.5, 0.0, 0.65])
     u = np.array([0.6, 0.2, -0.3])

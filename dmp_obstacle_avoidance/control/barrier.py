@@ -108,10 +108,10 @@ def curvature_term(obstacle: Obstacle, y, u, d: float) -> float:
 
     Outside a convex body the distance is convex, so this is >= 0, and at most
     ``|u_t|^2 / d`` (the distance to the body's nearest point alone curves that
-    much). It is what ``h''`` gains when the point moves past the body: the
-    part of its path that curves away from the surface on its own. Zero
-    within ``CURVATURE_STEP`` of the surface, where the difference would reach
-    inside."""
+    much; the difference is capped at ``1 / d``). It is what ``h''`` gains when
+    the point moves past the body: the part of its path that curves away from
+    the surface on its own. Zero within twice ``CURVATURE_STEP`` of the
+    surface, where the difference would reach near or inside it."""
     speed_squared = float(u @ u)
     if d <= 2.0 * CURVATURE_STEP or speed_squared < 1e-18:
         return 0.0
