@@ -130,12 +130,10 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curva
     normals = np.empty((max(n_obs, 1), 3))
     bounds = np.empty(max(n_obs, 1))
     centers = np.empty((max(n_obs, 1), 3))
-    # rows whose curvature term is still owed, with their obstacle and distance: the term only lowers a
-    # bound, so a row the nominal command meets without it needs it only if some row binds
-    owed_row = np.empty(max(n_obs, 1), np.int64)
-    owed_obstacle = np.empty(max(n_obs, 1), np.int64)
-    owed_distance = np.empty(max(n_obs, 1))
-    n_owed = 0
+    # per row, the obstacle whose curvature term is still owed (-1: none) and its distance: the term only
+    # lowers a bound, so a row the nominal command meets without it needs it only if some row binds
+    owed = np.empty(max(n_obs, 1), np.int64)
+    distances = np.empty(max(n_obs, 1))
     m = 0
     violated = False
     n = np.empty(3)
@@ -157,12 +155,12 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curva
             hdot += n[j] * relative[j]
             na += n[j] * acc[j]
         b = -k1 * hdot - k0 * h
+        owed[m], distances[m] = -1, d
         if i < curvature_rows:
             if na < b:
                 b -= curvature_term(oi[i, 0], of[i], y, relative, d)
             else:
-                owed_row[n_owed], owed_obstacle[n_owed], owed_distance[n_owed] = m, i, d
-                n_owed += 1
+                owed[m] = i
         if na < b:
             violated = True
         for j in range(3):
@@ -172,11 +170,12 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curva
         m += 1
     if not violated:
         return 0
-    for k in range(n_owed):
-        i = owed_obstacle[k]
-        for j in range(3):
-            relative[j] = yd[j] - of[i, OB_VELOCITY + j]
-        bounds[owed_row[k]] -= curvature_term(oi[i, 0], of[i], y, relative, owed_distance[k])
+    for r in range(m):
+        i = owed[r]
+        if i >= 0:
+            for j in range(3):
+                relative[j] = yd[j] - of[i, OB_VELOCITY + j]
+            bounds[r] -= curvature_term(oi[i, 0], of[i], y, relative, distances[r])
     nominal = acc.copy()
     if slide > 0.0:
         tangent = np.empty(3)
