@@ -6,6 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.control.barrier import curvature_term
 from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
@@ -102,10 +103,10 @@ def test_far_obstacles_leave_the_movement_alone():
 def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
     """A straight reach passing 6 cm from a box's edge, beyond the 4.5 cm the point keeps: the
     barrier keeps the obstacle's exact growth (the box swept by a ball), which the path only nears
-    (it bends it by 5 mm; 13 mm without the curvature term, braking the approach early); the box
-    grown into a larger box (as the coupling's features see it, and as the barrier does with
-    ``tool_points_coupling``) reaches over the path at the edge and pushes it aside by 23 mm
-    (36 mm without the curvature term)."""
+    (it strays 1.2 mm from the free path; 4.7 mm without the barrier's slow-down); the box grown
+    into a larger box (as the coupling's features see it, and as the barrier does with
+    ``tool_points_coupling``) reaches over the path at the edge and pushes it aside by 10 mm
+    (20 mm without the slow-down)."""
     start, goal = np.array([0.3, 0.0, 0.4]), np.array([0.7, 0.0, 0.4])
     edge = 0.06 / np.sqrt(2.0)  # the box's edge (along x) 6 cm from the path, diagonally below and beside it
     box = Box([0.5, -edge - 0.03, 0.4 - edge - 0.03], [0.1, 0.06, 0.06])
@@ -115,10 +116,10 @@ def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
     for exact in (True, False):
         config = ControllerConfig(backend=backend, tool_points_coupling=not exact, **ARM_POINTS_OFF)
         run = rollout_scene(scene, ZERO, config=config)
-        n = min(len(run.y), len(free.y))
-        deviation[exact] = float(np.linalg.norm(run.y[:n] - free.y[:n], axis=1).max())
+        # how far the path strays from the free one, whatever the timing (the barrier slows the DMP down)
+        deviation[exact] = float(np.linalg.norm(run.y[:, None] - free.y[None, ::5], axis=2).min(axis=1).max())
         assert float(clearance_along(scene.obstacles[0], run.t, run.y).min()) > 0.045 - 1e-3
-    assert deviation[True] < 0.5 * deviation[False] and deviation[False] > 0.015, deviation
+    assert deviation[True] < 0.5 * deviation[False] and deviation[False] > 0.006, deviation
 
 
 @pytest.mark.parametrize("backend", ["numpy", "compiled"])
@@ -159,11 +160,12 @@ def test_with_the_curvature_term_the_point_follows_a_sphere_round(backend):
     curves away: its path is within 5 % of the shortest way round (tangent, arc, tangent;
     measured 3.7 %) and it passes within 1 cm of the 5 cm it keeps. With ``n . a`` alone (a
     sufficient condition) every curve towards the sphere is refused, the point leaves along
-    each tangent and the path is 10 % longer than the shortest, never nearer than 7 cm."""
+    each tangent and the path is 10 % longer than the shortest, never nearer than 7 cm. (The
+    barrier's slow-down is off, to see the term alone: with it the two read 3.6 and 6.1 %.)"""
     start, goal = np.array([0.5, -0.3, 0.45]), np.array([0.5, 0.3, 0.45])
     sphere = Sphere([0.5, 0.0, 0.45], 0.06)
     scene = Scene(start, goal, 1.5, [TimedObstacle(sphere, 0.0)])
-    config = ControllerConfig(backend=backend, **ARM_POINTS_OFF)
+    config = ControllerConfig(backend=backend, barrier_slowdown=1.0, **ARM_POINTS_OFF)
     kept, far = sphere.radius + config.obstacle_inflation + config.barrier_margin, 0.3
     shortest = 2.0 * np.sqrt(far ** 2 - kept ** 2) + kept * (np.pi - 2.0 * np.arccos(kept / far))
     overhead, closest = {}, {}
@@ -194,3 +196,29 @@ def test_the_curvature_term_is_kept_for_the_points_that_move_with_the_controlled
     assert sorted(ob.rounding for ob in barrier[2:c.curvature_rows]) == sorted(tool_radii)
     arm_radii = sorted(r - config.barrier_margin for r in config.forearm_point_radii + config.housing_point_radii) * 2
     assert sorted(ob.rounding for ob in barrier[c.curvature_rows:]) == sorted(arm_radii)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_the_barrier_slows_the_dmp_down_and_the_release_is_gentle(backend):
+    """Head-on past a 6 cm sphere. While the barrier slides the point round, the DMP's velocity
+    and the point's part ways; at the release the DMP's damping closes the gap within ~40 ms:
+    7.8 m/s^2 there without the slow-down. With ``tau`` doubled while the barrier acts and
+    returning over 0.1 s, that peak is 1.9 m/s^2 (measured), the path is no longer, and the
+    movement still settles at its goal, later (2.1 s against 1.7)."""
+    start, goal = np.array([0.5, -0.3, 0.45]), np.array([0.5, 0.3, 0.45])
+    scene = Scene(start, goal, 1.5, [TimedObstacle(Sphere([0.5, 0.0, 0.45], 0.06), 0.0)])
+    config = ControllerConfig(backend=backend, **ARM_POINTS_OFF)
+    assert config.barrier_slowdown == 2.0
+    runs = {slowdown: rollout_scene(scene, ZERO, config=dataclasses.replace(config, barrier_slowdown=slowdown))
+            for slowdown in (1.0, 2.0)}
+    peak, length = {}, {}
+    for slowdown, run in runs.items():
+        acting = (run.limit_flags & LimitFlag.BARRIER) != 0
+        assert acting.sum() > 100 and np.all(run.time_scale[acting] == slowdown)
+        assert run.time_scale[-1] < 1.01 and np.isfinite(run.reached_at)
+        assert np.linalg.norm(run.y[-1] - goal) < 0.01
+        assert float(clearance_along(scene.obstacles[0], run.t, run.y).min()) > 0.045 - 1e-3
+        peak[slowdown] = float(np.linalg.norm(run.ydd, axis=1).max())
+        length[slowdown] = float(np.linalg.norm(np.diff(run.y, axis=0), axis=1).sum())
+    assert peak[2.0] < 0.4 * peak[1.0] and peak[1.0] > 5.0, peak
+    assert length[2.0] < 1.01 * length[1.0] and runs[2.0].reached_at > runs[1.0].reached_at

@@ -45,6 +45,29 @@ def test_temporal_scaling(bump_demo):
     assert np.linalg.norm(slow.y[1000] - base.y[500]) < 0.005 * amplitude
 
 
+def test_time_scale_slows_a_running_movement_as_a_longer_tau(bump_demo):
+    """``DMPState.time_scale`` (the barrier's slow-down) integrates with ``tau * time_scale``: half-way
+    through, switching it to 2 continues exactly as a movement of twice the tau from that state, with
+    the velocity continuous (``z = tau ydot`` is formed from the state)."""
+    from dmp_obstacle_avoidance.dmp.temporal_coupling import slowed_time_scale
+    t, y = bump_demo
+    dmp = DMP().fit(t, y)
+    scaled, longer = dmp.start(), None
+    for k in range(1000):
+        if k == 500:
+            longer = scaled.copy()
+            longer.tau, scaled.time_scale = 2.0 * scaled.tau, 2.0
+            velocity = scaled.yd.copy()
+        dmp.step(scaled, 0.001)
+        if longer is not None:
+            dmp.step(longer, 0.001)
+            if k == 500:
+                assert np.linalg.norm(scaled.yd - velocity) < 0.01 * np.linalg.norm(velocity)
+    assert np.array_equal(scaled.y, longer.y) and scaled.x == longer.x
+    assert slowed_time_scale(1.3, True, 2.0, 0.1, 0.001) == 2.0
+    assert slowed_time_scale(2.0, False, 2.0, 0.1, 0.1) == pytest.approx(1.0 + np.exp(-1.0))
+
+
 def test_spatial_generalisation_and_zero_length(bump_demo):
     t, y = bump_demo
     dmp = DMP().fit(t, y)

@@ -14,12 +14,13 @@ import numpy as np
 from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
 from dmp_obstacle_avoidance.compiled.barrier import ACTIVATION
 from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_CURVATURE,
-                   CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_MAX_JERK, CF_COUPLING_MAX,
+                   CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_BARRIER_SLOWDOWN,
+                   CF_BARRIER_SLOWDOWN_RETURN, CF_MAX_JERK, CF_COUPLING_MAX,
                    CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
                    CF_BARRIER_FIRST, CF_COUPLING_OBSTACLES, CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH,
                    CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
-                   ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD, moving_tick)
+                   ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_TIME_SCALE, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD, moving_tick)
 
 _STATE_FIELDS = (("y", ST_Y), ("yd", ST_YD), ("ydd", ST_YDD), ("goal", ST_GOAL),
                  ("goal_target", ST_GOAL_TARGET), ("y0", ST_Y0))
@@ -87,6 +88,8 @@ class CompiledTick:
             cfg[CF_BARRIER_K1] = config.barrier_k1
             cfg[CF_BARRIER_ACTIVATION] = ACTIVATION
             cfg[CF_BARRIER_SLIDE] = config.barrier_slide
+            cfg[CF_BARRIER_SLOWDOWN] = config.barrier_slowdown
+            cfg[CF_BARRIER_SLOWDOWN_RETURN] = config.barrier_slowdown_return
             self._needs_measured = config.feature_source == "measured" or config.phase_stop_gain > 0
         obstacles = controller.obstacles()
         if obstacles is not self._obstacle_list:
@@ -110,7 +113,7 @@ class CompiledTick:
         self._adopt(state, self._state_views)
         self._adopt(controller, self._setpoint_views)
         st = self.state
-        st[ST_X], st[ST_T], st[ST_TAU] = state.x, state.t, state.tau
+        st[ST_X], st[ST_T], st[ST_TAU], st[ST_TIME_SCALE] = state.x, state.t, state.tau, state.time_scale
         if self._needs_measured:
             self.measured[0:3] = controller.measured_position
             self.measured[3:6] = controller.measured_velocity
@@ -119,7 +122,7 @@ class CompiledTick:
         flags = moving_tick(d.weights, d.centers, d.widths, d.params, st, self.setpoint, self.measured, self.cfg,
                             c.mi, c.mf, c.mk, c.mb, c.mk3, c.mW, o.oi, o.of, o.osurf, o.n,
                             self.out, c.phi, self.scratch, d.psi)
-        state.x, state.t = float(st[ST_X]), float(st[ST_T])
+        state.x, state.t, state.time_scale = float(st[ST_X]), float(st[ST_T]), float(st[ST_TIME_SCALE])
         controller.last_coupling = self.out.copy()
         return flags
 
@@ -134,7 +137,8 @@ class CompiledTick:
         state[ST_Y:ST_Y + 3] = (0.3, 0.0, 0.5)
         state[ST_YD:ST_YD + 3] = (0.2, 0.0, 0.0)
         state[ST_GOAL:ST_GOAL + 3] = state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3] = (0.7, 0.0, 0.5)
-        state[ST_X], state[ST_TAU] = 1.0, 1.0
+        state[ST_X], state[ST_TAU], state[ST_TIME_SCALE] = 1.0, 1.0, 1.0
+        cfg[CF_BARRIER_SLOWDOWN], cfg[CF_BARRIER_SLOWDOWN_RETURN] = 2.0, 0.1
         cfg[CF_DT], cfg[CF_MAX_VELOCITY], cfg[CF_MAX_ACCELERATION] = 0.001, 1.0, 10.0
         cfg[CF_COUPLING_OBSTACLES], cfg[CF_BARRIER_FIRST] = len(obstacles), 0
         cfg[CF_WORKSPACE_MIN:CF_WORKSPACE_MIN + 3], cfg[CF_WORKSPACE_MAX:CF_WORKSPACE_MAX + 3] = -2.0, 2.0

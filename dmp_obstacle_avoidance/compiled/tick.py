@@ -22,12 +22,14 @@ import math
 from numba import njit
 
 from dmp_obstacle_avoidance.common.limits import SPEED_LIMIT_GAIN
-from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
+from dmp_obstacle_avoidance.compiled.barrier import F_BARRIER, barrier_filter
 from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
+from dmp_obstacle_avoidance.dmp.temporal_coupling import slowed_time_scale
 
 ST_Y, ST_YD, ST_YDD, ST_GOAL, ST_GOAL_TARGET, ST_Y0 = 0, 3, 6, 9, 12, 15
 ST_X, ST_T, ST_TAU = 18, 19, 20
-ST_WIDTH = 21
+ST_TIME_SCALE = 21  # DMPState.time_scale: the DMP integrates with tau * this
+ST_WIDTH = 22
 
 DP_ALPHA_Z, DP_BETA_Z, DP_ALPHA_X, DP_ALPHA_GOAL, DP_AMPLITUDE, DP_SUBSTEPS = range(6)
 DP_WIDTH = 6
@@ -40,11 +42,15 @@ CF_MAX_JERK, CF_BARRIER, CF_BARRIER_MARGIN, CF_BARRIER_K0, CF_BARRIER_K1, CF_BAR
 CF_COUPLING_OBSTACLES = 24  # the first this many obstacles are the coupling's
 CF_BARRIER_FIRST = 25       # the barrier's are the obstacles from this one on
 CF_BARRIER_CURVATURE = 26   # the first this many barrier rows keep the curvature term of h''
-CF_WIDTH = 27
+CF_BARRIER_SLOWDOWN, CF_BARRIER_SLOWDOWN_RETURN = 27, 28
+CF_WIDTH = 29
 
 # limits.LimitFlag bit values, repeated here so the kernel needs no Python objects
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE, F_COUPLING_CLAMP, F_COUPLING_NONFINITE, \
     F_GOAL_REACHED, F_JERK = 1, 2, 4, 8, 16, 32, 64, 512
+
+#: ``dmp.temporal_coupling.slowed_time_scale``, compiled: one definition for both ticks
+time_scale_step = njit(cache=True)(slowed_time_scale)
 
 
 @njit(cache=True)
@@ -52,7 +58,7 @@ def dmp_step(dmp_w, dmp_c, dmp_h, dmp_p, state, dt, coupling, phase_gain, y_meas
     """``DMP.step`` on the packed state (eq. 3.1-3.3, phase stopping eq. 3.2)."""
     n_sub = int(dmp_p[DP_SUBSTEPS])
     h = dt / n_sub
-    tau = state[ST_TAU]
+    tau = state[ST_TAU] * state[ST_TIME_SCALE]
     az, bz, ax, ag = dmp_p[DP_ALPHA_Z], dmp_p[DP_BETA_Z], dmp_p[DP_ALPHA_X], dmp_p[DP_ALPHA_GOAL]
     n_dims, n_basis = dmp_w.shape
     for _ in range(n_sub):
@@ -164,6 +170,8 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
                                 oi[first:], of[first:], n_obs - first, cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_K0],
                                 cfg[CF_BARRIER_K1], cfg[CF_BARRIER_SLIDE], int(cfg[CF_BARRIER_CURVATURE]),
                                 cfg[CF_BARRIER_ACTIVATION], max_acc)
+    state[ST_TIME_SCALE] = time_scale_step(state[ST_TIME_SCALE], (flags & F_BARRIER) != 0,
+                                           cfg[CF_BARRIER_SLOWDOWN], cfg[CF_BARRIER_SLOWDOWN_RETURN], dt)
     max_vel = cfg[CF_MAX_VELOCITY]
     speed = math.sqrt(setpoint[3] * setpoint[3] + setpoint[4] * setpoint[4] + setpoint[5] * setpoint[5])
     if speed > 0.0:  # approach the speed limit smoothly (SPEED_LIMIT_GAIN), then clip what is left

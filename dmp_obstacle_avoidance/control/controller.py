@@ -34,6 +34,7 @@ from dmp_obstacle_avoidance.control.coupling_factory import DEFAULT_GAMMA, Coupl
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.coupling.models import CouplingModel
 from dmp_obstacle_avoidance.dmp import DMP
+from dmp_obstacle_avoidance.dmp.temporal_coupling import slowed_time_scale
 from dmp_obstacle_avoidance.geometry.registry import ObstacleRegistry
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 
@@ -99,6 +100,8 @@ class ControllerConfig:
     barrier_slide: float = 1.0          # blocked push turned into sliding along the obstacle (no deadlock)
     barrier_curvature: bool = True      # the barrier counts how the surface curves away (exact h'';
                                         # the controlled point and the tool points)
+    barrier_slowdown: float = 2.0       # the DMP's tau is multiplied by this while the barrier acts (1 = off)
+    barrier_slowdown_return: float = 0.1  # s: time constant of tau's return once the barrier lets go
     max_jerk: float = 1000.0            # m/s^3: clip on the acceleration's change per tick; 0 = none
     # The tool and wrist as spheres along the tool axis (the controlled point itself is the first,
     # with radius obstacle_inflation); defaults cover the iiwa's flange (link 7) and wrist (link 6).
@@ -128,7 +131,7 @@ class ControllerConfig:
 
     def validate(self) -> "ControllerConfig":
         for name in ("movement_duration", "max_velocity", "max_acceleration", "ee_timeout", "max_dt",
-                     "goal_tolerance", "settle_speed", "influence_band"):
+                     "goal_tolerance", "settle_speed", "influence_band", "barrier_slowdown_return"):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
@@ -139,6 +142,9 @@ class ControllerConfig:
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
             setattr(self, name, value)
+        self.barrier_slowdown = float(self.barrier_slowdown)
+        if not (math.isfinite(self.barrier_slowdown) and self.barrier_slowdown >= 1.0):
+            raise ValueError(f"barrier_slowdown must be finite and >= 1, got {self.barrier_slowdown}")
         if 0 < self.influence_radius < self.influence_band:
             raise ValueError("influence_band must not exceed influence_radius")
         lo, hi = np.asarray(self.workspace_min, float), np.asarray(self.workspace_max, float)
@@ -710,6 +716,8 @@ class ReactiveController:
                                                               c.max_acceleration, goal=state.goal_target,
                                                               curvature_rows=self.curvature_rows)
             flags |= barrier_flags
+        state.time_scale = slowed_time_scale(state.time_scale, bool(flags & LimitFlag.BARRIER),
+                                             c.barrier_slowdown, c.barrier_slowdown_return, dt)
         speed = float(np.sqrt(previous_velocity @ previous_velocity))
         if speed > 0.0:  # approach the speed limit smoothly (SPEED_LIMIT_GAIN), then clip what is left
             along = float(acceleration @ previous_velocity) / speed

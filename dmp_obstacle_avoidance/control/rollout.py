@@ -30,6 +30,7 @@ class Rollout:
     limit_flags: np.ndarray    # (T,) LimitFlag bits of each tick
     reached_at: float          # s: when the movement settled at its goal (inf: it did not)
     limit_counts: dict = field(default_factory=dict)
+    time_scale: Optional[np.ndarray] = None  # (T,) the DMP's tau multiplier after each tick (barrier_slowdown)
 
 
 def rollout_scene(scene: Scene, coupling=None, dmp=None, config: Optional[ControllerConfig] = None,
@@ -53,7 +54,7 @@ def rollout_scene(scene: Scene, coupling=None, dmp=None, config: Optional[Contro
     start = np.asarray(scene.start, float)
     controller.update_measurement(start, np.zeros(3), 0.0)
     controller.set_goal(scene.goal, 0.0, force=True)
-    t, y, yd, ydd, ct, flags = [0.0], [start], [np.zeros(3)], [np.zeros(3)], [np.zeros(3)], [0]
+    t, y, yd, ydd, ct, flags, scale = [0.0], [start], [np.zeros(3)], [np.zeros(3)], [np.zeros(3)], [0], [1.0]
     present = {}
     reached = np.inf
     for i in range(1, n_max + 1):
@@ -74,8 +75,9 @@ def rollout_scene(scene: Scene, coupling=None, dmp=None, config: Optional[Contro
         ydd.append(sp.acceleration)
         ct.append(sp.coupling)
         flags.append(sp.limit_flags)
+        scale.append(controller.state.time_scale if controller.state is not None else 1.0)
         if controller.mode is Mode.HOLDING and controller.reason is Reason.GOAL_REACHED:
             reached = now
             break
     return Rollout(np.array(t), np.array(y), np.array(yd), np.array(ydd), np.array(ct), np.array(flags),
-                   reached, dict(controller.limit_counts))
+                   reached, dict(controller.limit_counts), np.array(scale))

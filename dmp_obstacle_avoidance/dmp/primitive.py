@@ -66,6 +66,9 @@ class DMPState:
 
     ``goal`` is the attractor the transformation system uses now; ``goal_target``
     is where it is heading when the goal filter is on (see ``DMP.retarget``).
+    ``time_scale`` (>= 1) slows the movement down online: ``DMP.step`` integrates
+    with ``tau * time_scale`` (``dmp.temporal_coupling``); ``tau`` itself stays the
+    movement's nominal duration.
     """
 
     y: np.ndarray
@@ -77,11 +80,12 @@ class DMPState:
     goal: np.ndarray
     goal_target: np.ndarray
     tau: float
+    time_scale: float = 1.0
 
     def copy(self) -> "DMPState":
         return DMPState(self.y.copy(), self.yd.copy(), self.ydd.copy(), self.x, self.t,
                         self.y0.copy(), self.goal.copy(), self.goal_target.copy(),
-                        self.tau)
+                        self.tau, self.time_scale)
 
 
 def derivatives(t: np.ndarray, y: np.ndarray, window_s: float = 0.05,
@@ -325,7 +329,7 @@ class DMP:
             return state
         alpha_phase = self.alpha_phase if alpha_phase is None else float(alpha_phase)
         h = dt / self.n_substeps
-        tau = state.tau
+        tau = state.tau * state.time_scale
         for _ in range(self.n_substeps):
             x = state.x
             np.subtract(x, self.centers, out=self._psi)

@@ -258,6 +258,8 @@ class DmpControllerNode(Node):
             "limits_hit": ",".join(f"{k}={v}" for k, v in sorted(c.limit_counts.items())),
             "last_limits": ",".join(sp.limits) if sp is not None else "",
             "barrier_active": str(sp is not None and bool(sp.limit_flags & LimitFlag.BARRIER)).lower(),
+            # the DMP's tau multiplier: barrier_slowdown while the barrier acts, back to 1 after
+            "time_scale": f"{c.state.time_scale:.3f}" if c.state is not None else "1.000",
             "backend": c.backend,
             "rate_hz": f"{self.values['rate_hz']:.1f}", "achieved_rate_hz": f"{self.achieved_rate:.1f}",
             **self.loop.summary(),

@@ -118,6 +118,11 @@ CONTROLLER = _table(
       "for convex obstacles: the point may curve round an obstacle as its surface curves away) for the "
       "controlled point and the tool points, which move with it; false = n . a alone, sufficient, but it "
       "flings the point off along each tangent", live=True),
+    P("barrier_slowdown", 2.0, "the DMP's tau is multiplied by this while the barrier changes the command "
+      "(temporal coupling: a slower DMP pulls the point back onto its path more gently once the barrier "
+      "lets go, and its phase waits while the point goes round); 1 = off", "", (1.0, 10.0), live=True),
+    P("barrier_slowdown_return", 0.1, "time constant of tau's return to nominal once the barrier lets go",
+      "s", (0.001, 10.0), live=True),
     P("workspace_min", [-0.9, -0.9, 0.05], "workspace box lower corner", "m", (-5.0, 5.0), length=3, live=True),
     P("workspace_max", [0.9, 0.9, 1.2], "workspace box upper corner", "m", (-5.0, 5.0), length=3, live=True),
     P("ee_timeout", 0.05, "pause the movement when ee_state is older (the setpoint brakes to rest at "
