@@ -21,7 +21,11 @@ with the obstacle and goal error < 1 cm), contacts, goal misses, minimum
 clearance, median / p90 path overhead (path length over the nominal path's),
 median / p90 peak acceleration, NaN runs; ``avoidance_goal_free`` repeats the
 figures over the fair scenes whose goal the inflated tool can reach (the
-obstacle never within inflation + margin of it). ``overhead_lower_bound`` is, per
+obstacle never within inflation + margin of it), ``avoidance_arm_goal_free``
+over those whose goal the shipped controller's whole model of the arm can
+reach (``arm_model_clearance_at_goal``: with the setpoint at the goal every
+tool, forearm and housing point is clear of the obstacle, else the barrier
+stops short by design). ``overhead_lower_bound`` is, per
 scene, the shortest path around the obstacle's inscribed sphere grown by the
 tool's inflation and the barrier margin (static, at its appearance pose):
 no avoidance that keeps the inflated tool clear can do better.
@@ -72,7 +76,7 @@ import time
 import numpy as np
 from _common import emit
 
-from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import SHAPES, TUNING_SEED, clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
@@ -227,9 +231,32 @@ def run_scene(item):
     # can the inflated tool be at the goal at all? (an obstacle 3-4.5 cm from it: the barrier stops short)
     later = np.linspace(timed.appear, 2.0 * rs.scene.duration + 1.0, 80)
     goal_free = float(clearance_along(timed, later, np.repeat(rs.scene.goal[None], len(later), 0)).min()) >= inflation
+    arm_goal_free = goal_free and arm_model_clearance_at_goal(rs.scene, later) >= 0.0
     for row in rows.values():
-        row["goal_free"] = goal_free
+        row["goal_free"], row["arm_goal_free"] = goal_free, arm_goal_free
     return rs_index, rs.shape, rs.fair, bound, rows
+
+
+def arm_model_clearance_at_goal(scene, times, config=None) -> float:
+    """The barrier's least ``h = d - margin`` with the setpoint at the goal, over all its rows
+    (the controlled point and the shipped tool, forearm and housing points, placed for the goal)
+    and over ``times``: below 0 the shipped controller's own model of the arm cannot be at that
+    goal, so its barrier stops short of it (a goal miss by design, as for ``goal_free``)."""
+    config = config or ControllerConfig()
+    controller = ReactiveController(dmp=_STATE.get("dmp"), coupling=CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)),
+                                    config=config)
+    goal, timed = np.asarray(scene.goal, float), scene.obstacles[0]
+    controller.update_measurement(goal, np.zeros(3), 0.0)
+    controller.tick(0.001, 0.001)  # the arm points placed for the setpoint at the goal
+    least = np.inf
+    for t in (times if np.any(timed.obstacle.velocity) else times[:1]):
+        ob = timed.at(float(t))
+        if ob is None:
+            continue
+        controller.upsert_obstacle(("scene", 0), ob, float(t))
+        rows = controller.obstacles()[controller.barrier_first:]
+        least = min(least, min(float(row.signed_distance(goal)) for row in rows) - config.barrier_margin)
+    return least
 
 
 SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "link avoidance off (tool points on)")
@@ -456,6 +483,8 @@ def main():
         emit("avoidance", configuration=name, seed=args.seed, **summary([r[4][name] for r in fair]))
         emit("avoidance_goal_free", configuration=name, seed=args.seed,
              **summary([r[4][name] for r in fair if r[4][name]["goal_free"]]))
+        emit("avoidance_arm_goal_free", configuration=name, seed=args.seed,
+             **summary([r[4][name] for r in fair if r[4][name]["arm_goal_free"]]))
         for kind in SHAPES:
             emit("avoidance_by_shape", configuration=name, shape=kind,
                  **summary([r[4][name] for r in fair if r[1] == kind]))

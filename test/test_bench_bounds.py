@@ -1,7 +1,8 @@
 """The bounds ``bench/bench_avoidance.py`` reports. Against issue 13's targets: the overhead
 bound, exact for a sphere, never longer than a path that really goes round, tighter than the
 inscribed sphere for a long box; the acceleration bound, the braking deceleration head-on.
-Against issue 14's: the --sim upper bound's flange and reach tests."""
+Against issue 14's: the --sim upper bound's flange and reach tests. The offline split of the
+goals the shipped arm model can be at."""
 import importlib.util
 import sys
 from pathlib import Path
@@ -9,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig
 from dmp_obstacle_avoidance.control.random_scenes import RandomScene
 from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
 from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere
@@ -115,3 +117,20 @@ def test_the_acceleration_bound_is_the_braking_deceleration_head_on():
     assert bench.acceleration_lower_bound(rs, 0.01) == pytest.approx(1.0 / (2 * 0.02), rel=1e-3)
     away = RandomScene(scene, t, START - np.outer(t, [1.0, 0.0, 0.0]), True, 0.03)
     assert bench.acceleration_lower_bound(away, 0.0) == 0.0
+
+
+def test_a_goal_is_blocked_for_the_arm_model_when_a_tool_point_there_would_be_inside_the_obstacle():
+    """A 3 cm sphere 10 cm above a flange-down goal: the inflated tool (4.5 cm) is clear of it at the
+    goal, the tool points up its axis are not, so the shipped controller's barrier stops short of
+    that goal; with the controlled point alone, or the sphere 12 cm beside the goal, it is free."""
+    goal = np.array([0.55, 0.0, 0.45])
+    times = np.linspace(0.0, 3.0, 4)
+    above = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.0, 0.0, 0.10], 0.03), 0.0)])
+    beside = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.12, 0.0, 0.0], 0.03), 0.0)])
+    assert bench.arm_model_clearance_at_goal(above, times) < -0.02
+    assert bench.arm_model_clearance_at_goal(above, times, ControllerConfig(**ARM_POINTS_OFF)) == \
+        pytest.approx(0.10 - 0.03 - 0.04 - 0.005, abs=1e-3)
+    assert bench.arm_model_clearance_at_goal(beside, times) > 0.02
+    moving = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.12, 0.0, 0.10], 0.03,
+                                                           velocity=[-0.04, 0.0, 0.0]), 0.0)])
+    assert bench.arm_model_clearance_at_goal(moving, times[:1]) > 0.0 > bench.arm_model_clearance_at_goal(moving, times)
