@@ -27,7 +27,8 @@ dmp_controller:
     barrier_k1: 20.0            # ... and 2 lambda: a double pole at -10 /s
     barrier_slide: 1.0          # blocked push -> sliding around the obstacle (no deadlock behind it)
     barrier_curvature: true     # h'' with its curvature term: the point may curve round the obstacle
-    barrier_slowdown: 2.0       # tau x this while the barrier acts: a gentler return to the path; 1 = off
+    barrier_slowdown: 1.0       # tau x this while the barrier acts: a gentler return to the path; 1 = off
+    barrier_slowdown_correction: 0.0  # m/s^2: the barrier's change of the command that slows it fully (0: any)
     barrier_slowdown_return: 0.1  # s: tau's return to nominal once the barrier lets go
     workspace_min: [-0.9, -0.9, 0.05]
     workspace_max: [0.9, 0.9, 1.2]

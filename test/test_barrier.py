@@ -103,10 +103,10 @@ def test_far_obstacles_leave_the_movement_alone():
 def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
     """A straight reach passing 6 cm from a box's edge, beyond the 4.5 cm the point keeps: the
     barrier keeps the obstacle's exact growth (the box swept by a ball), which the path only nears
-    (it strays 1.2 mm from the free path; 4.7 mm without the barrier's slow-down); the box grown
+    (it strays 4.7 mm from the free path; 1.2 mm with ``barrier_slowdown: 2``); the box grown
     into a larger box (as the coupling's features see it, and as the barrier does with
-    ``tool_points_coupling``) reaches over the path at the edge and pushes it aside by 10 mm
-    (20 mm without the slow-down)."""
+    ``tool_points_coupling``) reaches over the path at the edge and pushes it aside by 20 mm
+    (10 mm with the slow-down)."""
     start, goal = np.array([0.3, 0.0, 0.4]), np.array([0.7, 0.0, 0.4])
     edge = 0.06 / np.sqrt(2.0)  # the box's edge (along x) 6 cm from the path, diagonally below and beside it
     box = Box([0.5, -edge - 0.03, 0.4 - edge - 0.03], [0.1, 0.06, 0.06])
@@ -161,7 +161,8 @@ def test_with_the_curvature_term_the_point_follows_a_sphere_round(backend):
     measured 3.7 %) and it passes within 1 cm of the 5 cm it keeps. With ``n . a`` alone (a
     sufficient condition) every curve towards the sphere is refused, the point leaves along
     each tangent and the path is 10 % longer than the shortest, never nearer than 7 cm. (The
-    barrier's slow-down is off, to see the term alone: with it the two read 3.6 and 6.1 %.)"""
+    barrier's slow-down, off by default, stays off to see the term alone: with it the two read 3.6
+    and 6.1 %.)"""
     start, goal = np.array([0.5, -0.3, 0.45]), np.array([0.5, 0.3, 0.45])
     sphere = Sphere([0.5, 0.0, 0.45], 0.06)
     scene = Scene(start, goal, 1.5, [TimedObstacle(sphere, 0.0)])
@@ -202,13 +203,15 @@ def test_the_curvature_term_is_kept_for_the_points_that_move_with_the_controlled
 def test_the_barrier_slows_the_dmp_down_and_the_release_is_gentle(backend):
     """Head-on past a 6 cm sphere. While the barrier slides the point round, the DMP's velocity
     and the point's part ways; at the release the DMP's damping closes the gap within ~40 ms:
-    7.8 m/s^2 there without the slow-down. With ``tau`` doubled while the barrier acts and
-    returning over 0.1 s, that peak is 1.9 m/s^2 (measured), the path is no longer, and the
-    movement still settles at its goal, later (2.1 s against 1.7)."""
+    7.8 m/s^2 there without the slow-down (the default). With ``barrier_slowdown: 2`` (``tau``
+    doubled while the barrier acts, returning over 0.1 s) that peak is 1.9 m/s^2 (measured),
+    the path is no longer, and the movement still settles at its goal, later (2.1 s against
+    1.7). With ``barrier_slowdown_correction: 5`` the slow-down follows the size of the
+    barrier's correction: in between."""
     start, goal = np.array([0.5, -0.3, 0.45]), np.array([0.5, 0.3, 0.45])
     scene = Scene(start, goal, 1.5, [TimedObstacle(Sphere([0.5, 0.0, 0.45], 0.06), 0.0)])
     config = ControllerConfig(backend=backend, **ARM_POINTS_OFF)
-    assert config.barrier_slowdown == 2.0
+    assert config.barrier_slowdown == 1.0 and config.barrier_slowdown_correction == 0.0
     runs = {slowdown: rollout_scene(scene, ZERO, config=dataclasses.replace(config, barrier_slowdown=slowdown))
             for slowdown in (1.0, 2.0)}
     peak, length = {}, {}
@@ -222,3 +225,8 @@ def test_the_barrier_slows_the_dmp_down_and_the_release_is_gentle(backend):
         length[slowdown] = float(np.linalg.norm(np.diff(run.y, axis=0), axis=1).sum())
     assert peak[2.0] < 0.4 * peak[1.0] and peak[1.0] > 5.0, peak
     assert length[2.0] < 1.01 * length[1.0] and runs[2.0].reached_at > runs[1.0].reached_at
+    graded = rollout_scene(scene, ZERO, config=dataclasses.replace(config, barrier_slowdown=2.0,
+                                                                   barrier_slowdown_correction=5.0))
+    acting = (graded.limit_flags & LimitFlag.BARRIER) != 0
+    assert 1.0 < graded.time_scale[acting].min() < graded.time_scale[acting].max() <= 2.0
+    assert peak[2.0] < float(np.linalg.norm(graded.ydd, axis=1).max()) < peak[1.0]

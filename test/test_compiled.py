@@ -253,14 +253,20 @@ def test_barrier_filters_agree():
     assert acted > 100 and braked > 5  # both branches compared
 
 
-def test_controller_backends_agree_with_the_barrier():
+@pytest.mark.parametrize("slowdown", [{}, {"barrier_slowdown": 2.0},
+                                      {"barrier_slowdown": 2.0, "barrier_slowdown_correction": 5.0}])
+def test_controller_backends_agree_with_the_barrier(slowdown):
+    """With the barrier's slow-down too: the same time scale, so the same phase, in both ticks."""
     rng = np.random.default_rng(1)
     ob = random_obstacle(rng, "sphere", center=np.array([0.5, 0.0, 0.52]))
-    runs = _run_pair(_models()["routed"], lambda i: {("s", 0): ob} if i == 300 else {}, barrier=True)
+    runs = _run_pair(_models()["routed"], lambda i: {("s", 0): ob} if i == 300 else {}, barrier=True, **slowdown)
     a, b = runs
     assert sum(bool(x[4] & 128) for x in a) > 100  # the barrier bound for a while
+    # once the barrier binds, 1e-12 differences in C_t are amplified along its switching: 1e-8 m. A
+    # slow-down graded by the barrier's correction feeds that correction back into tau every tick,
+    # which amplifies them further (measured: 3e-8 m, 4e-7 m/s, phase 2e-8)
+    scale = 10.0 if slowdown.get("barrier_slowdown_correction") else 1.0
     for i, (x, y) in enumerate(zip(a, b)):
-        # once the barrier binds, 1e-12 differences in C_t are amplified along its switching: 1e-8 m
-        np.testing.assert_allclose(x[0], y[0], rtol=0, atol=1e-8, err_msg=f"tick {i}")
-        np.testing.assert_allclose(x[1], y[1], rtol=0, atol=1e-7, err_msg=f"tick {i}")
-        assert x[5] == y[5]
+        np.testing.assert_allclose(x[0], y[0], rtol=0, atol=1e-8 * scale, err_msg=f"tick {i}")
+        np.testing.assert_allclose(x[1], y[1], rtol=0, atol=1e-7 * scale, err_msg=f"tick {i}")
+        assert x[5] == y[5] and x[6] == pytest.approx(y[6], abs=1e-8 * scale), f"tick {i}"

@@ -64,8 +64,11 @@ def test_time_scale_slows_a_running_movement_as_a_longer_tau(bump_demo):
             if k == 500:
                 assert np.linalg.norm(scaled.yd - velocity) < 0.01 * np.linalg.norm(velocity)
     assert np.array_equal(scaled.y, longer.y) and scaled.x == longer.x
-    assert slowed_time_scale(1.3, True, 2.0, 0.1, 0.001) == 2.0
-    assert slowed_time_scale(2.0, False, 2.0, 0.1, 0.1) == pytest.approx(1.0 + np.exp(-1.0))
+    assert slowed_time_scale(1.3, 6.0, 2.0, 5.0, 0.1, 0.001) == 2.0      # a correction past the full one
+    assert slowed_time_scale(1.0, 2.5, 2.0, 5.0, 0.1, 0.001) == 1.5      # half of it: half the slow-down
+    assert slowed_time_scale(1.0, 0.1, 2.0, 0.0, 0.1, 0.001) == 2.0      # full_correction 0: any change
+    assert slowed_time_scale(1.9, 2.5, 2.0, 5.0, 0.1, 0.001) > 1.89      # never faster than the decay
+    assert slowed_time_scale(2.0, 0.0, 2.0, 5.0, 0.1, 0.1) == pytest.approx(1.0 + np.exp(-1.0))
 
 
 def test_spatial_generalisation_and_zero_length(bump_demo):

@@ -15,7 +15,7 @@ from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, P
 from dmp_obstacle_avoidance.compiled.barrier import ACTIVATION
 from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_CURVATURE,
                    CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_BARRIER_SLOWDOWN,
-                   CF_BARRIER_SLOWDOWN_RETURN, CF_MAX_JERK, CF_COUPLING_MAX,
+                   CF_BARRIER_SLOWDOWN_CORRECTION, CF_BARRIER_SLOWDOWN_RETURN, CF_MAX_JERK, CF_COUPLING_MAX,
                    CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
                    CF_BARRIER_FIRST, CF_COUPLING_OBSTACLES, CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH,
@@ -90,6 +90,7 @@ class CompiledTick:
             cfg[CF_BARRIER_SLIDE] = config.barrier_slide
             cfg[CF_BARRIER_SLOWDOWN] = config.barrier_slowdown
             cfg[CF_BARRIER_SLOWDOWN_RETURN] = config.barrier_slowdown_return
+            cfg[CF_BARRIER_SLOWDOWN_CORRECTION] = config.barrier_slowdown_correction
             self._needs_measured = config.feature_source == "measured" or config.phase_stop_gain > 0
         obstacles = controller.obstacles()
         if obstacles is not self._obstacle_list:

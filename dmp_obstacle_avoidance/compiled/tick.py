@@ -42,8 +42,8 @@ CF_MAX_JERK, CF_BARRIER, CF_BARRIER_MARGIN, CF_BARRIER_K0, CF_BARRIER_K1, CF_BAR
 CF_COUPLING_OBSTACLES = 24  # the first this many obstacles are the coupling's
 CF_BARRIER_FIRST = 25       # the barrier's are the obstacles from this one on
 CF_BARRIER_CURVATURE = 26   # the first this many barrier rows keep the curvature term of h''
-CF_BARRIER_SLOWDOWN, CF_BARRIER_SLOWDOWN_RETURN = 27, 28
-CF_WIDTH = 29
+CF_BARRIER_SLOWDOWN, CF_BARRIER_SLOWDOWN_RETURN, CF_BARRIER_SLOWDOWN_CORRECTION = 27, 28, 29
+CF_WIDTH = 30
 
 # limits.LimitFlag bit values, repeated here so the kernel needs no Python objects
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE, F_COUPLING_CLAMP, F_COUPLING_NONFINITE, \
@@ -165,13 +165,20 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
             acc[j] = acc[j] * (max_acc / a_norm)
         flags |= F_ACCELERATION
     first = min(n_obs, int(cfg[CF_BARRIER_FIRST]))
+    correction = 0.0
     if cfg[CF_BARRIER] != 0.0 and n_obs > first:
-        flags |= barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3],
+        nominal = scratch[6:9]
+        nominal[:] = acc
+        barrier_flags = barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3],
                                 oi[first:], of[first:], n_obs - first, cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_K0],
                                 cfg[CF_BARRIER_K1], cfg[CF_BARRIER_SLIDE], int(cfg[CF_BARRIER_CURVATURE]),
                                 cfg[CF_BARRIER_ACTIVATION], max_acc)
-    state[ST_TIME_SCALE] = time_scale_step(state[ST_TIME_SCALE], (flags & F_BARRIER) != 0,
-                                           cfg[CF_BARRIER_SLOWDOWN], cfg[CF_BARRIER_SLOWDOWN_RETURN], dt)
+        flags |= barrier_flags
+        if barrier_flags & F_BARRIER:
+            correction = math.sqrt((acc[0] - nominal[0]) ** 2 + (acc[1] - nominal[1]) ** 2
+                                   + (acc[2] - nominal[2]) ** 2)
+    state[ST_TIME_SCALE] = time_scale_step(state[ST_TIME_SCALE], correction, cfg[CF_BARRIER_SLOWDOWN],
+                                           cfg[CF_BARRIER_SLOWDOWN_CORRECTION], cfg[CF_BARRIER_SLOWDOWN_RETURN], dt)
     max_vel = cfg[CF_MAX_VELOCITY]
     speed = math.sqrt(setpoint[3] * setpoint[3] + setpoint[4] * setpoint[4] + setpoint[5] * setpoint[5])
     if speed > 0.0:  # approach the speed limit smoothly (SPEED_LIMIT_GAIN), then clip what is left

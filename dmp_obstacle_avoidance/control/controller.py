@@ -100,7 +100,9 @@ class ControllerConfig:
     barrier_slide: float = 1.0          # blocked push turned into sliding along the obstacle (no deadlock)
     barrier_curvature: bool = True      # the barrier counts how the surface curves away (exact h'';
                                         # the controlled point and the tool points)
-    barrier_slowdown: float = 2.0       # the DMP's tau is multiplied by this while the barrier acts (1 = off)
+    barrier_slowdown: float = 1.0       # the DMP's tau is multiplied by this while the barrier acts (1 = off)
+    barrier_slowdown_correction: float = 0.0  # m/s^2: the barrier's change of the command that slows it fully
+                                              # (0: any change)
     barrier_slowdown_return: float = 0.1  # s: time constant of tau's return once the barrier lets go
     max_jerk: float = 1000.0            # m/s^3: clip on the acceleration's change per tick; 0 = none
     # The tool and wrist as spheres along the tool axis (the controlled point itself is the first,
@@ -137,7 +139,7 @@ class ControllerConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
             setattr(self, name, value)
         for name in ("obstacle_timeout", "phase_stop_gain", "obstacle_inflation", "retarget_radius",
-                     "influence_radius", "barrier_margin", "barrier_k0", "barrier_k1", "barrier_slide", "max_jerk"):
+                     "influence_radius", "barrier_margin", "barrier_k0", "barrier_k1", "barrier_slide", "max_jerk", "barrier_slowdown_correction"):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
@@ -710,14 +712,19 @@ class ReactiveController:
         if a_norm > c.max_acceleration:
             acceleration = acceleration * (c.max_acceleration / a_norm)
             flags |= LimitFlag.ACCELERATION
+        correction = 0.0
         if c.barrier and self._barrier_obstacles:
+            nominal = acceleration
             acceleration, barrier_flags = filter_acceleration(acceleration, self.position, previous_velocity,
                                                               self._barrier_obstacles, self._barrier_config(),
                                                               c.max_acceleration, goal=state.goal_target,
                                                               curvature_rows=self.curvature_rows)
             flags |= barrier_flags
-        state.time_scale = slowed_time_scale(state.time_scale, bool(flags & LimitFlag.BARRIER),
-                                             c.barrier_slowdown, c.barrier_slowdown_return, dt)
+            if barrier_flags & LimitFlag.BARRIER:
+                change = acceleration - nominal
+                correction = float(np.sqrt(change @ change))
+        state.time_scale = slowed_time_scale(state.time_scale, correction, c.barrier_slowdown,
+                                             c.barrier_slowdown_correction, c.barrier_slowdown_return, dt)
         speed = float(np.sqrt(previous_velocity @ previous_velocity))
         if speed > 0.0:  # approach the speed limit smoothly (SPEED_LIMIT_GAIN), then clip what is left
             along = float(acceleration @ previous_velocity) / speed

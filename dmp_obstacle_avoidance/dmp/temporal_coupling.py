@@ -12,19 +12,29 @@ damping closes that gap within ~2 tau / alpha_z (40 ms for a 1 s movement),
 which is the peak acceleration of an avoidance. A slower DMP closes it more
 gently and its phase waits while the point goes round. ``ydot`` is continuous
 across a change of ``tau``, since ``z = tau * ydot`` is formed from the state.
+
+The price is the movement's timing: it no longer follows the demonstrated
+one wherever the barrier acts, so the controller ships it off
+(``barrier_slowdown: 1``; README "Performance" has the measurements).
 """
 from __future__ import annotations
 
 import math
 
 
-def slowed_time_scale(scale: float, acting: bool, slowdown: float, return_time: float, dt: float) -> float:
+def slowed_time_scale(scale: float, correction: float, slowdown: float, full_correction: float,
+                      return_time: float, dt: float) -> float:
     """The DMP's ``tau`` multiplier after a tick of ``dt`` seconds.
 
-    ``slowdown`` while the barrier acts on the tick (``acting``); else it decays
-    to 1 as ``1 + (scale - 1) exp(-dt / return_time)``. Plain scalar
-    arithmetic, so ``compiled.tick`` compiles this same function.
+    ``correction`` is how much the barrier changed the commanded acceleration on
+    the tick (m/s^2; 0 when it did not act). The multiplier rises at once to
+    ``1 + (slowdown - 1) min(1, correction / full_correction)`` (any correction
+    when ``full_correction`` is 0) and decays to 1 as ``1 + (scale - 1)
+    exp(-dt / return_time)``. Plain scalar arithmetic, so ``compiled.tick``
+    compiles this same function.
     """
-    if acting:
-        return slowdown
-    return 1.0 + (scale - 1.0) * math.exp(-dt / return_time)
+    decayed = 1.0 + (scale - 1.0) * math.exp(-dt / return_time)
+    if correction <= 0.0:
+        return decayed
+    share = 1.0 if full_correction <= 0.0 else min(1.0, correction / full_correction)
+    return max(decayed, 1.0 + (slowdown - 1.0) * share)

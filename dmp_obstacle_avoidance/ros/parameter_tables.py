@@ -118,9 +118,13 @@ CONTROLLER = _table(
       "for convex obstacles: the point may curve round an obstacle as its surface curves away) for the "
       "controlled point and the tool points, which move with it; false = n . a alone, sufficient, but it "
       "flings the point off along each tangent", live=True),
-    P("barrier_slowdown", 2.0, "the DMP's tau is multiplied by this while the barrier changes the command "
+    P("barrier_slowdown", 1.0, "the DMP's tau is multiplied by this while the barrier changes the command "
       "(temporal coupling: a slower DMP pulls the point back onto its path more gently once the barrier "
-      "lets go, and its phase waits while the point goes round); 1 = off", "", (1.0, 10.0), live=True),
+      "lets go, and its phase waits while the point goes round; but the movement's timing departs from the "
+      "demonstrations'); 1 = off", "", (1.0, 10.0), live=True),
+    P("barrier_slowdown_correction", 0.0, "the barrier's change of the commanded acceleration at which the "
+      "slow-down is full (a smaller change slows in proportion, so a barrier that barely acts keeps the "
+      "movement's timing); 0 = full at any change", "m/s^2", (0.0, 100.0), live=True),
     P("barrier_slowdown_return", 0.1, "time constant of tau's return to nominal once the barrier lets go",
       "s", (0.001, 10.0), live=True),
     P("workspace_min", [-0.9, -0.9, 0.05], "workspace box lower corner", "m", (-5.0, 5.0), length=3, live=True),
