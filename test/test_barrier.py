@@ -116,7 +116,7 @@ def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
     for exact in (True, False):
         config = ControllerConfig(backend=backend, tool_points_coupling=not exact, **ARM_POINTS_OFF)
         run = rollout_scene(scene, ZERO, config=config)
-        # how far the path strays from the free one, whatever the timing (the barrier slows the DMP down)
+        # how far the path strays from the free one, whatever the timing (barrier_slowdown changes it)
         deviation[exact] = float(np.linalg.norm(run.y[:, None] - free.y[None, ::5], axis=2).min(axis=1).max())
         assert float(clearance_along(scene.obstacles[0], run.t, run.y).min()) > 0.045 - 1e-3
     assert deviation[True] < 0.5 * deviation[False] and deviation[False] > 0.006, deviation

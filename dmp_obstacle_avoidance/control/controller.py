@@ -139,7 +139,8 @@ class ControllerConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
             setattr(self, name, value)
         for name in ("obstacle_timeout", "phase_stop_gain", "obstacle_inflation", "retarget_radius",
-                     "influence_radius", "barrier_margin", "barrier_k0", "barrier_k1", "barrier_slide", "max_jerk", "barrier_slowdown_correction"):
+                     "influence_radius", "barrier_margin", "barrier_k0", "barrier_k1", "barrier_slide", "max_jerk",
+                     "barrier_slowdown_correction"):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")

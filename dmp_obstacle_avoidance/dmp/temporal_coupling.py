@@ -5,8 +5,9 @@ over a longer ``tau`` is slower, with the spring ``alpha_z beta_z / tau^2`` and
 the damping ``alpha_z / tau`` that pulls the velocity back to the DMP's own
 both weaker (temporal scaling, Ijspeert et al. 2013).
 The controller multiplies ``tau`` by ``slowdown`` while the collision barrier
-changes the command, and lets it return with a first-order lag once the
-barrier lets go. Why: while the barrier slides the point round an obstacle
+changes the command (or by a share of it that grows with the barrier's
+correction), and lets it return with a first-order lag once the barrier
+lets go. Why: while the barrier slides the point round an obstacle
 the DMP's velocity and the point's part ways; at the release the DMP's
 damping closes that gap within ~2 tau / alpha_z (40 ms for a 1 s movement),
 which is the peak acceleration of an avoidance. A slower DMP closes it more
