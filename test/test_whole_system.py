@@ -3,6 +3,7 @@ processes over DDS (own ROS_DOMAIN_ID, localhost), recorded by ``DemoSystem``.""
 import time
 from contextlib import contextmanager
 
+import pytest
 import numpy as np
 
 from dmp_obstacle_avoidance.tools.system_run import ANALYSED_TOPICS, DemoSystem, analyse
@@ -72,7 +73,7 @@ def _killed_while_moving(tmp_path, node: str):
     """The system mid-movement, ``node`` SIGKILLed, 1.5 s recorded after it: ``(system, kill time ns)``.
     Recording first and judging after matters: decoding while spinning delays the receive stamps."""
     with DemoSystem("sphere_mid_motion", "learnt", log_dir=tmp_path, domain=unique_domain(),
-                    topics=ANALYSED_TOPICS) as system:
+                    topics=ANALYSED_TOPICS + ("/joint_states",)) as system:
         system.wait_ready({"/ee_state": "iiwa_sim", "/status": "dmp_controller", "/iiwa_sim/status": "iiwa_sim"})
         system.start_scenario()
         assert system.spin_until(lambda: system.scenario_time() >= 0.3, 60.0), "the scenario did not start"
@@ -93,8 +94,13 @@ def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_pat
         assert stale is not None and stale <= 0.1, seen
         assert holding is not None and holding <= 0.1, seen
 
+        # A restarted driver finds the arm where it stopped, not at q_init: at q_init this scene's
+        # sphere (there from 0.5 s) holds the flange 1.1 cm deep, which once in ~70 runs kept the
+        # restarted arm from the goal.
+        stopped = system.recorder.latest("/joint_states").position
         restarted = time.monotonic_ns()
-        system.supervisor.start("iiwa_sim", system.commands["iiwa_sim"])
+        system.supervisor.start("iiwa_sim", system.commands["iiwa_sim"] +
+                                ["-p", "q_init:=[" + ",".join(f"{q:.6f}" for q in stopped) + "]"])
         goal = system.scene.goal
 
         def at_goal():  # one message decoded per check: cheap next to the 1 kHz stream
@@ -103,7 +109,12 @@ def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_pat
             p = system.recorder.latest("/ee_state").pose.pose.position
             return np.linalg.norm([p.x - goal[0], p.y - goal[1], p.z - goal[2]]) < 0.01
 
-        assert system.spin_until(at_goal, 60.0), "the controller did not resume to the goal"
+        if not system.spin_until(at_goal, 60.0):
+            p = system.recorder.latest("/ee_state").pose.pose.position
+            last = {kv.key: kv.value for kv in system.recorder.latest("/status").values}
+            sim = {kv.key: kv.value for kv in system.recorder.latest("/iiwa_sim/status").values}
+            pytest.fail(f"the controller did not resume to the goal: ee at {[p.x, p.y, p.z]}, controller "
+                        f"{last['mode']} ({last['reason']}, limits {last['limits_hit']}), sim {sim['mode']}")
         resumed = [v for t, v in ((t, {kv.key: kv.value for kv in m.values})
                                   for t, m in system.recorder.decoded("/status")) if t * 1e9 >= restarted]
         assert any(v["mode"] == "moving" for v in resumed)
