@@ -3,8 +3,8 @@ processes over DDS (own ROS_DOMAIN_ID, localhost), recorded by ``DemoSystem``.""
 import time
 from contextlib import contextmanager
 
-import pytest
 import numpy as np
+import pytest
 
 from dmp_obstacle_avoidance.tools.system_run import ANALYSED_TOPICS, DemoSystem, analyse
 from ros_helpers import unique_domain
