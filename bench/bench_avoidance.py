@@ -44,6 +44,15 @@ to stay clear. ``tool_acceleration_bound`` (``acceleration_lower_bound``) is the
 least peak acceleration that can keep the tool clear from the nominal state at
 the appearance: its p90, and the share of fair scenes where it exceeds 5 m/s^2.
 
+What the point's judge does not see: ``avoidance_arm_ceiling`` asks the real
+arm (PyBullet's link shapes, the shipped simulator's IK) whether it can hold
+each fair scene's goal at all with the tool pointing down
+(``arm_clearance_at_goal_any_posture``: its own posture, then sampled elbow
+swivels and tool yaws). Where every posture has a link more than the goal
+tolerance inside the obstacle throughout the settling window, no controller that
+keeps the arm clear can succeed: ``success_upper_bound_arm_clear`` is the share of
+the others, and ``avoidance_arm_feasible`` repeats the figures over them.
+
 Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--workers 2]``
 (the controller defaults were tuned on ``random_scenes.TUNING_SEED`` only).
 
@@ -314,6 +323,79 @@ def _flange_blocked_at_goal(loop, scene, tolerance=0.01) -> bool:
     return blocked
 
 
+def _window(scene, count=12):
+    """The settling window's times, ``[duration, 2 duration + 1]``, from the obstacle's appearance on."""
+    return np.linspace(max(scene.duration, scene.obstacles[0].appear), 2.0 * scene.duration + 1.0, count)
+
+
+def _arm_clearance_over_window(sim, scene) -> float:
+    """The arm as placed: its links' largest clearance to the obstacle over the settling window (the
+    obstacle absent at one of its times: inf)."""
+    timed, best = scene.obstacles[0], -np.inf
+    for t in _window(scene):
+        ob = timed.at(float(t))
+        if ob is None:
+            best = np.inf
+            break
+        sim.set_obstacles({"goal": ob})
+        best = max(best, float(sim.world.closest_link(0.2)[0]))
+    sim.set_obstacles({})
+    return best
+
+
+def _yawed(rotation, yaw: float) -> list:
+    """``rotation`` turned by ``yaw`` about its own z axis (the tool's axis), as (x, y, z, w)."""
+    import pinocchio as pin
+    return pin.Quaternion(rotation @ pin.exp3(np.array([0.0, 0.0, yaw]))).coeffs().tolist()
+
+
+def arm_clearance_at_goal_any_posture(loop, scene, samples: int = 30, tolerance: float = 0.01, seed: int = 0):
+    """``(own, any)``: the real arm (PyBullet's link shapes) at rest with the end effector at the goal and the tool
+    pointing down: the largest clearance of its links to the obstacle over the settling window
+    (``_window``) and over the arm's postures. The postures are the IK's own (``place_at``) and, while
+    none is clearer than ``-tolerance``, up to ``samples`` more: each from a random start posture,
+    which its null space is pulled towards (the elbow's swivel), with the tool turned by a random yaw
+    about its axis; a posture the IK cannot bring within 2 mm and 0.01 rad of the pose is skipped.
+
+    Below ``-tolerance``, every posture tried has a link inside the obstacle by more than the goal
+    tolerance, at every time of the window: no arm that keeps its links clear, the tool pointing
+    down, holds the end effector within the tolerance of that goal. Links 6 and 7 move with the tool's
+    pose, up to that yaw (PyBullet's penetration depth is the least translation that frees them), so
+    for them the sample covers the postures; for links 1-5 the swivel is sampled. ``own`` is the IK's
+    own posture's clearance alone."""
+    import pinocchio as pin
+    sim = loop.simulator
+    goal = np.asarray(scene.goal, float)
+    down = sim.ik.rotation_target.copy()
+    sim.place_at(goal)
+    own = best = _arm_clearance_over_window(sim, scene)
+    rng = np.random.default_rng(seed)
+    lower, upper = sim.arm.lower + 0.05, sim.arm.upper - 0.05
+    for _ in range(samples):
+        if best >= -tolerance:
+            break
+        orientation = _yawed(down, float(rng.uniform(-np.pi, np.pi)))
+        sim.place_at(goal, posture=rng.uniform(lower, upper), orientation=orientation)
+        placement = sim.arm.forward(sim.ik.q_ref)
+        wanted = sim.ik.rotation_from_xyzw(orientation)
+        if np.linalg.norm(sim.arm.ee_position(sim.ik.q_ref) - goal) > 0.002 \
+                or np.linalg.norm(pin.log3(wanted @ placement.rotation.T)) > 0.01:
+            continue
+        best = max(best, _arm_clearance_over_window(sim, scene))
+    return own, best
+
+
+def _init_arm():
+    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
+    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, defaults, sim_config
+    _STATE["arm"] = ClosedLoop(sim_config(defaults(IIWA_SIM)), judge_process=False)
+
+
+def run_arm_at_goal(item):
+    rs_index, rs = item
+    return rs_index, arm_clearance_at_goal_any_posture(_STATE["arm"], rs.scene, seed=rs_index)
+
+
 def wrist_reach(loop):
     """``(shoulder, wrist_from_point, nearest, farthest)``: the iiwa's shoulder (joint 2), the wrist
     centre (joint 6) from the end effector with the orientation held, and the shoulder-to-wrist
@@ -479,8 +561,23 @@ def main():
          tool_acceleration_bound_above_5_share=round(float(np.mean([r[3]["tool_acceleration"] > 5.0
                                                                      for r in fair])), 4),
          seconds=round(time.monotonic() - started, 1))
+    # what the issue's judge (the point) does not see: can the real arm hold that goal at all?
+    with multiprocessing.Pool(args.workers, initializer=_init_arm) as pool:
+        arm = dict(pool.imap_unordered(run_arm_at_goal, [(r[0], scenes[r[0]]) for r in fair], chunksize=4))
+    for r in fair:
+        for row in r[4].values():
+            row["arm_feasible"] = arm[r[0]][1] >= -0.01
+    feasible = sum(arm[r[0]][1] >= -0.01 for r in fair)
+    emit("avoidance_arm_ceiling", seed=args.seed, fair=len(fair),
+         arm_inside_at_goal_own_posture=sum(arm[r[0]][0] < 0.0 for r in fair),
+         arm_blocked_at_goal_own_posture=sum(arm[r[0]][0] < -0.01 for r in fair),
+         arm_blocked_at_goal_any_posture=len(fair) - feasible,
+         success_upper_bound_arm_clear=round(feasible / max(len(fair), 1), 4),
+         seconds=round(time.monotonic() - started, 1))
     for name in CONFIGS:
         emit("avoidance", configuration=name, seed=args.seed, **summary([r[4][name] for r in fair]))
+        emit("avoidance_arm_feasible", configuration=name, seed=args.seed,
+             **summary([r[4][name] for r in fair if r[4][name]["arm_feasible"]]))
         emit("avoidance_goal_free", configuration=name, seed=args.seed,
              **summary([r[4][name] for r in fair if r[4][name]["goal_free"]]))
         emit("avoidance_arm_goal_free", configuration=name, seed=args.seed,

@@ -134,3 +134,30 @@ def test_a_goal_is_blocked_for_the_arm_model_when_a_tool_point_there_would_be_in
     moving = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.12, 0.0, 0.10], 0.03,
                                                            velocity=[-0.04, 0.0, 0.0]), 0.0)])
     assert bench.arm_model_clearance_at_goal(moving, times[:1]) > 0.0 > bench.arm_model_clearance_at_goal(moving, times)
+
+
+def test_a_goal_whose_wrist_is_inside_the_obstacle_is_blocked_in_every_posture_and_a_swivel_frees_an_elbow():
+    """The offline ceiling for an arm that keeps its links clear (``avoidance_arm_ceiling``):
+    a sphere round the wrist, 13 cm above a flange-down goal, is inside the arm in every posture the
+    tool pointing down allows (links 6 and 7 move with the tool's pose); a small sphere round the
+    IK's own elbow blocks that posture only, and another swivel of the elbow holds the goal clear;
+    one far away leaves the arm clear at the query's reach. The IK's rest posture and held
+    orientation are back afterwards."""
+    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
+    goal = np.array([0.55, 0.1, 0.4])
+    with ClosedLoop(judge_process=False) as loop:
+        sim = loop.simulator
+        rest, held = sim.ik.q_rest.copy(), sim.ik.rotation_target.copy()
+        sim.place_at(goal)
+        elbow = sim.arm.data.oMi[4].translation.copy()
+
+        def clearance(obstacle):
+            return bench.arm_clearance_at_goal_any_posture(
+                loop, Scene(START, goal, 1.0, [TimedObstacle(obstacle, 0.0)], name="arm"))
+        own, best = clearance(Sphere(goal + [0.0, 0.0, 0.13], 0.06))
+        assert own < -0.05 and best < -0.05
+        own, best = clearance(Sphere(elbow, 0.03))
+        assert own < -0.01 < 0.0 < best
+        assert clearance(Sphere(goal + [0.0, 0.6, 0.0], 0.05)) == (pytest.approx(0.2), pytest.approx(0.2))
+        np.testing.assert_array_equal(sim.ik.q_rest, rest)
+        np.testing.assert_array_equal(sim.ik.rotation_target, held)

@@ -40,7 +40,7 @@ class DifferentialIK:
         self.q_rest = self.q_ref.copy() if q_rest is None else np.array(q_rest, float)
         placement = arm.forward(self.q_ref)
         self.rotation_target = placement.rotation.copy() if orientation is None \
-            else self._rotation_from_xyzw(orientation)
+            else self.rotation_from_xyzw(orientation)
         self._twist = np.zeros(6)
         self._secondary = np.zeros(arm.nq)
         self.link_repulsion = None      # link_avoidance.LinkRepulsion: the links' null-space obstacle avoidance
@@ -49,7 +49,7 @@ class DifferentialIK:
         self._upper = arm.upper - self.gains.limit_margin
 
     @staticmethod
-    def _rotation_from_xyzw(quat):
+    def rotation_from_xyzw(quat):
         x, y, z, w = np.asarray(quat, float) / np.linalg.norm(quat)
         return pin.Quaternion(w, x, y, z).toRotationMatrix()
 

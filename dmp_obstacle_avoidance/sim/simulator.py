@@ -95,15 +95,27 @@ class ArmSimulator:
         start position, then place the arm there at rest."""
         self.place_at(self.arm.ee_position(self.ik.q_ref), steps)
 
-    def place_at(self, position, steps: int = 3000) -> float:
+    def place_at(self, position, steps: int = 3000, posture=None, orientation=None) -> float:
         """Put the arm at rest with the tool at ``position`` (held orientation),
         by running the IK alone (no physics), and drop any command. Returns the
         remaining position error (m); a scene's start is placed this way.
         The IK starts from ``q_init`` each time: the same target gives the same
-        posture (the null space), whatever ran before."""
+        posture (the null space), whatever ran before.
+
+        ``posture`` (7 joint angles) replaces ``q_init`` for this placement, both
+        where the IK starts and the rest posture its null space pulls towards:
+        another of the arm's redundant postures at the same target.
+        ``orientation`` (x, y, z, w) is the tool's orientation for this placement
+        instead of the configured one. Both are restored afterwards."""
         target = np.asarray(position, float)
+        start = np.array(self.config.q_init if posture is None else posture, float)
+        rest, held = self.ik.q_rest, self.ik.rotation_target
+        if posture is not None:
+            self.ik.q_rest = start.copy()
+        if orientation is not None:
+            self.ik.rotation_target = self.ik.rotation_from_xyzw(orientation)
         # from the configured start posture, so the redundant posture at a target never depends on the past
-        self.ik.reset(self.config.q_init)
+        self.ik.reset(start)
         self.link_repulsion.reset()
         repulsion, self.ik.link_repulsion = self.ik.link_repulsion, None
         for i in range(steps):
@@ -112,6 +124,7 @@ class ArmSimulator:
                     and float(np.linalg.norm(self.arm.ee_position(self.ik.q_ref) - target)) < 2e-4:
                 break  # there: what still moves is the slow null-space posture pull
         self.ik.link_repulsion = repulsion
+        self.ik.q_rest, self.ik.rotation_target = rest, held
         self.ik.qd_ref[:] = 0.0
         self.ik.qdd_ref[:] = 0.0
         self.world.reset(self.ik.q_ref)
