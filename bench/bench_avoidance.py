@@ -297,6 +297,11 @@ def _arm_clearance_at_goal(loop, scene, max_distance=0.2) -> float:
     return float(distance)
 
 
+def _window(scene, count=12):
+    """The settling window's times, ``[duration, 2 duration + 1]``, from the obstacle's appearance on."""
+    return np.linspace(max(scene.duration, scene.obstacles[0].appear), 2.0 * scene.duration + 1.0, count)
+
+
 def _flange_blocked_at_goal(loop, scene, tolerance=0.01) -> bool:
     """Whether the flange (link 7, fixed by the end-effector pose with the orientation held) penetrates
     the obstacle by more than ``tolerance`` with the end effector at the goal, throughout the settling
@@ -308,8 +313,8 @@ def _flange_blocked_at_goal(loop, scene, tolerance=0.01) -> bool:
     world = sim.world
     sim.place_at(scene.goal)
     blocked = True
-    for t in np.linspace(scene.duration, 2.0 * scene.duration + 1.0, 12):
-        ob = timed.at(t)
+    for t in _window(scene):
+        ob = timed.at(float(t))
         if ob is None:
             blocked = False
             break
@@ -321,11 +326,6 @@ def _flange_blocked_at_goal(loop, scene, tolerance=0.01) -> bool:
             break
     sim.set_obstacles({})
     return blocked
-
-
-def _window(scene, count=12):
-    """The settling window's times, ``[duration, 2 duration + 1]``, from the obstacle's appearance on."""
-    return np.linspace(max(scene.duration, scene.obstacles[0].appear), 2.0 * scene.duration + 1.0, count)
 
 
 def _arm_clearance_over_window(sim, scene) -> float:
