@@ -157,7 +157,7 @@ def test_a_goal_whose_wrist_is_inside_the_obstacle_is_blocked_in_every_posture_a
         own, best = clearance(Sphere(goal + [0.0, 0.0, 0.13], 0.06))
         assert own < -0.05 and best < -0.05
         own, best = clearance(Sphere(elbow, 0.03))
-        assert own < -0.01 < 0.0 < best
+        assert own < -0.01 and best > 0.0
         assert clearance(Sphere(goal + [0.0, 0.6, 0.0], 0.05)) == (pytest.approx(0.2), pytest.approx(0.2))
         np.testing.assert_array_equal(sim.ik.q_rest, rest)
         np.testing.assert_array_equal(sim.ik.rotation_target, held)
