@@ -267,6 +267,24 @@ def test_a_run_does_not_depend_on_the_scene_before(loop):
     np.testing.assert_array_equal(after_other.clearance, alone.clearance)
 
 
+def test_a_placement_keeps_nothing_of_the_links_repulsion_in_the_scene_before():
+    """A scene that ends with an obstacle beside the elbow leaves the IK's null-space repulsion
+    acting; the next scene's start is placed as in a fresh simulator all the same (the jobs of
+    ``dmp-oa simulate --jobs`` run scenes in other orders and must give the same CSVs)."""
+    with ClosedLoop(judge_process=False) as loop:
+        free = loop.run(Scene(START, GOAL, 1.5, [], name="free"), NO_COUPLING)
+        elbow = capsule_segments(loop.simulator.arm.model, loop.simulator.arm.data, free.q[-1])[1][1]
+        beside = Scene(START, GOAL, 1.5, [TimedObstacle(Sphere(elbow + np.array([0.0, 0.0, 0.15]), 0.05), 0.0)],
+                       name="beside_the_elbow")
+        loop.run(beside, NO_COUPLING)
+        assert np.any(loop.simulator.ik._secondary != 0.0)  # the repulsion acted to the end: the check can fail
+        loop.simulator.place_at(GOAL)
+        after = loop.simulator.ik.q_ref.copy()
+    with ClosedLoop(judge_process=False) as fresh:
+        fresh.simulator.place_at(GOAL)
+        np.testing.assert_array_equal(after, fresh.simulator.ik.q_ref)
+
+
 def test_the_judge_gets_every_shape_and_timeline_back():
     """The scene crosses to the judge process as JSON in the scene format: every shape, pose, velocity and
     appear / vanish time comes back equal."""

@@ -57,6 +57,9 @@ class DifferentialIK:
         self.q_ref = np.array(q, float)
         self.qd_ref[:] = 0.0
         self.qdd_ref[:] = 0.0
+        # the links' repulsion of the last step: a placement runs without it, and must not keep pushing
+        # the null space with what the scene before left there
+        self._secondary[:] = 0.0
 
     def step(self, position, velocity, dt: float):
         """Advance the joint reference towards the Cartesian setpoint. Returns
