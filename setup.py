@@ -47,6 +47,7 @@ setup(
         "venv": requirements("requirements.txt"),
         "test": requirements("requirements-test.txt"),
         "bench": requirements("requirements-bench.txt"),
+        "ray": ["ray>=2.9"],  # dmp-oa rollout / simulate --ray (tools/scale_out.py)
     },
     zip_safe=True,
     maintainer="dmp_obstacle_avoidance developers",

@@ -22,7 +22,7 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from dmp_obstacle_avoidance.geometry.scenes import Scene, scene_from_dict
+from dmp_obstacle_avoidance.geometry.scenes import Scene, scene_from_dict, scene_to_dict
 
 #: rows per message: a message per 0.1 s of simulated time
 CHUNK = 100
@@ -30,11 +30,7 @@ CHUNK = 100
 
 def scene_to_json(scene: Scene) -> bytes:
     """The scene in the YAML scene format's fields (``geometry.scenes.scene_from_dict`` reads it back)."""
-    return json.dumps({"start": list(map(float, scene.start)), "goal": list(map(float, scene.goal)),
-                       "duration": float(scene.duration), "name": scene.name,
-                       "obstacles": [{**timed.obstacle.to_dict(), "appear": timed.appear,
-                                      **({"vanish": timed.vanish} if np.isfinite(timed.vanish) else {})}
-                                     for timed in scene.obstacles]}).encode()
+    return json.dumps(scene_to_dict(scene)).encode()
 
 
 def _frame(kind: bytes, payload: bytes = b"") -> bytes:

@@ -80,6 +80,15 @@ def scene_from_dict(data: dict, name: str = "scene") -> Scene:
                  str(data.get("name", name)))
 
 
+def scene_to_dict(scene: Scene) -> dict:
+    """The scene in the scene file's fields (``scene_from_dict`` reads it back)."""
+    return {"start": list(map(float, scene.start)), "goal": list(map(float, scene.goal)),
+            "duration": float(scene.duration), "name": scene.name,
+            "obstacles": [{**timed.obstacle.to_dict(), "appear": float(timed.appear),
+                           **({"vanish": float(timed.vanish)} if np.isfinite(timed.vanish) else {})}
+                          for timed in scene.obstacles]}
+
+
 def load_scene(path) -> Scene:
     import yaml
     path = Path(path)

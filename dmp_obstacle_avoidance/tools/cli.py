@@ -11,7 +11,10 @@
 * ``make-model``: rebuild the default model (``config/models/default_model.npz``).
 * ``evaluate``: the Table 7.1 analogue, fit and unrolling plots, per-trial metrics.
 * ``rollout``: scenes through ``ReactiveController.tick`` (the node's tick) -> ``DIR/<scene>.csv``.
+* ``simulate``: scenes through the controller and the arm simulator in simulated time -> ``DIR/<scene>.csv``.
+  ``rollout`` and ``simulate`` take ``--jobs N`` and ``--ray [ADDRESS]`` (tools.scale_out).
 * ``import-bag``: append a rosbag2 recording of a demonstration to a set.
+* ``params``: the nodes' parameter tables (``--markdown`` for docs/parameters.md).
 """
 from __future__ import annotations
 
@@ -263,78 +266,64 @@ def _controller_from(values: dict, model=None):
     return choice, config
 
 
+def _scale_out(args) -> dict:
+    """``map_in_order``'s ``jobs`` and ``ray_address`` from ``--jobs`` and ``--ray``."""
+    if args.jobs < 1:
+        raise CliError(f"--jobs must be at least 1, got {args.jobs}")
+    return {"jobs": args.jobs, "ray_address": args.ray}
+
+
 def cmd_rollout(args) -> int:
     """Each scene through ``ReactiveController.tick`` (control.rollout), as the node runs it."""
-    from dmp_obstacle_avoidance.control.random_scenes import clearance_along
-    from dmp_obstacle_avoidance.control.rollout import rollout_scene
     from dmp_obstacle_avoidance.geometry.scenes import load_scene
     from dmp_obstacle_avoidance.learning.demonstrations import write_trial_csv
+    from dmp_obstacle_avoidance.tools.scale_out import map_in_order
+    from dmp_obstacle_avoidance.tools.scene_workers import describe_rollout, rollout_worker
     values = _controller_values(args.params)
     choice, config = _controller_from(values, args.model)
     out = Path(args.out)
     single_file = out.suffix == ".csv"  # the form before several scenes: --out FILE.csv for one scene
     if single_file and len(args.scene) > 1:
         raise CliError("--out names one CSV file but several scenes were given: pass a directory")
+    try:
+        scenes = [load_scene(scene_file) for scene_file in args.scene]
+    except (OSError, ValueError) as exc:
+        raise CliError(str(exc)) from None
     print(f"Coupling: {choice.description}; {values['rate_hz']:g} Hz, barrier {'on' if config.barrier else 'off'}")
-    for scene_file in args.scene:
-        try:
-            scene = load_scene(scene_file)
-        except (OSError, ValueError) as exc:
-            raise CliError(str(exc)) from None
-        run = rollout_scene(scene, choice.coupling, choice.dmp, config, rate_hz=values["rate_hz"])
-        target = out if single_file else out / f"{scene.name}.csv"
+    for timed in map_in_order(rollout_worker, (values, args.model), scenes, **_scale_out(args)):
+        target = out if single_file else out / f"{timed.scene.name}.csv"
         target.parent.mkdir(parents=True, exist_ok=True)
-        write_trial_csv(target, run.t, run.y)
-        clearance = min((float(clearance_along(timed, run.t, run.y).min()) for timed in scene.obstacles),
-                        default=float("inf"))
-        reached = f"settled at {run.reached_at:.2f} s" if np.isfinite(run.reached_at) else "did not settle"
-        print(f"{scene.name}: {len(run.t)} ticks, {reached}, goal error "
-              f"{1000 * np.linalg.norm(run.y[-1] - scene.goal):.2f} mm, min clearance {1000 * clearance:.1f} mm, "
-              f"peak |a| {np.linalg.norm(run.ydd, axis=1).max():.2f} m/s^2 -> {target}")
+        write_trial_csv(target, timed.run.t, timed.run.y)
+        print(f"{describe_rollout(timed)} -> {target}")
     return 0
 
 
 def cmd_simulate(args) -> int:
     """Each scene through the controller and the arm simulator cores, closed in
     simulated time (closed_loop.simulation): the arm judged, not a point."""
-    import time
-    from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF
-    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
     from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
-    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, IIWA_SIM, defaults, \
-        load_parameter_file, sim_config
+    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, defaults, load_parameter_file
+    from dmp_obstacle_avoidance.tools.scale_out import map_in_order
+    from dmp_obstacle_avoidance.tools.scene_workers import describe_simulated, simulate_worker
     try:
-        values = load_parameter_file(args.params) if args.params else defaults(CONTROLLER)
+        values = _controller_values(args.params)
         sim_values = load_parameter_file(args.sim_params, "iiwa_sim") if args.sim_params else defaults(IIWA_SIM)
         scenes = [load_scene(scenario_path(name)) for name in args.scene]
     except (OSError, ValueError) as exc:
         raise CliError(str(exc)) from None
     choice, config = _controller_from(values, args.model)
-    if args.no_arm_avoidance:
-        for name, value in ARM_POINTS_OFF.items():
-            setattr(config, name, list(value))
-        sim_values["link_avoidance"] = False
+    arm = "only the controlled point avoids" if args.no_arm_avoidance else (
+        f"{len(config.tool_point_offsets)} tool, {len(config.forearm_point_offsets)} forearm and "
+        f"{len(config.housing_point_offsets)} housing points, link avoidance "
+        f"{'on' if sim_values['link_avoidance'] else 'off'}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"Coupling: {choice.description}; controller {values['rate_hz']:g} Hz, physics "
-          f"{sim_values['physics_rate_hz']:g} Hz; barrier {'on' if config.barrier else 'off'}, "
-          f"{len(config.tool_point_offsets)} tool, {len(config.forearm_point_offsets)} forearm and "
-          f"{len(config.housing_point_offsets)} housing points, link "
-          f"avoidance "
-          f"{'on' if sim_values['link_avoidance'] else 'off'}")
-    with ClosedLoop(sim_config(sim_values)) as loop:
-        for scene in scenes:
-            started = time.perf_counter()
-            run = loop.run(scene, choice.coupling, choice.dmp, config, controller_rate_hz=values["rate_hz"],
-                           state_rate_hz=sim_values["publish_rate_hz"],
-                           clearance_max_distance=sim_values["clearance_max_distance"])
-            wall = time.perf_counter() - started
-            target = run.write_csv(out / f"{scene.name}.csv")
-            verdict = "success" if run.success else ("contact" if run.contact else "goal missed")
-            print(f"{scene.name}: {verdict}; arm clearance {1000 * run.min_clearance:.1f} mm "
-                  f"(closest: {run.closest_link or 'none'}), {int(run.contacts.max(initial=0))} contacts, goal error "
-                  f"{1000 * run.goal_error:.2f} mm, joint limits {'kept' if run.joint_limits_kept else 'EXCEEDED'}; "
-                  f"{run.t[-1]:.2f} s simulated in {wall:.2f} s ({run.t[-1] / wall:.1f}x real time) -> {target}")
+          f"{sim_values['physics_rate_hz']:g} Hz; barrier {'on' if config.barrier else 'off'}, {arm}")
+    worker_args = (values, sim_values, args.model, args.no_arm_avoidance)
+    for timed in map_in_order(simulate_worker, worker_args, scenes, **_scale_out(args)):
+        target = timed.run.write_csv(out / f"{timed.scene.name}.csv")
+        print(f"{describe_simulated(timed)} -> {target}")
     return 0
 
 
@@ -367,6 +356,13 @@ Generated from `dmp_obstacle_avoidance/ros/parameter_tables.py` by `dmp-oa param
 the shipped `config/<node>.yaml` files hold exactly these defaults. *live*: a change at run time
 (`ros2 param set`) takes effect on the next tick; *restart*: refused at run time with that reason.
 """
+
+
+def _scale_out_arguments(parser):
+    parser.add_argument("--jobs", type=int, default=1, help="scenes in this many local processes (same CSVs)")
+    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                        help="run the scenes on a Ray cluster (ADDRESS, e.g. auto; none: a local instance) "
+                             "with --jobs actors; needs pip install .[ray]")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -462,6 +458,7 @@ def build_parser() -> argparse.ArgumentParser:
     roll.add_argument("--scene", required=True, nargs="+", help="scene YAML files")
     roll.add_argument("--params", help="controller parameter YAML (default: the shipped defaults)")
     roll.add_argument("--out", required=True, help="output directory (or one .csv for one scene)")
+    _scale_out_arguments(roll)
     roll.set_defaults(func=cmd_rollout)
 
     simulate = sub.add_parser("simulate", help="run scenes through the controller and the arm simulator closed "
@@ -475,6 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help="no tool or forearm points and no link avoidance: only the controlled point "
                                "avoids")
     simulate.add_argument("--out", required=True, help="output directory")
+    _scale_out_arguments(simulate)
     simulate.set_defaults(func=cmd_simulate)
     return parser
 
