@@ -3,6 +3,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
@@ -83,3 +84,40 @@ def test_rollout_takes_the_controller_yaml_and_refuses_bad_values(tmp_path):
     params.write_text("dmp_controller:\n  ros__parameters:\n    no_such_thing: 1\n")
     r = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--params", params, "--out", tmp_path / "c")
     assert r.returncode == 2 and "no parameter 'no_such_thing'" in r.stderr
+
+
+def _csvs(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_two_jobs_write_the_csvs_of_one(tmp_path):
+    files = []
+    for name, text in SCENES.items():
+        (tmp_path / f"{name}.yaml").write_text(text)
+        files.append(tmp_path / f"{name}.yaml")
+    for jobs in ("1", "2"):
+        r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / f"rollout_{jobs}", "--jobs", jobs)
+        assert r.returncode == 0, r.stderr
+        # the lines come in the scenes' order whatever finishes first
+        assert [line.split(":")[0] for line in r.stdout.splitlines()[1:]] == [f.stem for f in files]
+    assert _csvs(tmp_path / "rollout_1") == _csvs(tmp_path / "rollout_2") and len(_csvs(tmp_path / "rollout_1")) == 2
+    # through the physics too (its worker holds a simulator and a judge process)
+    for jobs in ("1", "2"):
+        r = dmp_oa("simulate", "--scene", "box", "two_obstacles", "--out", tmp_path / f"simulate_{jobs}", "--jobs", jobs)
+        assert r.returncode == 0, r.stderr
+    assert _csvs(tmp_path / "simulate_1") == _csvs(tmp_path / "simulate_2")
+    r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "bad", "--jobs", "0")
+    assert r.returncode == 2 and "--jobs must be at least 1" in r.stderr
+
+
+def test_a_local_ray_instance_writes_the_csvs_of_one_process(tmp_path):
+    pytest.importorskip("ray", reason="the optional extra .[ray] is not installed")
+    files = []
+    for name, text in SCENES.items():
+        (tmp_path / f"{name}.yaml").write_text(text)
+        files.append(tmp_path / f"{name}.yaml")
+    r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "one")
+    assert r.returncode == 0, r.stderr
+    r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "ray", "--ray", "--jobs", "2")
+    assert r.returncode == 0, r.stderr
+    assert _csvs(tmp_path / "one") == _csvs(tmp_path / "ray")
