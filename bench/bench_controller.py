@@ -1,6 +1,7 @@
 """ReactiveController.tick with the 615-regressor model (1 / 3 / 10 obstacles),
 the cost of an obstacle update (marker -> registry -> packed arrays -> the next
-tick) with 1 and 200 obstacles, a fresh ellipsoid's first distance, and the
+tick) with 1 and 200 obstacles, a fresh ellipsoid's first distance, the tick in a crowd of near
+obstacles (up to the obstacle budget and far beyond it), and the
 dmp_controller node's 1 kHz loop period statistics during a movement (JSON lines)."""
 import os
 import subprocess
@@ -107,6 +108,36 @@ def obstacle_update():
     emit("ellipsoid_first_distance", implementation="numpy reference (safeguarded Newton)", **stats(np.array(fresh)))
 
 
+def crowd(obstacles=(1, 4, 8, 16, 1000)):
+    """The worst case for the tick's cost: every obstacle a small sphere within the influence radius
+    and the barrier's reach of the moving point, the shipped controller (learnt model, barrier, arm
+    points, ``obstacle_budget``). Up to the budget every one is considered; beyond it the tick
+    brakes (``obstacles_over_budget``), so its cost stays bounded whatever the set."""
+    choice = build_coupling()
+    for n in obstacles:
+        c = ReactiveController(dmp=choice.dmp, coupling=choice.coupling,
+                               config=ControllerConfig(movement_duration=1000.0))
+        c.warm_up()
+        rng = np.random.default_rng(2)
+        c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
+        for i in range(n):
+            direction = rng.normal(size=3)
+            direction /= np.linalg.norm(direction)
+            c.upsert_obstacle(("crowd", i), Sphere(np.array([0.5, -0.2, 0.5]) + rng.uniform(0.12, 0.3) * direction,
+                                                   0.01), 0.0)
+        c.set_goal([0.5, 0.3, 0.5], 0.0)
+        clock = {"t": 0.0}
+
+        def tick():
+            clock["t"] += 0.001
+            sp = c.tick(clock["t"], 0.001)
+            c.update_measurement(sp.position, sp.velocity, clock["t"])
+
+        emit("controller_tick_crowd", obstacles=n, budget=c.config.obstacle_budget,
+             **stats(time_call(tick, 2000, warmup=200)), considered=len(c.obstacle_layout().considered),
+             over_budget=c.over_budget, mode=str(c.mode), barrier_ticks=c.limit_counts.get("barrier", 0))
+
+
 def node(seconds=5.0, executor="single"):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticStatus
@@ -156,5 +187,6 @@ def node(seconds=5.0, executor="single"):
 if __name__ == "__main__":
     core()
     obstacle_update()
+    crowd()
     node(executor="single")
     node(executor="events")

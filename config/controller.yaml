@@ -52,6 +52,8 @@ dmp_controller:
     forearm_length: 0.40                      # m
     influence_radius: 0.4       # m: obstacles farther (bounding sphere) are culled before the kernel...
     influence_band: 0.1         # m: ...fading out smoothly over this band
+    obstacle_budget: 16         # obstacles a tick considers at most (nearest first); more near: it brakes
+    max_obstacle_size: 5.0      # m: wider obstacles (bounding sphere) are refused
     retarget_radius: 0.1        # m: nearer new goals retarget the running movement, farther ones start a new one
     status_rate_hz: 10.0
     markers_rate_hz: 5.0

@@ -137,6 +137,40 @@ class PackedObstacles:
             self.osurf = np.zeros((1, width, 3))
 
 
+    @classmethod
+    def from_layout(cls, layout, packed: PackedCoupling) -> "PackedObstacles":
+        """The rows of a ``control.obstacle_layout.ObstacleLayout`` whose copies are exact
+        (``copies_coupled`` false): the grown and exact shapes from their objects, every arm
+        point's copy from its obstacle's row with the centre shifted by minus the offset and the
+        rounding (and bounding radius) grown by the copy's radius -- the row
+        ``Obstacle.rounded(r, center=c - o)`` would pack, without building that object."""
+        self = cls.__new__(cls)
+        bodies = list(layout.grown) + list(layout.exact)
+        n_bodies, n_points = len(bodies), len(layout.copy_radii)
+        self.n = n_bodies + len(layout.considered) * n_points
+        width = max(packed.max_surface, 1)
+        if self.n == 0:
+            self.oi, self.of, self.osurf = np.zeros((1, 3), np.int64), np.zeros((1, OB_WIDTH)), np.zeros((1, width, 3))
+            return self
+        self.oi = np.zeros((self.n, 3), np.int64)
+        self.of = np.zeros((self.n, OB_WIDTH))
+        self.osurf = np.zeros((self.n, width, 3))
+        for i, ob in enumerate(bodies):
+            index, row, surface = _rows(ob, packed, width, i < len(layout.grown))
+            self.oi[i], self.of[i], self.osurf[i] = index, row, surface
+        if len(layout.considered) and n_points:
+            base = [_rows(ob, packed, width, False) for ob in layout.considered]
+            order = np.array(layout.copy_order(), np.int64).reshape(-1, 2)
+            obstacle, point = order[:, 0], order[:, 1]
+            copies = np.array([row for _, row, _ in base])[obstacle]
+            copies[:, OB_CENTER:OB_CENTER + 3] -= np.asarray(layout.offsets, float)[point]
+            copies[:, OB_ROUND] += layout.copy_radii[point]
+            copies[:, OB_BOUND] += layout.copy_radii[point]
+            self.of[n_bodies:] = copies
+            self.oi[n_bodies:] = np.array([index for index, _, _ in base], np.int64)[obstacle]
+        return self
+
+
 def _rows(ob, packed: PackedCoupling, width: int, coupled: bool = True):
     key = (id(packed), width, coupled)
     cached = getattr(ob, "_packed_rows", None)

@@ -42,7 +42,7 @@ class CompiledTick:
         self._state_views = [(name, self.state[i:i + 3]) for name, i in _STATE_FIELDS]
         self._setpoint_views = [(name, self.setpoint[i:i + 3]) for name, i in _SETPOINT_FIELDS]
         self._cfg_key = None
-        self._obstacle_list = None
+        self._layout = None
         self.obstacles = PackedObstacles([], coupling)
 
     @classmethod
@@ -63,7 +63,7 @@ class CompiledTick:
             self.coupling, self._coupling_object = packed, controller.coupling
             self.dmp, self._dmp_object = PackedDMP(controller.dmp), controller.dmp
             self._cfg_key = None
-            self._obstacle_list = None
+            self._layout = None
         config, safety = controller.config, controller.coupling.safety
         key = (id(config), config._version, safety.max_norm, safety.project_orthogonal)
         if key != self._cfg_key:
@@ -92,13 +92,16 @@ class CompiledTick:
             cfg[CF_BARRIER_SLOWDOWN_RETURN] = config.barrier_slowdown_return
             cfg[CF_BARRIER_SLOWDOWN_CORRECTION] = config.barrier_slowdown_correction
             self._needs_measured = config.feature_source == "measured" or config.phase_stop_gain > 0
-        obstacles = controller.obstacles()
-        if obstacles is not self._obstacle_list:
-            self._obstacle_list = obstacles
-            self.obstacles = PackedObstacles(obstacles, self.coupling, controller.coupling_obstacles)
-        self.cfg[CF_COUPLING_OBSTACLES] = controller.coupling_obstacles
-        self.cfg[CF_BARRIER_FIRST] = controller.barrier_first
-        self.cfg[CF_BARRIER_CURVATURE] = controller.curvature_rows if config.barrier_curvature else 0
+        layout = controller.obstacle_layout()
+        if layout is not self._layout:
+            self._layout = layout
+            if layout.copies_coupled:  # grown copies: their rows come from the objects
+                self.obstacles = PackedObstacles(controller.obstacles(), self.coupling, layout.coupling_rows)
+            else:
+                self.obstacles = PackedObstacles.from_layout(layout, self.coupling)
+        self.cfg[CF_COUPLING_OBSTACLES] = layout.coupling_rows
+        self.cfg[CF_BARRIER_FIRST] = layout.barrier_first
+        self.cfg[CF_BARRIER_CURVATURE] = layout.curvature_rows if config.barrier_curvature else 0
 
     def _adopt(self, owner, views):
         for name, view in views:

@@ -28,10 +28,11 @@ import numpy as np
 
 from dmp_obstacle_avoidance.common.limits import SPEED_LIMIT_GAIN, LimitFlag
 from dmp_obstacle_avoidance.control.arm_points import forearm_offsets, tool_axis_world
-from dmp_obstacle_avoidance.control.barrier import BarrierConfig, filter_acceleration
+from dmp_obstacle_avoidance.control.barrier import ACTIVATION, BarrierConfig, filter_acceleration
 from dmp_obstacle_avoidance.common.vectors import finite_vector3, is_finite_vector3
 from dmp_obstacle_avoidance.control.coupling_factory import DEFAULT_GAMMA, CouplingParameters  # noqa: F401
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
+from dmp_obstacle_avoidance.control.obstacle_layout import ObstacleLayout
 from dmp_obstacle_avoidance.coupling.models import CouplingModel
 from dmp_obstacle_avoidance.dmp import DMP
 from dmp_obstacle_avoidance.dmp.temporal_coupling import slowed_time_scale
@@ -92,6 +93,9 @@ class ControllerConfig:
     retarget_radius: float = 0.1        # m: a new goal this close retargets the running movement
     influence_radius: float = 0.4       # m: obstacles farther (bounding sphere) are culled; 0 = never
     influence_band: float = 0.1         # m: their features fade out smoothly over this band
+    obstacle_budget: int = 16           # obstacles the tick considers at most (nearest first); more within
+                                        # reach: the movement brakes
+    max_obstacle_size: float = 5.0      # m: an obstacle with a wider bounding sphere is refused
     backend: str = "compiled"           # compiled | numpy (the reference)
     barrier: bool = True                # the collision barrier (control.barrier) on the acceleration
     barrier_margin: float = 0.005       # m: kept beyond the inflated surface
@@ -133,7 +137,8 @@ class ControllerConfig:
 
     def validate(self) -> "ControllerConfig":
         for name in ("movement_duration", "max_velocity", "max_acceleration", "ee_timeout", "max_dt",
-                     "goal_tolerance", "settle_speed", "influence_band", "barrier_slowdown_return"):
+                     "goal_tolerance", "settle_speed", "influence_band", "barrier_slowdown_return",
+                     "max_obstacle_size"):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
@@ -148,6 +153,9 @@ class ControllerConfig:
         self.barrier_slowdown = float(self.barrier_slowdown)
         if not (math.isfinite(self.barrier_slowdown) and self.barrier_slowdown >= 1.0):
             raise ValueError(f"barrier_slowdown must be finite and >= 1, got {self.barrier_slowdown}")
+        self.obstacle_budget = int(self.obstacle_budget)
+        if self.obstacle_budget < 1:
+            raise ValueError(f"obstacle_budget must be at least 1, got {self.obstacle_budget}")
         if 0 < self.influence_radius < self.influence_band:
             raise ValueError("influence_band must not exceed influence_radius")
         lo, hi = np.asarray(self.workspace_min, float), np.asarray(self.workspace_max, float)
@@ -236,24 +244,25 @@ class ReactiveController:
         self.dmp = dmp if dmp is not None else DMP.minimum_jerk(1.0)
         self.coupling = coupling if coupling is not None else CouplingParameters().hand_tuned()
         self.registry = ObstacleRegistry(timeout=self._config.obstacle_timeout, estimate_velocity=True)
-        self._obstacles = []
+        self._layout = None             # ObstacleLayout of the considered obstacles (obstacle_layout)
+        self._layout_key = None
+        self._grown = {}                # id(registry obstacle) -> (it, its inflated copy, its rounded copy)
+        self._obstacles = []            # obstacle_layout() as objects (obstacles()), built for _obstacles_layout
+        self._obstacles_layout = None
         self._barrier_obstacles = []    # obstacles()[barrier_first:], kept with it
-        self._inflated = {}             # id(registry obstacle) -> (it, its inflated copy, its rounded copy)
-        self._obstacles_key = None
-        self._tool_copies = {}          # id(registry obstacle) -> (it, its copies for the tool points)
+        self._tool_copies = {}          # id(registry obstacle) -> (it, its copies for the arm points)
+        self._copies_growth = None      # (tool_points_coupling, barrier_margin) the copies were made with
         self._tool_offsets = None       # (m, 3) world offsets of the tool points from the controlled point
         self._tool_version = 0
         self._tool_quaternion = None
         self._tool_geometry = None
         self._tool_config_version = None
         self._forearm_placed_at = None
-        self._near = None               # ids of the registry obstacles with arm-point copies (None: all)
-        self._near_at = None
-        self._near_registry = -1
-        self._near_version = 0
-        self.coupling_obstacles = 0     # the first this many of obstacles() are the coupling's
-        self.barrier_first = 0          # the barrier's are obstacles()[barrier_first:]
-        self.curvature_rows = 0         # the first this many of the barrier's get its curvature term
+        self._considered = ()           # the registry obstacles the tick sees (_select_considered)
+        self.over_budget = 0            # obstacles within reach beyond obstacle_budget (> 0: braking)
+        self._considered_at = None      # setpoint position of the last selection
+        self._considered_key = None     # (registry version, arm points version) of the last selection
+        self._considered_version = 0
         self.mode = Mode.WAITING
         self.reason = Reason.NO_STATE
         self.state = None               # DMPState of the running (or paused) movement
@@ -382,8 +391,15 @@ class ReactiveController:
     # The obstacle verbs of ``ObstacleRegistry``: a marker conversion (or any caller)
     # updates the controller's obstacles through these, never its registry.
     def upsert_obstacle(self, key: Hashable, obstacle: Obstacle, now: float, lifetime: float = 0.0,
-                        signature: Optional[tuple] = None):
+                        signature: Optional[tuple] = None) -> Optional[str]:
+        """Add or replace the obstacle under ``key``; refused (the reason, and the obstacle the key
+        held stays) when it is wider than ``max_obstacle_size``."""
+        size = 2.0 * obstacle.bounding_radius
+        if not size <= self._config.max_obstacle_size:
+            return (f"{obstacle.kind} of {size:.3g} m is wider than max_obstacle_size "
+                    f"({self._config.max_obstacle_size:g} m)")
         self.registry.upsert(key, obstacle, now, lifetime, signature)
+        return None
 
     def refresh_obstacle(self, key: Hashable, signature: tuple, now: float, lifetime: float = 0.0) -> bool:
         return self.registry.refresh(key, signature, now, lifetime)
@@ -457,40 +473,71 @@ class ReactiveController:
 
     def _follow_setpoint(self):
         """Once the setpoint has moved past the tolerances: re-place the forearm
-        points, and re-select the obstacles near enough to get arm-point copies."""
+        points, and re-select the obstacles the tick considers."""
         p = self.position
         placed = self._forearm_placed_at
         reach_placed = self._config.forearm_point_offsets or self._config.housing_point_offsets
         if reach_placed and (placed is None or (p[0] - placed[0]) ** 2 + (p[1] - placed[1]) ** 2
                              + (p[2] - placed[2]) ** 2 > FOREARM_TOLERANCE ** 2):
             self._place_arm_points(position=p)
-        near_at = self._near_at
-        if near_at is None or (p[0] - near_at[0]) ** 2 + (p[1] - near_at[1]) ** 2 + (p[2] - near_at[2]) ** 2 \
-                > NEAR_TOLERANCE ** 2:
-            self._select_near(p)
+        self._select_considered_if_stale(p)
 
-    def _select_near(self, position):
-        """The registry obstacles that get arm-point copies: those within
-        ``influence_radius`` plus the arm points' reach of the controlled point
-        (all when ``influence_radius`` is 0). Far ones cannot bind the barrier
-        (it activates within ``control.barrier.ACTIVATION``) before the setpoint
-        has moved ``NEAR_TOLERANCE`` and this is asked again."""
+    def _select_considered_if_stale(self, position):
+        at = self._considered_at
+        if self._considered_key != (self.registry.version, self._tool_version, id(self._config),
+                                    self._config._version) or at is None \
+                or position is None or (position[0] - at[0]) ** 2 + (position[1] - at[1]) ** 2 \
+                + (position[2] - at[2]) ** 2 > NEAR_TOLERANCE ** 2:
+            self._select_considered(position)
+
+    def _select_considered(self, position):
+        """The registry obstacles the tick considers, in registry order: every one that the
+        coupling or the barrier can meet before the next selection, nearest first, at most
+        ``obstacle_budget``. An obstacle can be met when its bounding sphere comes within
+        ``influence_radius`` of the controlled point (the coupling weighs it) or within the
+        barrier's ``ACTIVATION`` of an arm point's sphere (the barrier gives it a condition), plus
+        the ``NEAR_TOLERANCE`` the setpoint may move before the next selection; the others add
+        nothing to the tick. More of them than the budget: ``over_budget`` counts the rest and the
+        tick brakes, since leaving any out would change the command."""
         c = self._config
-        self._near_at = None if position is None else np.array(position, float)
-        self._near_registry = self.registry.version
-        if c.influence_radius <= 0.0 or position is None:
-            near = None
+        self._current_tool_offsets()  # placed first: placing them may bump the version compared here
+        self._considered_at = None if position is None else np.array(position, float)
+        self._considered_key = (self.registry.version, self._tool_version, id(c), c._version)
+        obstacles = self.registry.obstacles()
+        if position is None or not obstacles:
+            within = obstacles
         else:
-            offsets = self._current_tool_offsets()
-            radii = self._arm_point_radii()
-            reach = c.influence_radius + (float(np.max(np.linalg.norm(offsets, axis=1) + np.asarray(radii)))
-                                          if len(radii) else 0.0)
-            near = frozenset(id(ob) for ob in self.registry.obstacles()
-                             if float(np.sqrt((ob.center - position) @ (ob.center - position)))
-                             - ob.bounding_radius <= reach)
-        if near != self._near:
-            self._near = near
-            self._near_version += 1
+            within = [obstacles[i] for i in np.flatnonzero(self._gaps(obstacles, position) <= 0.0)]
+        budget = c.obstacle_budget
+        over = max(0, len(within) - budget)
+        if over:
+            gaps = self._gaps(within, position) if position is not None else np.arange(len(within), dtype=float)
+            keep = set(np.argsort(gaps, kind="stable")[:budget].tolist())
+            within = [ob for i, ob in enumerate(within) if i in keep]
+        considered = tuple(within)
+        self.over_budget = over
+        if len(considered) != len(self._considered) or any(a is not b for a, b in zip(considered, self._considered)):
+            self._considered = considered
+            self._considered_version += 1
+
+    def _gaps(self, obstacles, position) -> np.ndarray:
+        """Per obstacle, how far its bounding sphere is from being met (<= 0: it can be): the least,
+        over the controlled point and the arm points, of its clearance less that point's reach."""
+        c = self._config
+        centers = np.array([ob.center for ob in obstacles]).reshape(-1, 3)
+        bounds = np.array([ob.bounding_radius for ob in obstacles])
+        offsets = self._current_tool_offsets()
+        points = np.vstack([position, position + offsets])
+        # an arm point's copy may be a grown shape (tool_points_coupling), whose bounding sphere is at
+        # most sqrt(3) times the radius larger: the selection must not leave out a row that can bind
+        radii = np.concatenate([[c.obstacle_inflation], np.sqrt(3.0) * np.asarray(self._arm_point_radii(), float)])
+        reach = np.full(len(points), ACTIVATION + NEAR_TOLERANCE)
+        reach[0] = max(c.influence_radius if c.influence_radius > 0.0 else np.inf,
+                       ACTIVATION + c.barrier_margin) + NEAR_TOLERANCE
+        if c.feature_source == "measured" and self.measured_position is not None:
+            reach[0] += float(np.linalg.norm(self.measured_position - position))  # features at the arm
+        distance = np.linalg.norm(centers[:, None, :] - points[None, :, :], axis=2)
+        return (distance - bounds[:, None] - radii[None, :] - reach[None, :]).min(axis=1)
 
     def _arm_point_radii(self) -> tuple:
         c = self._config
@@ -522,80 +569,87 @@ class ReactiveController:
             self._place_arm_points()
         return self._tool_offsets
 
-    def obstacles(self):
-        """The registry's obstacles grown by ``obstacle_inflation``, then, for
-        every arm point, a copy grown by its radius (less the barrier's margin:
-        the radius is the clearance the point keeps) and shifted by minus its
-        offset: the point at ``y + o`` touches an obstacle exactly when ``y``
-        touches the shifted copy, so the coupling and the barrier keep every
-        point clear through the controlled point (orientation held; the
-        points move rigidly with it). The first ``coupling_obstacles`` are
-        the coupling's (all with ``tool_points_coupling``), the barrier's are
-        those from ``barrier_first``: unless the coupling sees the copies too,
-        it keeps the point out of the obstacles' exact growth (``rounded``),
-        listed after the coupling's grown ones. Cached per
-        version; an unchanged obstacle keeps its copies, so an update of one
-        marker among many re-builds, and re-packs, one."""
+    def obstacle_layout(self) -> ObstacleLayout:
+        """The considered obstacles' rows (``control.obstacle_layout``): each grown by
+        ``obstacle_inflation`` for the coupling, its exact growth for the barrier, and for every
+        arm point a copy rounded by its radius (less the barrier's margin: the radius is the
+        clearance the point keeps) and shifted by minus its offset: the point at ``y + o``
+        touches an obstacle exactly when ``y`` touches the shifted copy, so the coupling and the
+        barrier keep every point clear through the controlled point (orientation held; the
+        points move rigidly with it). Unless the coupling sees the copies too
+        (``tool_points_coupling``), the barrier keeps the point out of the obstacles' exact
+        growth (``rounded``; a box grown into a larger box over-reaches at its corners by 0.73 r),
+        while the coupling's features see the grown shape, whose surface and ray points are
+        exact. Cached per version; an unchanged obstacle keeps its grown shapes."""
         c = self._config
         offsets = self._current_tool_offsets()
         radii = self._arm_point_radii()
-        if self._near_registry != self.registry.version:
-            self._select_near(self.position if self.position is not None else self.measured_position)
-        key = (self.registry.version, c.obstacle_inflation, self._tool_version, radii, c.tool_points_coupling,
-               self._near_version, c.barrier_margin)
-        if key != self._obstacles_key:
-            margin = key[1]
-            same_margin = self._obstacles_key is not None and self._obstacles_key[1] == margin
-            same_tool = self._obstacles_key is not None and self._obstacles_key[1] == margin \
-                and self._obstacles_key[-1] == c.barrier_margin \
-                and self._obstacles_key[4] == c.tool_points_coupling  # copies reusable (same growth)
-            previous = self._inflated if same_margin else {}
-            previous_tool = self._tool_copies if same_tool else {}
-            self._inflated, self._tool_copies = {}, {}
-            exact = not c.tool_points_coupling  # the barrier's own copies: exact (rounded) growth
-            for ob in self.registry.obstacles():
+        self._select_considered_if_stale(self.position if self.position is not None else self.measured_position)
+        key = (self._considered_version, c.obstacle_inflation, self._tool_version, radii, c.tool_points_coupling,
+               c.barrier_margin)
+        if key != self._layout_key:
+            inflation, exact = c.obstacle_inflation, not c.tool_points_coupling
+            same_growth = self._layout_key is not None and self._layout_key[1] == inflation \
+                and self._layout_key[4] == c.tool_points_coupling
+            previous = self._grown if same_growth else {}
+            self._grown = {}
+            for ob in self._considered:
                 grown = previous.get(id(ob))
-                if grown is None or grown[0] is not ob or (grown[2] is None) == exact:
-                    grown = (ob, ob.inflated(margin), ob.rounded(margin) if exact else None)
-                self._inflated[id(ob)] = grown
-                if self._near is not None and id(ob) not in self._near:
-                    continue  # far: no copies
-                before = previous_tool.get(id(ob))
-                before = before[1] if before is not None and before[0] is ob else ()
-                copies = []
-                for j, (offset, radius) in enumerate(zip(offsets, radii)):
-                    # a point that did not move keeps its copy (and its packed row): re-placing the
-                    # forearm points re-builds theirs only
-                    if j < len(before) and before[j][1] == radius and np.array_equal(before[j][0], offset):
-                        copies.append(before[j])
-                    else:
-                        # the radius is the clearance the point keeps: the barrier's margin is inside it.
-                        # Barrier-only copies are the exact Minkowski sum (a box grown into a larger box
-                        # over-reaches at its corners by 0.73 r); copies the coupling's features also see
-                        # keep the grown shape, whose surface and ray points are exact.
-                        grow = ob.inflated if c.tool_points_coupling else ob.rounded
-                        copies.append((offset, radius, grow(max(radius - c.barrier_margin, 0.0),
-                                                            center=ob.center - offset)))
-                self._tool_copies[id(ob)] = (ob, copies)
-            points = [grown for _, grown, _ in self._inflated.values()]
-            # the tool points' copies first: those points move rigidly with the controlled point, so
-            # the barrier's curvature term (along the controlled point's velocity) holds for them too
-            n_tool = len(c.tool_point_offsets)
-            rigid = [copy for _, copies in self._tool_copies.values() for _, _, copy in copies[:n_tool]]
-            tool = rigid + [copy for _, copies in self._tool_copies.values() for _, _, copy in copies[n_tool:]]
-            if exact:
-                # the coupling's features see the grown shape (its surface and ray points are exact); the
-                # barrier keeps the point out of the exact one, which is smaller at edges and corners
-                rounded = [body for _, _, body in self._inflated.values()]
-                self._obstacles = points + rounded + tool
-                self.coupling_obstacles = self.barrier_first = len(points)
-                self.curvature_rows = len(rounded) + len(rigid)
-            else:
-                self._obstacles = points + tool
-                self.coupling_obstacles, self.barrier_first = len(self._obstacles), 0
-                self.curvature_rows = len(points) + len(rigid)
-            self._barrier_obstacles = self._obstacles[self.barrier_first:]
-            self._obstacles_key = key
+                if grown is None or grown[0] is not ob:
+                    grown = (ob, ob.inflated(inflation), ob.rounded(inflation) if exact else None)
+                self._grown[id(ob)] = grown
+            bodies = list(self._grown.values())
+            self._layout = ObstacleLayout(
+                considered=self._considered, grown=tuple(g for _, g, _ in bodies),
+                exact=tuple(r for _, _, r in bodies) if exact else (), offsets=offsets,
+                copy_radii=np.maximum(np.asarray(radii, float) - c.barrier_margin, 0.0),
+                rigid_points=len(c.tool_point_offsets), copies_coupled=not exact)
+            self._layout_key = key
+        return self._layout
+
+    @property
+    def coupling_obstacles(self) -> int:
+        """The first this many of ``obstacles()`` are the coupling's."""
+        return self.obstacle_layout().coupling_rows
+
+    @property
+    def barrier_first(self) -> int:
+        """The barrier's obstacles are ``obstacles()[barrier_first:]``."""
+        return self.obstacle_layout().barrier_first
+
+    @property
+    def curvature_rows(self) -> int:
+        """The first this many of the barrier's obstacles get its curvature term."""
+        return self.obstacle_layout().curvature_rows
+
+    def obstacles(self):
+        """Every row of ``obstacle_layout()`` as an obstacle object, in row order (the numpy
+        tick's input; the compiled tick packs the copies without them). A point that did not
+        move keeps its copy, so re-placing the forearm points re-builds theirs only."""
+        layout = self.obstacle_layout()
+        if self._obstacles_layout is layout:
+            return self._obstacles
+        c = self._config
+        growth = (c.tool_points_coupling, c.barrier_margin)
+        previous = self._tool_copies if growth == self._copies_growth else {}
+        self._copies_growth, self._tool_copies = growth, {}
+        radii = self._arm_point_radii()
+        for ob in layout.considered:
+            before = previous.get(id(ob))
+            before = before[1] if before is not None and before[0] is ob else ()
+            copies = []
+            for j, (offset, radius) in enumerate(zip(layout.offsets, radii)):
+                if j < len(before) and before[j][1] == radius and np.array_equal(before[j][0], offset):
+                    copies.append(before[j])
+                else:
+                    grow = ob.inflated if layout.copies_coupled else ob.rounded
+                    copies.append((offset, radius, grow(float(layout.copy_radii[j]), center=ob.center - offset)))
+            self._tool_copies[id(ob)] = (ob, copies)
+        per_obstacle = [self._tool_copies[id(ob)][1] for ob in layout.considered]
+        copies = [per_obstacle[i][j][2] for i, j in layout.copy_order()]
+        self._obstacles = list(layout.grown) + list(layout.exact) + copies
+        self._barrier_obstacles = self._obstacles[layout.barrier_first:]
+        self._obstacles_layout = layout
         return self._obstacles
 
     def _count(self, flags: int):
@@ -621,10 +675,15 @@ class ReactiveController:
         # tell a dead feed from states still queued behind the stall: it judges on the next.
         late = now - self._previous_tick > c.ee_timeout
         self._previous_tick = now
-        if stale and self.mode == Mode.MOVING and not late:
-            self._pause()
-        elif not stale and self.mode == Mode.PAUSED:
-            self._resume()
+        if self.mode in (Mode.MOVING, Mode.PAUSED):
+            self._select_considered_if_stale(self.position)
+        if self.mode == Mode.MOVING and ((stale and not late) or self.over_budget):
+            self._pause(Reason.STALE if stale else Reason.OBSTACLE_BUDGET)
+        elif self.mode == Mode.PAUSED:
+            if not stale and not self.over_budget:
+                self._resume()
+            else:
+                self.reason = Reason.STALE if stale else Reason.OBSTACLE_BUDGET
 
         flags = 0
         coupling = None
@@ -651,9 +710,9 @@ class ReactiveController:
                         self.state.x if self.state is not None else 0.0, self.mode, coupling,
                         flags & ~_GOAL_REACHED)
 
-    def _pause(self):
+    def _pause(self, reason: "Reason"):
         """Freeze the movement; the setpoint brakes to rest at the acceleration limit."""
-        self.mode, self.reason = Mode.PAUSED, Reason.STALE
+        self.mode, self.reason = Mode.PAUSED, reason
         self.pauses += 1
 
     def _resume(self):

@@ -11,7 +11,7 @@ class Mode(enum.StrEnum):
     HOLDING = "holding"     # at rest at the held position
     MOVING = "moving"       # the DMP runs
     STOPPING = "stopping"   # braking at max_acceleration after stop(); the movement is dropped
-    PAUSED = "paused"       # the end-effector state is stale: DMP frozen, setpoint braking
+    PAUSED = "paused"       # stale end-effector state or too many obstacles: DMP frozen, setpoint braking
 
 
 class Reason(enum.StrEnum):
@@ -23,8 +23,9 @@ class Reason(enum.StrEnum):
     RESET = "reset"
     NONFINITE = "non-finite state: holding"
     STALE = "end-effector state is stale"
+    OBSTACLE_BUDGET = "more obstacles within reach than obstacle_budget: braking"
 
     @property
     def is_warning(self) -> bool:
         """A reason a status message reports as WARN."""
-        return self in (Reason.STALE, Reason.NO_STATE, Reason.NONFINITE)
+        return self in (Reason.STALE, Reason.NO_STATE, Reason.NONFINITE, Reason.OBSTACLE_BUDGET)

@@ -198,9 +198,21 @@ class Obstacle:
         ``bounding_radius``); the surface and ray points stay the core's."""
         if radius < 0.0 or not math.isfinite(radius):
             raise ValueError(f"a rounding radius must be finite and >= 0, got {radius}")
-        body = self.moved(center=center)
+        body = self._translated(self.center if center is None else np.asarray(center, float))
         body.rounding = self.rounding + float(radius)
         return body
+
+    def _translated(self, center: np.ndarray) -> "Obstacle":
+        """A copy of this validated shape at ``center``, without re-validating its orientation or
+        size: the controller makes one per arm point and obstacle whenever a point moves."""
+        moved = copy.copy(self)
+        moved.center = np.array(center, float)
+        if moved.center.shape != (3,) or not np.all(np.isfinite(moved.center)):
+            raise ValueError(f"center must be a finite 3-vector, got {center}")
+        moved._surface_cache = {}
+        moved._distance_memo = (None, 0.0)
+        moved.__dict__.pop("_packed_rows", None)
+        return moved
 
     def same_as(self, other: "Obstacle") -> bool:
         """The same shape, size, pose and velocity (a re-sent marker)."""
@@ -218,14 +230,7 @@ class Obstacle:
         A translated copy of an already validated shape: the orientation, the
         rotation and the size carry over (no re-validation: a moving obstacle
         is re-posed every millisecond), the pose-dependent caches start empty."""
-        moved = copy.copy(self)
-        moved.center = self.center + float(dt) * self.velocity
-        if not np.all(np.isfinite(moved.center)):
-            raise ValueError(f"center must be finite, got {moved.center}")
-        moved._surface_cache = {}
-        moved._distance_memo = (None, 0.0)
-        moved.__dict__.pop("_packed_rows", None)
-        return moved
+        return self._translated(self.center + float(dt) * self.velocity)
 
     def to_dict(self) -> dict:
         return {"shape": self.kind, "center": self.center.tolist(),

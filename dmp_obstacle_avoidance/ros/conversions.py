@@ -85,7 +85,9 @@ def apply_marker_array(sink, msg, now: float, frame_id: str = "world"):
             except ValueError as exc:
                 problems.append(str(exc))
                 continue
-            sink.upsert_obstacle(key, ob, now, lifetime, signature)
+            refused = sink.upsert_obstacle(key, ob, now, lifetime, signature)
+            if refused:
+                problems.append(f"marker {marker.ns}/{marker.id}: {refused}")
         else:
             problems.append(f"marker {marker.ns}/{marker.id}: unknown action {marker.action}")
     return problems

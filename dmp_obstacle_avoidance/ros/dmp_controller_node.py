@@ -71,6 +71,7 @@ class LoopStatistics:
         elapsed = self.last - self.started
         return {"period_median_ms": f"{float(np.median(periods)):.4f}",
                 "period_p99_ms": f"{float(np.percentile(periods, 99)):.4f}",
+                "period_max_ms": f"{float(periods.max()):.4f}",
                 "missed_ticks": str(self.missed), "overruns": str(self.overruns),
                 "movement_ticks": str(self.ticks),
                 "movement_rate_hz": f"{self.ticks / elapsed:.1f}" if elapsed > 0 else "0.0"}
@@ -241,6 +242,7 @@ class DmpControllerNode(Node):
             self.achieved_rate = self._window_ticks / elapsed
         self._window_start, self._window_ticks = now, 0
         c = self.controller
+        layout = c.obstacle_layout()
         status = DiagnosticStatus()
         status.name = "dmp_controller"
         status.hardware_id = "dmp_controller"
@@ -252,7 +254,10 @@ class DmpControllerNode(Node):
             "at_rest": str(c.at_rest).lower(), "movement": str(c.movement_index), "pauses": str(c.pauses),
             "phase": f"{sp.phase:.4f}" if sp is not None else "nan",
             "active_obstacles": str(len(c.registry.obstacles())),
-            "arm_point_obstacles": str(len(c.obstacles()) - c.barrier_first),  # the barrier's: one per arm point too
+            # the barrier's rows: one per considered obstacle and arm point too
+            "arm_point_obstacles": str(layout.rows - layout.barrier_first),
+            "considered_obstacles": str(len(layout.considered)),
+            "obstacles_over_budget": str(c.over_budget),
             "coupling_norm": f"{float(np.linalg.norm(c.last_coupling)):.6g}",
             "coupling": ",".join(f"{float(v):.6g}" for v in c.last_coupling),
             "limits_hit": ",".join(f"{k}={v}" for k, v in sorted(c.limit_counts.items())),

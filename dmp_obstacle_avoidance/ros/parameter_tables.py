@@ -170,6 +170,11 @@ CONTROLLER = _table(
       "culled; 0 = never", "m", (0.0, 10.0), live=True),
     P("influence_band", 0.1, "culled obstacles fade out smoothly over this band inside influence_radius", "m",
       (0.001, 10.0), live=True),
+    P("obstacle_budget", 16, "the most obstacles a tick considers, nearest first (the coupling's and the "
+      "barrier's rows: each also has one copy per arm point); more within reach and the movement brakes "
+      "until they leave", "", (1, 1000), live=True),
+    P("max_obstacle_size", 5.0, "an obstacle whose bounding sphere is wider than this is refused (no real "
+      "obstacle is; a marker's scale in the wrong unit is)", "m", (0.01, 1000.0), live=True),
     P("status_rate_hz", 10.0, "status rate (also at once on a change of mode)", "Hz", (0.1, 100.0), live=True),
     P("markers_rate_hz", 5.0, "~/markers rate; 0 = off", "Hz", (0.0, 100.0), live=True),
     FRAME_ID,
