@@ -225,3 +225,51 @@ def test_a_coupling_of_the_users_own_runs_on_the_numpy_tick():
     sps = run(c, 3.0)
     assert calls and set(calls) == {1}
     assert max(np.linalg.norm(sp.coupling) for sp in sps) > 1.0
+
+
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_obstacles_out_of_reach_change_nothing_and_cost_no_rows(backend):
+    """200 small spheres a metre from the path beside one on it: the tick considers the one alone,
+    and the setpoints are those of the one alone, bit for bit."""
+    def path(crowd):
+        c = fresh(backend=backend, movement_duration=1.0)
+        c.upsert_obstacle("near", Sphere([0.5, 0.0, 0.53], 0.04), 0.0)
+        for i in range(crowd):
+            c.upsert_obstacle(("far", i), Sphere([0.3 + 0.002 * i, 1.2, 1.1], 0.01), 0.0)
+        c.set_goal(GOAL, 0.0)
+        points = np.array([sp.position for sp in run(c, 1.5)])
+        return points, c
+    alone, _ = path(0)
+    crowded, c = path(200)
+    np.testing.assert_array_equal(alone, crowded)
+    assert len(c.obstacle_layout().considered) == 1 and c.over_budget == 0 and len(c.registry.obstacles()) == 201
+
+
+def test_more_obstacles_within_reach_than_the_budget_brake_the_movement_until_they_leave():
+    c = fresh(obstacle_budget=4, movement_duration=1.0)
+    c.set_goal(GOAL, 0.0)
+    run(c, 0.3)
+    assert c.mode == "moving"
+    ahead = c.position + np.array([0.12, 0.15, 0.0])
+    for i in range(6):  # within the influence radius and the barrier's reach, beside the path
+        c.upsert_obstacle(("crowd", i), Sphere(ahead + [0.03 * i, 0.0, 0.0], 0.01), 0.3)
+    sps = run(c, 0.3, t0=0.3)
+    assert c.mode == "paused" and c.reason == "more obstacles within reach than obstacle_budget: braking"
+    assert c.over_budget == 2 and len(c.obstacle_layout().considered) == 4
+    assert np.linalg.norm(sps[-1].velocity) == 0.0  # braked to rest
+    assert all(np.linalg.norm(sp.acceleration) <= c.config.max_acceleration + 1e-9 for sp in sps)
+    c.delete_obstacle(("crowd", 0))
+    c.delete_obstacle(("crowd", 1))
+    run(c, 2.5, t0=0.6)
+    assert c.mode == "holding" and c.reason == "goal reached" and c.movement_index == 1  # the same movement
+    assert np.linalg.norm(c.position - GOAL) < 0.003
+
+
+def test_an_obstacle_wider_than_max_obstacle_size_is_refused_and_the_one_before_stays():
+    c = fresh(max_obstacle_size=3.0)
+    assert c.upsert_obstacle("a", Box([0.5, 0.0, 0.5], [0.1, 0.1, 0.1]), 0.0) is None
+    reason = c.upsert_obstacle("a", Sphere([0.4, 0.0, 0.4], 0.5e9), 0.1)
+    assert reason and "max_obstacle_size" in reason and "1e+09 m" in reason
+    (kept,) = c.registry.obstacles()
+    assert kept.kind == "box"
+    assert c.upsert_obstacle("wall", Box([1.0, 0.0, 0.5], [0.05, 2.5, 1.5]), 0.2) is None  # 2.9 m across
