@@ -29,32 +29,38 @@ def nominal(scene):
     return run.t, run.y
 
 
-def test_the_barrier_keeps_the_point_out_of_1000_random_scenes_against_a_coupling_that_pushes_in():
-    scenes = [s for s in random_scenes(1250, SEED, nominal) if s.fair][:1000]
-    assert len(scenes) == 1000 and {s.shape for s in scenes} == {"sphere", "ellipsoid", "cylinder", "box"}
-    assert sum(np.any(s.scene.obstacles[0].obstacle.velocity) for s in scenes) > 150  # moving ones too
+#: a seeded sample of bench/bench_barrier.py's 1,000-scene guarantee (0 contacts there too)
+SAMPLE = 60
+
+
+@pytest.fixture(scope="module")
+def sample_scenes():
+    scenes = [s for s in random_scenes(2 * SAMPLE, SEED, nominal) if s.fair][:SAMPLE]
+    assert len(scenes) == SAMPLE and {s.shape for s in scenes} == {"sphere", "ellipsoid", "cylinder", "box"}
+    assert sum(np.any(s.scene.obstacles[0].obstacle.velocity) for s in scenes) >= 5  # moving ones too
+    return scenes
+
+
+def test_the_barrier_keeps_the_point_out_of_random_scenes_against_a_coupling_that_pushes_in(sample_scenes):
     config = ControllerConfig()
-    contacts, acted, worst = [], 0, np.inf
-    for s in scenes:
+    contacts, acted = [], 0
+    for s in sample_scenes:
         run = rollout_scene(s.scene, INTO, config=config, settle=0.5)
         assert np.all(np.isfinite(run.y)) and np.linalg.norm(run.ydd, axis=1).max() <= config.max_acceleration + 1e-9
         clearance = float(clearance_along(s.scene.obstacles[0], run.t, run.y).min())
-        worst = min(worst, clearance)
         acted += bool(run.limit_counts.get("barrier"))
         if clearance <= 0.0:
             contacts.append((s.scene.name, clearance))
     assert contacts == []
-    assert acted > 900  # the coupling really drove the point at the obstacles
-    assert worst > 0.0
+    assert acted > 0.9 * len(sample_scenes)  # the coupling really drove the point at the obstacles
 
 
-def test_without_the_barrier_that_coupling_collides():
-    """The check above can fail: the same coupling, barrier off, hits most obstacles."""
-    scenes = [s for s in random_scenes(40, SEED, nominal) if s.fair]
+def test_without_the_barrier_that_coupling_collides(sample_scenes):
+    """The check above can fail: the same coupling, barrier off, hits most of the same obstacles."""
     hits = sum(float(clearance_along(s.scene.obstacles[0], r.t, r.y).min()) <= 0.0
-               for s in scenes for r in [rollout_scene(s.scene, INTO, config=ControllerConfig(barrier=False),
-                                                       settle=0.5)])
-    assert hits > 0.8 * len(scenes)
+               for s in sample_scenes for r in [rollout_scene(s.scene, INTO, config=ControllerConfig(barrier=False),
+                                                              settle=0.5)])
+    assert hits > 0.8 * len(sample_scenes)
 
 
 @pytest.mark.parametrize("obstacle", [Sphere([0.5, 0.0, 0.45], 0.06),
