@@ -52,7 +52,8 @@ def test_streams_state_follows_setpoints_and_holds_when_client_dies(ros):
             assert client.stdout.readline().strip() == "streaming"
             spin_until(executor, lambda: False, 1.5)
             moved = odoms[-1][1].pose.pose.position.y - start[1]
-            assert 0.05 < moved < 0.3  # about 0.15 m/s for 1.5 s (a sanity bound: wall time on a busy machine)
+            # about 0.15 m/s for 1.5 s of wall time: a sanity bound (a busy machine steps the physics late)
+            assert 0.01 < moved < 0.3
             speed = odoms[-1][1].twist.twist.linear.y  # simulated velocity: independent of the wall clock
             assert speed == pytest.approx(0.15, abs=0.03)
         finally:

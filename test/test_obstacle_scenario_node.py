@@ -14,6 +14,12 @@ from ros_helpers import node_process, ros_env, spin_until, unique_domain
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def stamp(msg) -> float:
+    """A message's header stamp in seconds (a MarkerArray's: its first marker's)."""
+    header = msg.markers[0].header if isinstance(msg, MarkerArray) else msg.header
+    return header.stamp.sec + 1e-9 * header.stamp.nanosec
+
+
 def client(domain):
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
@@ -42,9 +48,9 @@ def test_timeline_late_joiners_and_motion(tmp_path):
             assert goals[-1].pose.position.y == 0.3 and goals[-1].header.frame_id == "world"
             sphere = [m for m in arrays[-1][1].markers if m.action == Marker.ADD][0]
             assert sphere.type == Marker.SPHERE and sphere.scale.x == 0.1
-            # it moves at -0.15 m/s along x
-            (t1, a1), (t2, a2) = arrays[1], arrays[-1]
-            speed = (a2.markers[0].pose.position.x - a1.markers[0].pose.position.x) / (t2 - t1)
+            # it moves at -0.15 m/s along x (by the markers' own stamps: delivery on a busy machine is late)
+            (_, a1), (_, a2) = arrays[1], arrays[-1]
+            speed = (a2.markers[0].pose.position.x - a1.markers[0].pose.position.x) / (stamp(a2) - stamp(a1))
             assert abs(speed + 0.15) < 0.03
             # and vanishes at scenario time 5 s
             assert spin_until(executor, lambda: arrays[-1][1].markers[0].action == Marker.DELETE, 8)
@@ -68,11 +74,12 @@ def test_goal_goes_to_start_first_then_goal(tmp_path):
             assert goals[0][1].pose.position.y == -0.3  # the scenario start
             assert not arrays  # the sphere appears only at scenario time 0.5 s
             assert spin_until(executor, lambda: goals[-1][1].pose.position.y == 0.3 and arrays, 12)
-            switched = next(t for t, g in goals if g.pose.position.y == 0.3)
+            switched = next(stamp(g) for _, g in goals if g.pose.position.y == 0.3)
             starts = [t for t, g in goals if g.pose.position.y == -0.3]
             assert len(starts) >= 2  # the heartbeat re-sends the goal for late volatile subscribers
-            appeared = arrays[0][0] - switched
-            assert 0.35 < appeared < 0.8
+            # the sphere appears at scenario time 0.5 s, counted from the goal's switch (the node's stamps)
+            appeared = stamp(arrays[0][1]) - switched
+            assert 0.45 < appeared < 1.0  # late ticks on a busy machine publish it later, never sooner
     finally:
         executor.shutdown()
         node.destroy_node()
