@@ -1,8 +1,9 @@
 """The default coupling model: learnt from the default generated demo set.
 
 One command rebuilds it (``make model`` = ``dmp-oa make-model``), bit for bit
-up to floating-point summation order: the demo set is generated from a fixed
-seed and learning has no other randomness.
+with the same library versions: the demo set is generated from a fixed seed and
+learning has no other randomness (other numpy / scipy / numba versions change the
+summation order, which the corrective iterations amplify: 1.5 % of the weights).
 
 The set is ``workspace_demos``: 4 subjects x 60 random scenes over the iiwa
 workspace, all four shapes in random poses and sizes, on and beside the
