@@ -86,10 +86,8 @@ def test_imports_only_go_down():
     assert not upward, "\n".join(upward)
 
 
-def test_root_imports_nothing_but_the_aliases():
-    edges = internal_edges()
-    assert {t for t, _ in edges[PACKAGE]} == {f"{PACKAGE}._aliases"}
-    assert not edges[f"{PACKAGE}._aliases"]
+def test_the_package_root_imports_nothing():
+    assert not internal_edges()[PACKAGE]
 
 
 def test_no_import_cycles():
@@ -140,20 +138,3 @@ def test_the_checker_sees_an_upward_import(tmp_path):
         ROOT = saved
     assert f"{PACKAGE}.control.controller" in targets
     assert f"{PACKAGE}.coupling.models" in targets
-
-
-def test_old_module_names_still_import():
-    import importlib
-
-    from dmp_obstacle_avoidance import _aliases
-    for old, new in _aliases.MOVED.items():
-        before, after = importlib.import_module(f"{PACKAGE}.{old}"), importlib.import_module(f"{PACKAGE}.{new}")
-        if old in _aliases.EXTRA_NAMES:  # a copy of the new namespace plus the names that left it
-            assert all(getattr(before, n) is getattr(after, n) for n in vars(after) if not n.startswith("__"))
-            for name, home in _aliases.EXTRA_NAMES[old].items():
-                assert getattr(before, name) is getattr(importlib.import_module(f"{PACKAGE}.{home}"), name)
-        else:
-            assert before is after, old
-    from dmp_obstacle_avoidance.controller import ReactiveController  # a name through an old path
-    from dmp_obstacle_avoidance.control.controller import ReactiveController as same
-    assert ReactiveController is same
