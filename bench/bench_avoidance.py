@@ -561,7 +561,7 @@ def main():
          tool_acceleration_bound_above_5_share=round(float(np.mean([r[3]["tool_acceleration"] > 5.0
                                                                      for r in fair])), 4),
          seconds=round(time.monotonic() - started, 1))
-    # what the judge (the point) does not see: can the real arm hold that goal at all?
+    # what the point's judge does not see: can the real arm hold that goal at all?
     with multiprocessing.Pool(args.workers, initializer=_init_arm) as pool:
         arm = dict(pool.imap_unordered(run_arm_at_goal, [(r[0], scenes[r[0]]) for r in fair], chunksize=4))
     for r in fair:

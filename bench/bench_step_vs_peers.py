@@ -153,7 +153,7 @@ def main():
             for peer, p in peers.items():
                 emit("step_vs_peers_ratio", obstacles=n, ours=ours, peer=peer,
                      peer_over_ours=round(p["median_us"] / s["median_us"], 2))
-    # the real-time issue's acceptance figures, from the medians of this run
+    # the headline figures (ours against the cython peer), from the medians of this run
     cython = medians.get(("movement_primitives_euler_cython", 1))
     for kind in ("learnt", "hand_tuned"):
         one, ten = medians[(f"ours_controller_tick_{kind}", 1)], medians[(f"ours_controller_tick_{kind}", 10)]

@@ -1,7 +1,7 @@
-"""The bounds ``bench/bench_avoidance.py`` reports. Against issue 13's targets: the overhead
+"""The bounds ``bench/bench_avoidance.py`` reports. For the point's figures: the overhead
 bound, exact for a sphere, never longer than a path that really goes round, tighter than the
 inscribed sphere for a long box; the acceleration bound, the braking deceleration head-on.
-Against issue 14's: the --sim upper bound's flange and reach tests. The offline split of the
+For the arm's: the --sim upper bound's flange and reach tests. The offline split of the
 goals the shipped arm model can be at."""
 import importlib.util
 import sys

@@ -1,4 +1,4 @@
-"""The compiled tick equals the numpy reference (issue: real time on a small machine).
+"""The compiled tick equals the numpy reference (the 1 kHz loop on a small machine).
 
 Geometry per shape, the coupling term of every model kind, and whole
 controller runs with both backends, on random states, moving obstacles and

@@ -1,6 +1,5 @@
-"""Seeded random avoidance scenes, the kind the product is judged on (issue
-"avoidance that holds"): a start and goal in the iiwa workspace, one posed
-obstacle of any shape that the *nominal* path (the controller without
+"""Seeded random avoidance scenes, the kind the product is judged on: a start
+and goal in the iiwa workspace, one posed obstacle of any shape that the *nominal* path (the controller without
 coupling) runs into, appearing up to 35 % into the movement, a fifth of them
 moving. A scene is *fair* when the nominal path is at least ``FAIR_DISTANCE``
 from the obstacle when it appears (the others leave the arm no room to react

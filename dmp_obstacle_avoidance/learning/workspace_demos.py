@@ -1,8 +1,7 @@
 """Human-like demonstrations over the iiwa workspace: the default demonstration set.
 
 Where ``generator`` reproduces the fixed set-up of thesis fig. 7.3 (two paths,
-three obstacle positions), this set covers what users meet (issue "avoidance
-that holds", item 3): every scene has its own start and goal in the
+three obstacle positions), this set covers what users meet: every scene has its own start and goal in the
 workspace of the random bench scenes (``control.random_scenes.WORKSPACE``,
 0.3-0.7 m apart), its own duration (1-2.5 s) and one obstacle of any of the
 four shapes in a random pose and size, standing on the straight path or
