@@ -27,10 +27,12 @@ def generate_launch_description():
                               description="false: the hand-tuned eq. 5.1b coupling only"),
         DeclareLaunchArgument("fastdds_transports", default_value="UDPv4",
                               description="Fast DDS builtin transports; UDPv4: a killed node cannot freeze the "
-                                          "others' shared-memory traffic (README, Performance)"),
+                                          "others' shared-memory traffic (docs/architecture.md)"),
         SetEnvironmentVariable("FASTDDS_BUILTIN_TRANSPORTS", LaunchConfiguration("fastdds_transports")),
         # a publish must never block a control loop when a peer dies (as dmp-oa demo runs the nodes)
         SetEnvironmentVariable("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS"),
+        # ... and no wait inside Fast DDS longer than 2 ms (the writers' max_blocking_time)
+        SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE", os.path.join(config, "fastdds_profile.xml")),
         Node(package=PACKAGE, executable="iiwa_sim", name="iiwa_sim", output="screen",
              parameters=[os.path.join(config, "iiwa_sim.yaml")]),
         Node(package=PACKAGE, executable="dmp_controller", name="dmp_controller", output="screen",

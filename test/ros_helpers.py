@@ -17,10 +17,10 @@ def unique_domain() -> int:
 
 
 def ros_env(domain: int) -> dict:
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
-    return env
+    """The environment ``dmp-oa demo`` runs the nodes in (UDP, asynchronous publication, the Fast DDS
+    profile), on the test's own domain."""
+    from dmp_obstacle_avoidance.tools.system_run import ros_environment
+    return ros_environment(domain)
 
 
 @contextmanager

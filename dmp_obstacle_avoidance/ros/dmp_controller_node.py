@@ -28,7 +28,7 @@ from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, frame_mat
 from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, controller_config
 from dmp_obstacle_avoidance.ros.params import declare_all
 from dmp_obstacle_avoidance.ros.refusals import Refusals
-from dmp_obstacle_avoidance.ros.runtime import run_node
+from dmp_obstacle_avoidance.ros.runtime import Publications, run_node
 
 SPEC = CONTROLLER  # the parameter table (parameter_tables.py): descriptors, defaults, live or restart-only
 
@@ -120,6 +120,7 @@ class DmpControllerNode(Node):
         self.ticks = 0
         self._started = None  # first tick
         self.refusals = Refusals(self.get_logger())
+        self.publications = Publications(self)
         self._last_stamp = None  # header stamp of the last accepted ee_state
         self._last_tick = None
         self._window_start = time.monotonic()
@@ -234,7 +235,7 @@ class DmpControllerNode(Node):
         t.x, t.y, t.z = float(sp.position[0]), float(sp.position[1]), float(sp.position[2])
         v.x, v.y, v.z = float(sp.velocity[0]), float(sp.velocity[1]), float(sp.velocity[2])
         a.x, a.y, a.z = float(sp.acceleration[0]), float(sp.acceleration[1]), float(sp.acceleration[2])
-        self.pub_setpoint.publish(self._msg)
+        self.publications.publish(self.pub_setpoint, self._msg)
 
     def _publish_status(self, sp, now):
         elapsed = now - self._window_start
@@ -271,9 +272,10 @@ class DmpControllerNode(Node):
             "ticks": str(self.ticks),
             "total_missed_ticks": str(max(0, int(round((now - self._started) / self.period)) - self.ticks)),
             "refused": self.refusals.summary(),
+            "publish_failures": str(self.publications.failed),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        self.pub_status.publish(status)
+        self.publications.publish(self.pub_status, status)
 
     def _publish_markers(self, sp):
         c = self.controller
@@ -294,7 +296,7 @@ class DmpControllerNode(Node):
         tip = sp.position + 0.002 * sp.coupling
         arrow.points = [Point(x=float(sp.position[0]), y=float(sp.position[1]), z=float(sp.position[2])),
                         Point(x=float(tip[0]), y=float(tip[1]), z=float(tip[2]))]
-        self.pub_markers.publish(MarkerArray(markers=[path, arrow]))
+        self.publications.publish(self.pub_markers, MarkerArray(markers=[path, arrow]))
 
 
 def main(args=None):

@@ -31,7 +31,7 @@ from dmp_obstacle_avoidance.sim.simulator import ArmSimulator
 from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, frame_matches
 from dmp_obstacle_avoidance.ros.refusals import Refusals
 from dmp_obstacle_avoidance.ros.params import declare_all
-from dmp_obstacle_avoidance.ros.runtime import run_node
+from dmp_obstacle_avoidance.ros.runtime import Publications, run_node
 
 SPEC = IIWA_SIM  # the parameter table (parameter_tables.py): descriptors, defaults, live or restart-only
 
@@ -45,6 +45,7 @@ def _extra_check(values):
 class IiwaSimNode(Node):
     def __init__(self, **kwargs):
         super().__init__("iiwa_sim", **kwargs)
+        self.publications = Publications(self)  # a failed publish is counted, never fatal
         values = declare_all(self, SPEC, _extra_check, self._on_live)
         self.values = values
         self.sim = ArmSimulator(sim_config(values))
@@ -170,7 +171,7 @@ class IiwaSimNode(Node):
         if self.pub_clock is not None:
             self._clock_msg.clock.sec = int(now)
             self._clock_msg.clock.nanosec = int((now - int(now)) * 1e9)
-            self.pub_clock.publish(self._clock_msg)
+            self.publications.publish(self.pub_clock, self._clock_msg)
         v = self.values
         if now >= self._next_publish:
             self._next_publish = now + 1.0 / v["publish_rate_hz"] - 0.5 * self.sim.config.time_step
@@ -183,8 +184,8 @@ class IiwaSimNode(Node):
             clearance, contacts = self.sim.clearance(v["clearance_max_distance"])
             self._clearance_msg.data = float(clearance) if np.isfinite(clearance) else float("inf")
             self._contacts_msg.data = int(contacts)
-            self.pub_clearance.publish(self._clearance_msg)
-            self.pub_contacts.publish(self._contacts_msg)
+            self.publications.publish(self.pub_clearance, self._clearance_msg)
+            self.publications.publish(self.pub_contacts, self._contacts_msg)
         # at 10 Hz, and at once when the arm starts or stops holding (a dead controller shows within ms)
         if now >= self._next_status or self.sim.holding != self._was_holding:
             self._next_status = now + 0.1
@@ -202,7 +203,7 @@ class IiwaSimNode(Node):
                   "link_avoidance_active": str(self.sim.link_repulsion.active).lower(),
                   "link_clearance": f"{self.sim.link_repulsion.closest:.4f}"}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        self.pub_status.publish(status)
+        self.publications.publish(self.pub_status, status)
 
     def _publish_joints(self):
         q, qd = self.sim.world.joint_state()
@@ -210,7 +211,7 @@ class IiwaSimNode(Node):
         self._joint_msg.position = q.tolist()
         self._joint_msg.velocity = qd.tolist()
         self._joint_msg.effort = self.sim.torque.tolist()
-        self.pub_joints.publish(self._joint_msg)
+        self.publications.publish(self.pub_joints, self._joint_msg)
 
     def _publish_ee_state(self):
         s = self.sim.state()
@@ -221,7 +222,7 @@ class IiwaSimNode(Node):
         (pose.orientation.x, pose.orientation.y, pose.orientation.z,
          pose.orientation.w) = map(float, s.ee_orientation)
         twist.linear.x, twist.linear.y, twist.linear.z = map(float, s.ee_velocity)
-        self.pub_ee.publish(o)
+        self.publications.publish(self.pub_ee, o)
 
 
 def main(args=None):

@@ -32,7 +32,7 @@ from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
 from dmp_obstacle_avoidance.ros.conversions import obstacle_to_marker
 from dmp_obstacle_avoidance.ros.parameter_tables import OBSTACLE_SCENARIO
 from dmp_obstacle_avoidance.ros.params import ConfigError, declare_all
-from dmp_obstacle_avoidance.ros.runtime import run_node
+from dmp_obstacle_avoidance.ros.runtime import Publications, run_node
 
 SPEC = OBSTACLE_SCENARIO  # the parameter table (parameter_tables.py)
 
@@ -47,6 +47,7 @@ def resolve_scenario(name: str) -> Path:
 class ObstacleScenarioNode(Node):
     def __init__(self, **kwargs):
         super().__init__("obstacle_scenario", **kwargs)
+        self.publications = Publications(self)  # a failed publish is counted, never fatal
         self.values = declare_all(self, SPEC)
         path = resolve_scenario(self.values["scenario"])
         try:
@@ -94,7 +95,7 @@ class ObstacleScenarioNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, position)
         msg.pose.orientation.w = 1.0
-        self.pub_goal.publish(msg)
+        self.publications.publish(self.pub_goal, msg)
 
     def _on_timer(self):
         t = self.scenario_time()
@@ -120,9 +121,9 @@ class ObstacleScenarioNode(Node):
                     continue
                 m.header.stamp = stamp
                 markers.append(m)
-            self.pub_obstacles.publish(MarkerArray(markers=markers))
+            self.publications.publish(self.pub_obstacles, MarkerArray(markers=markers))
             self._present = present
-        self.pub_time.publish(Float64(data=float(t)))
+        self.publications.publish(self.pub_time, Float64(data=float(t)))
 
 
 def main(args=None):

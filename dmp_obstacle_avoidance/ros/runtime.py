@@ -7,9 +7,31 @@ import os
 import sys
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from dmp_obstacle_avoidance.ros.params import ConfigError
+
+
+class Publications:
+    """A node's publishes, none of which may end it: a publish that Fast DDS cannot complete
+    within the writers' ``max_blocking_time`` (``config/fastdds_profile.xml``: 2 ms) raises
+    ``RCLError``; it is counted, reported (throttled), and the node's loop goes on with the
+    next one."""
+
+    def __init__(self, node):
+        self.node = node
+        self.failed = 0
+
+    def publish(self, publisher, msg) -> bool:
+        try:
+            publisher.publish(msg)
+            return True
+        except RCLError as exc:
+            self.failed += 1
+            self.node.get_logger().warning(f"{publisher.topic_name}: not published ({str(exc).strip()}); "
+                                           f"{self.failed} so far", throttle_duration_sec=1.0)
+            return False
 
 
 def _request_priority(node):

@@ -53,6 +53,8 @@ def ros_environment(domain: Optional[int] = None) -> dict:
     # left the controller's main thread blocked inside Publisher.publish (py-spy) for seconds.
     # Asynchronous publication queues the sample and a Fast DDS thread sends it.
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
+    # ... and no wait inside Fast DDS longer than 2 ms (config/fastdds_profile.xml)
+    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds_profile.xml")))
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
