@@ -24,6 +24,17 @@ def time_call(fn, repeats=2000, warmup=200):
     return samples * 1e6
 
 
+def ticker(controller, dt=0.001):
+    """One tick of ``controller`` per call at ``dt``, an ideal arm reporting the setpoint back."""
+    clock = {"t": 0.0}
+
+    def tick():
+        clock["t"] += dt
+        sp = controller.tick(clock["t"], dt)
+        controller.update_measurement(sp.position, sp.velocity, clock["t"])
+    return tick
+
+
 def emit(bench, **fields):
     """Print one JSON line with the machine context."""
     record = {"bench": bench, **fields, "python": platform.python_version(),

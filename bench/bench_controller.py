@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import emit, stats, time_call
+from _common import emit, stats, ticker, time_call
 
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
 from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
@@ -33,12 +33,7 @@ def core():
         for i in range(n):
             c.upsert_obstacle(i, kinds[i % 4](np.array([0.3 + 0.05 * i, 0.4, 0.8])), 0.0)
         c.set_goal([0.5, 0.3, 0.5], 0.0)
-        clock = {"t": 0.0}
-
-        def tick():
-            clock["t"] += 0.001
-            sp = c.tick(clock["t"], 0.001)
-            c.update_measurement(sp.position, sp.velocity, clock["t"])
+        tick = ticker(c)
 
         emit("controller_tick", obstacles=n, n_regressors=basis.n_regressors, **stats(time_call(tick, 3000)))
     barrier_cost()
@@ -58,12 +53,7 @@ def barrier_cost():
             for i in range(n):
                 centre = [0.5, -0.25 + 0.01 * i, 0.5 + 0.02 * i]
                 c.upsert_obstacle(("o", i), Sphere(centre, 0.03) if i % 2 == 0 else Box(centre, [0.05] * 3), 0.0)
-            clock = {"t": 0.0}
-
-            def tick():
-                clock["t"] += 0.001
-                sp = c.tick(clock["t"], 0.001)
-                c.update_measurement(sp.position, sp.velocity, clock["t"])
+            tick = ticker(c)
 
             emit("controller_tick_barrier", obstacles=n, barrier=barrier, **stats(time_call(tick, 3500, warmup=500)),
                  barrier_ticks=c.limit_counts.get("barrier", 0))
@@ -126,12 +116,7 @@ def crowd(obstacles=(1, 4, 8, 16, 1000)):
             c.upsert_obstacle(("crowd", i), Sphere(np.array([0.5, -0.2, 0.5]) + rng.uniform(0.12, 0.3) * direction,
                                                    0.01), 0.0)
         c.set_goal([0.5, 0.3, 0.5], 0.0)
-        clock = {"t": 0.0}
-
-        def tick():
-            clock["t"] += 0.001
-            sp = c.tick(clock["t"], 0.001)
-            c.update_measurement(sp.position, sp.velocity, clock["t"])
+        tick = ticker(c)
 
         emit("controller_tick_crowd", obstacles=n, budget=c.config.obstacle_budget,
              **stats(time_call(tick, 2000, warmup=200)), considered=len(c.obstacle_layout().considered),

@@ -19,7 +19,7 @@ Run: ``.venv/bin/python bench/bench_step_vs_peers.py``.
 import math
 
 import numpy as np
-from _common import emit, stats, time_call
+from _common import emit, stats, ticker, time_call
 
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
 from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
@@ -49,13 +49,7 @@ def ours_controller(n, coupling="learnt", backend="compiled"):
     for i, centre in enumerate(obstacles(n)):
         c.upsert_obstacle(i, Sphere(centre, 0.04), 0.0)
     c.set_goal(GOAL, 0.0)
-    clock = {"t": 0.0}
-
-    def tick():
-        clock["t"] += DT
-        sp = c.tick(clock["t"], DT)
-        c.update_measurement(sp.position, sp.velocity, clock["t"])
-    return tick
+    return ticker(c, DT)
 
 
 def ours_pastor(n):

@@ -23,6 +23,13 @@ def dmp_oa(*args):
                           capture_output=True, text=True, timeout=300)
 
 
+def scene_files(folder):
+    """``SCENES`` written to ``folder``, one YAML each."""
+    for name, text in SCENES.items():
+        (folder / f"{name}.yaml").write_text(text)
+    return [folder / f"{name}.yaml" for name in SCENES]
+
+
 def tick_by_tick(scene):
     """The node's loop written out: the default coupling and config, obstacles as the scenario sends them
     (once when they appear, moving ones again at 50 Hz), a perfect tracker at 1 kHz."""
@@ -49,10 +56,7 @@ def tick_by_tick(scene):
 
 
 def test_rollout_equals_the_controller_tick_for_tick(tmp_path):
-    files = []
-    for name, text in SCENES.items():
-        (tmp_path / f"{name}.yaml").write_text(text)
-        files.append(tmp_path / f"{name}.yaml")
+    files = scene_files(tmp_path)
     r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "out")
     assert r.returncode == 0, r.stderr
     for f in files:
@@ -91,10 +95,7 @@ def _csvs(folder):
 
 
 def test_two_jobs_write_the_csvs_of_one(tmp_path):
-    files = []
-    for name, text in SCENES.items():
-        (tmp_path / f"{name}.yaml").write_text(text)
-        files.append(tmp_path / f"{name}.yaml")
+    files = scene_files(tmp_path)
     for jobs in ("1", "2"):
         r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / f"rollout_{jobs}", "--jobs", jobs)
         assert r.returncode == 0, r.stderr
@@ -112,10 +113,7 @@ def test_two_jobs_write_the_csvs_of_one(tmp_path):
 
 def test_a_local_ray_instance_writes_the_csvs_of_one_process(tmp_path):
     pytest.importorskip("ray", reason="the optional extra .[ray] is not installed")
-    files = []
-    for name, text in SCENES.items():
-        (tmp_path / f"{name}.yaml").write_text(text)
-        files.append(tmp_path / f"{name}.yaml")
+    files = scene_files(tmp_path)
     r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "one")
     assert r.returncode == 0, r.stderr
     r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "ray", "--ray", "--jobs", "2")
