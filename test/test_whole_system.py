@@ -83,8 +83,16 @@ def _killed_while_moving(tmp_path, node: str):
         yield system, killed
 
 
+def _latest_status(system, topic) -> dict:
+    msg = system.recorder.latest(topic)
+    return {kv.key: kv.value for kv in msg.values} if msg is not None else {}
+
+
 def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_path):
     with _killed_while_moving(tmp_path, "iiwa_sim") as (system, killed):
+        # a busy machine may deliver late: record on until the controller says it is paused at rest
+        system.spin_until(lambda: (lambda v: v.get("stale_ee_state") == "true" and v.get("mode") == "paused"
+                                   and v.get("at_rest") == "true")(_latest_status(system, "/status")), 10.0)
         stale = _status_after(system, "/status", killed, lambda v: v["stale_ee_state"] == "true")
         holding = _status_after(system, "/status", killed,  # the movement paused, the setpoint at rest
                                 lambda v: v["mode"] == "paused" and v["at_rest"] == "true")
@@ -131,6 +139,7 @@ def test_killing_the_sim_makes_the_controller_hold_and_a_restart_resumes(tmp_pat
 
 def test_killing_the_controller_makes_the_sim_hold(tmp_path):
     with _killed_while_moving(tmp_path, "dmp_controller") as (system, killed):
+        system.spin_until(lambda: _latest_status(system, "/iiwa_sim/status").get("mode") == "holding", 10.0)
         holding = _status_after(system, "/iiwa_sim/status", killed, lambda v: v["mode"] == "holding")
         assert holding is not None, "the simulator never held after the controller died"
         # the arm stays where it stopped
