@@ -53,7 +53,7 @@ tolerance inside the obstacle throughout the settling window, no controller that
 keeps the arm clear can succeed: ``success_upper_bound_arm_clear`` is the share of
 the others, and ``avoidance_arm_feasible`` repeats the figures over them.
 
-Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--workers 2]``
+Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--jobs 2]``
 (the controller defaults were tuned on ``random_scenes.TUNING_SEED`` only).
 
 ``--sim`` judges the *arm* instead: every scene runs through
@@ -470,7 +470,7 @@ def summary_sim(rows):
 
 
 def main_sim(args, scenes, started):
-    with multiprocessing.Pool(args.workers, initializer=_init_sim) as pool:
+    with multiprocessing.Pool(args.jobs, initializer=_init_sim) as pool:
         results = sorted(pool.imap_unordered(run_scene_sim, list(enumerate(scenes)), chunksize=2))
     fair = [r for r in results if r[2]]
     emit("avoidance_sim_scenes", seed=args.seed, scenes=len(results), fair=len(fair),
@@ -515,7 +515,7 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--scenes", type=int, default=500)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--jobs", type=int, default=2, help="local processes (the scenes are independent: same figures)")
     parser.add_argument("--sim", action="store_true", help="judge the arm through the closed loop with physics")
     parser.add_argument("--allow-tuning-seed", action="store_true", help="(for tuning only: figures not to report)")
     args = parser.parse_args()
@@ -534,7 +534,7 @@ def main():
     scenes = random_scenes(args.scenes, args.seed, nominal)
     if args.sim:
         return main_sim(args, scenes, started)
-    with multiprocessing.Pool(args.workers, initializer=_init) as pool:
+    with multiprocessing.Pool(args.jobs, initializer=_init) as pool:
         results = sorted(pool.imap_unordered(run_scene, list(enumerate(scenes)), chunksize=4))
     fair = [r for r in results if r[2]]
     bounds = np.array([r[3]["inscribed"] for r in fair if np.isfinite(r[3]["inscribed"])])
@@ -562,7 +562,7 @@ def main():
                                                                      for r in fair])), 4),
          seconds=round(time.monotonic() - started, 1))
     # what the point's judge does not see: can the real arm hold that goal at all?
-    with multiprocessing.Pool(args.workers, initializer=_init_arm) as pool:
+    with multiprocessing.Pool(args.jobs, initializer=_init_arm) as pool:
         arm = dict(pool.imap_unordered(run_arm_at_goal, [(r[0], scenes[r[0]]) for r in fair], chunksize=4))
     for r in fair:
         for row in r[4].values():
