@@ -1,6 +1,10 @@
 """ARD and ridge on 30,000 x 615 coupling features: ours vs scikit-learn's
 ARDRegression / Ridge in the same run (JSON lines). Features and targets come
-from a generated demonstration set, as in training."""
+from a generated demonstration set, as in training. Then ``make model``'s rebuild of
+the default model against the shipped file: its time, and how far its weights and
+feature scales are from the shipped ones (the same library versions give the same
+file; others move the weights by summation order, which the corrective iterations
+amplify)."""
 import time
 
 import numpy as np
@@ -51,5 +55,24 @@ def main():
          max_weight_difference=float(np.abs(w - ridge.coef_).max()), test_mse_ours=mse(w), test_mse_sklearn=mse(ridge.coef_))
 
 
+def default_model_rebuild():
+    import tempfile
+    from pathlib import Path
+
+    from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model_file
+    from dmp_obstacle_avoidance.learning.default_model import build_default_model
+    _, shipped = load_model_file(default_model_path())
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        path = build_default_model(Path(tmp) / "model.npz", Path(tmp) / "demos")
+        seconds = time.perf_counter() - start
+        _, rebuilt = load_model_file(path)
+    emit("default_model_rebuild", seconds=round(seconds, 1), numpy=np.__version__,
+         weight_difference_relative=float(np.linalg.norm(rebuilt.weights - shipped.weights)
+                                          / np.linalg.norm(shipped.weights)),
+         feature_scale_difference_relative=float(np.abs(rebuilt.feature_scale / shipped.feature_scale - 1).max()))
+
+
 if __name__ == "__main__":
     main()
+    default_model_rebuild()

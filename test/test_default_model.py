@@ -1,7 +1,8 @@
 """The shipped default model: what it was learnt from, that it meets the
-learning acceptance on its held-out trials through the controller, that one
-command rebuilds it, and how obstacles of shapes a model never saw are routed
-to the hand-tuned term."""
+learning acceptance on its held-out trials through the controller, and how
+obstacles of shapes a model never saw are routed to the hand-tuned term. That
+``make model`` rebuilds it is a bench row (``bench/bench_learning.py``,
+``default_model_rebuild``: 4 min of the suite on a slow, busy machine)."""
 import copy
 
 import numpy as np
@@ -10,8 +11,7 @@ import pytest
 from dmp_obstacle_avoidance.control.controller import ControllerConfig
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety, ShapeRoutedCoupling
-from dmp_obstacle_avoidance.learning.default_model import DEMO_OPTIONS, HELD_OUT_EVERY, LEARN_OPTIONS, \
-    build_default_model
+from dmp_obstacle_avoidance.learning.default_model import DEMO_OPTIONS, HELD_OUT_EVERY, LEARN_OPTIONS
 from dmp_obstacle_avoidance.learning.held_out import summarise, unroll_trials
 from dmp_obstacle_avoidance.learning.workspace_demos import generate_workspace_trials
 from dmp_obstacle_avoidance.learning.demonstrations import DemoSet
@@ -62,19 +62,6 @@ def test_shipped_model_on_its_held_out_trials_through_the_controller(shipped):
     learnt_off = summarise(unroll_trials(held.trials, choice.coupling, choice.dmp, off))
     hand_off = summarise(unroll_trials(held.trials, hand, choice.dmp, off))
     assert np.all(np.array(learnt_off["nmse_median"]) < np.array(hand_off["nmse_median"])), (learnt_off, hand_off)
-
-
-def test_one_command_rebuilds_the_shipped_model(shipped, tmp_path):
-    _, model = shipped
-    path = build_default_model(tmp_path / "model.npz", tmp_path / "demos")
-    _, rebuilt = load_model_file(path)
-    # the demonstrations and features come out the same on any machine ...
-    assert np.allclose(rebuilt.feature_scale, model.feature_scale, rtol=1e-9)
-    # ... and the weights are the same with the library versions that built the shipped file; with other
-    # numpy / scipy / numba versions the corrective iterations amplify summation-order differences (1.5 %
-    # measured: numpy 2.4.6, scipy 1.17.1, numba 0.68.1), far below what a change of the learning moves
-    difference = np.linalg.norm(rebuilt.weights - model.weights) / np.linalg.norm(model.weights)
-    assert difference < 0.05, difference
 
 
 def test_untrained_shapes_go_to_the_fallback(sphere_and_box_model):
