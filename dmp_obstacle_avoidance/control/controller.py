@@ -63,7 +63,7 @@ ARM_POINTS_OFF = {"tool_point_offsets": [], "tool_point_radii": [], "forearm_poi
 #: The forearm points are re-placed when the setpoint moved this far (m): they turn slowly with the reach,
 #: and each re-placement re-packs the copies.
 FOREARM_TOLERANCE = 0.005
-#: The obstacles near enough for arm-point copies are re-selected when the setpoint moved this far (m).
+#: The obstacles the tick considers are re-selected when the setpoint moved this far (m).
 NEAR_TOLERANCE = 0.01
 #: The tool points are re-placed (and the obstacles re-packed) when one moves farther than this (m).
 TOOL_POINT_TOLERANCE = 0.002
@@ -261,7 +261,7 @@ class ReactiveController:
         self._considered = ()           # the registry obstacles the tick sees (_select_considered)
         self.over_budget = 0            # obstacles within reach beyond obstacle_budget (> 0: braking)
         self._considered_at = None      # setpoint position of the last selection
-        self._considered_key = None     # (registry version, arm points version) of the last selection
+        self._considered_key = None     # (registry version, arm points version, config, its version) of it
         self._considered_version = 0
         self.mode = Mode.WAITING
         self.reason = Reason.NO_STATE
