@@ -472,15 +472,14 @@ class ReactiveController:
             self._tool_version += 1
 
     def _follow_setpoint(self):
-        """Once the setpoint has moved past the tolerances: re-place the forearm
-        points, and re-select the obstacles the tick considers."""
+        """Once the setpoint has moved past the tolerance, re-place the forearm points (the
+        obstacles are then re-selected by ``obstacle_layout``, which the moving step asks for)."""
         p = self.position
         placed = self._forearm_placed_at
         reach_placed = self._config.forearm_point_offsets or self._config.housing_point_offsets
         if reach_placed and (placed is None or (p[0] - placed[0]) ** 2 + (p[1] - placed[1]) ** 2
                              + (p[2] - placed[2]) ** 2 > FOREARM_TOLERANCE ** 2):
             self._place_arm_points(position=p)
-        self._select_considered_if_stale(p)
 
     def _select_considered_if_stale(self, position):
         at = self._considered_at
@@ -505,16 +504,15 @@ class ReactiveController:
         self._considered_key = (self.registry.version, self._tool_version, id(c), c._version)
         obstacles = self.registry.obstacles()
         if position is None or not obstacles:
-            within = obstacles
+            within, gaps = np.arange(len(obstacles)), np.arange(len(obstacles), dtype=float)
         else:
-            within = [obstacles[i] for i in np.flatnonzero(self._gaps(obstacles, position) <= 0.0)]
+            gaps = self._gaps(obstacles, position)
+            within = np.flatnonzero(gaps <= 0.0)
         budget = c.obstacle_budget
         over = max(0, len(within) - budget)
-        if over:
-            gaps = self._gaps(within, position) if position is not None else np.arange(len(within), dtype=float)
-            keep = set(np.argsort(gaps, kind="stable")[:budget].tolist())
-            within = [ob for i, ob in enumerate(within) if i in keep]
-        considered = tuple(within)
+        if over:  # the nearest, kept in registry order
+            within = np.sort(within[np.argsort(gaps[within], kind="stable")[:budget]])
+        considered = tuple(obstacles[i] for i in within)
         self.over_budget = over
         if len(considered) != len(self._considered) or any(a is not b for a, b in zip(considered, self._considered)):
             self._considered = considered
