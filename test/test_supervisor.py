@@ -85,3 +85,23 @@ def test_an_unknown_executable_is_a_clear_error():
     with pytest.raises(FileNotFoundError, match="no_such_node_here"):
         executable("no_such_node_here")
     assert executable("iiwa_sim").endswith("iiwa_sim")
+
+
+def test_a_ctrl_c_while_a_child_starts_still_stops_that_child(tmp_path, monkeypatch):
+    """Ctrl-C landing inside Popen (the child forked, its exec awaited) would otherwise leave the
+    child running and unregistered; the signal is raised once the child is on the list."""
+    real_popen = subprocess.Popen
+
+    def popen_interrupted_inside(*args, **kwargs):
+        process = real_popen(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)   # what a Ctrl-C during the exec wait delivers
+        return process
+
+    monkeypatch.setattr(subprocess, "Popen", popen_interrupted_inside)
+    with ProcessSupervisor(log_dir=tmp_path, grace=0.5) as supervisor:
+        with pytest.raises(KeyboardInterrupt):
+            supervisor.start("sleeper", [sys.executable, "-c", "import time; time.sleep(600)"])
+        child = supervisor.children["sleeper"]
+        assert child.alive
+    assert not child.alive
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

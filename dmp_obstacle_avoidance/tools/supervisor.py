@@ -9,7 +9,9 @@ SIGTERM / SIGHUP, so Ctrl-C, a CI timeout or a closed terminal cleans up.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
+import threading
 import shutil
 import signal
 import subprocess
@@ -72,11 +74,13 @@ class ProcessSupervisor:
             raise RuntimeError(f"{name} is already running")
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log_path = self.log_dir / f"{name}.log"
-        with open(log_path, "a") as log:
+        # A Ctrl-C while Popen waits for the exec would raise out of Popen with the child already
+        # running and never registered, so never stopped: the interrupt waits until it is registered.
+        with _interrupts_deferred(), open(log_path, "a") as log:
             process = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                        stdin=subprocess.DEVNULL, start_new_session=True)
-        child = Child(name, list(argv), log_path, process)
-        self.children[name] = child
+            child = Child(name, list(argv), log_path, process)
+            self.children[name] = child
         return child
 
     def restart(self, name: str) -> Child:
@@ -131,6 +135,29 @@ class ProcessSupervisor:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+@contextlib.contextmanager
+def _interrupts_deferred():
+    """SIGINT received inside the block is re-raised as KeyboardInterrupt when it ends.
+
+    A Python-level handler, not a blocked signal mask: a mask would be inherited
+    by the children and keep them from their own clean shutdown on SIGINT.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if received:
+            if callable(previous):
+                previous(signal.SIGINT, None)
+            elif previous == signal.SIG_DFL:
+                raise KeyboardInterrupt
 
 
 def wait_for(predicate, timeout: float, poll=None, interval: float = 0.01) -> bool:
