@@ -4,7 +4,8 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-PYTEST_ARGS ?=
+# one pytest-xdist worker per core this process may use, whole files per worker (their shared fixtures)
+PYTEST_ARGS ?= -n auto --dist loadfile
 
 .PHONY: all demo test bench model venv clean
 all: test

@@ -1,5 +1,6 @@
 """Start real nodes as separate processes and talk to them over DDS, on a
 domain of the test's own, localhost only."""
+import itertools
 import os
 import signal
 import subprocess
@@ -12,8 +13,17 @@ ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 
 
+_CALLS = itertools.count()
+
+
 def unique_domain() -> int:
-    return 20 + (os.getpid() * 7 + int(time.time())) % 150
+    """A DDS domain (20-219) no other test of this run uses at the same time: each pytest-xdist
+    worker has its own range, and within it every call takes the next domain. The process id picks
+    where in the range a worker starts, so two suites on one machine rarely meet."""
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:])
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    span = 200 // workers
+    return 20 + worker * span + (os.getpid() * 7 + next(_CALLS)) % span
 
 
 def ros_env(domain: int) -> dict:

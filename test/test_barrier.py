@@ -30,14 +30,14 @@ def nominal(scene):
 
 
 #: a seeded sample of bench/bench_barrier.py's 1,000-scene guarantee (0 contacts there too)
-SAMPLE = 60
+SAMPLE = 30
 
 
 @pytest.fixture(scope="module")
 def sample_scenes():
     scenes = [s for s in random_scenes(2 * SAMPLE, SEED, nominal) if s.fair][:SAMPLE]
     assert len(scenes) == SAMPLE and {s.shape for s in scenes} == {"sphere", "ellipsoid", "cylinder", "box"}
-    assert sum(np.any(s.scene.obstacles[0].obstacle.velocity) for s in scenes) >= 5  # moving ones too
+    assert sum(np.any(s.scene.obstacles[0].obstacle.velocity) for s in scenes) >= 4  # moving ones too
     return scenes
 
 

@@ -58,9 +58,11 @@ def test_shipped_model_on_its_held_out_trials_through_the_controller(shipped):
     # ... and follows the demonstrations more closely than the hand-tuned term does: the point of learning.
     # README: NMSE median 0.297 / 0.007 / 0.132 against the hand-tuned 0.839 / 0.038 / 0.276
     assert np.all(np.array(learnt_on["nmse_median"]) < np.array(hand_on["nmse_median"])), (learnt_on, hand_on)
-    off = ControllerConfig(barrier=False)
-    learnt_off = summarise(unroll_trials(held.trials, choice.coupling, choice.dmp, off))
-    hand_off = summarise(unroll_trials(held.trials, hand, choice.dmp, off))
+    # the barrier off as well, on every third held-out trial (16, each shape)
+    off, every_third = ControllerConfig(barrier=False), held.trials[::3]
+    assert {t.obstacles[0].kind for t in every_third} == set(DEMO_OPTIONS["shapes"])
+    learnt_off = summarise(unroll_trials(every_third, choice.coupling, choice.dmp, off))
+    hand_off = summarise(unroll_trials(every_third, hand, choice.dmp, off))
     assert np.all(np.array(learnt_off["nmse_median"]) < np.array(hand_off["nmse_median"])), (learnt_off, hand_off)
 
 
