@@ -18,7 +18,8 @@ $(STAMP): requirements.txt requirements-test.txt setup.py package.xml
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3-venv; }
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -r requirements.txt -r requirements-test.txt
+	@# --no-compile: a module is byte-compiled when first imported, not every module of every wheel up front
+	$(PY) -m pip install -q --no-compile -r requirements.txt -r requirements-test.txt
 	$(PY) -m pip install -q --no-deps -e .
 	$(PY) -m dmp_obstacle_avoidance.control
 	$(PY) -m dmp_obstacle_avoidance.sim

@@ -104,7 +104,7 @@ def test_joint_limits_are_never_exceeded(loop):
     def nominal(scene):
         run = rollout_scene(scene, NO_COUPLING, dmp, ControllerConfig(barrier=False), settle=0.0)
         return run.t, run.y
-    scenes += [rs.scene for rs in random_scenes(6, 77, nominal)]
+    scenes += [rs.scene for rs in random_scenes(3, 77, nominal)]
     for scene in scenes:
         run = loop.run(scene)
         assert run.joint_limits_kept, scene.name

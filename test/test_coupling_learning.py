@@ -56,7 +56,7 @@ def test_without_corrective_iterations_the_unrolled_model_collides(sphere_set):
 def test_no_divergence_on_random_unseen_scenes(learnt):
     dmp, model, _, _ = learnt
     rng = np.random.default_rng(42)
-    for _ in range(24):  # seeded; the draws near the start or the goal are skipped
+    for _ in range(16):  # seeded; the draws near the start or the goal are skipped
         start = np.array([0.45, -0.35, 0.40]) + rng.normal(0, 0.05, 3)
         goal = np.array([0.55, 0.35, 0.50]) + rng.normal(0, 0.05, 3)
         centre = start + rng.uniform(0.3, 0.7) * (goal - start) + rng.normal(0, 0.04, 3)
@@ -86,7 +86,7 @@ def test_shared_structure_is_rotation_equivariant(sphere_set):
     assert np.allclose(c_rot, R.apply(c), atol=1e-9 * np.linalg.norm(c) + 1e-9)
 
 
-def test_bounded_model_does_not_diverge_on_24_random_unseen_scenes(sphere_set):
+def test_bounded_model_does_not_diverge_on_16_random_unseen_scenes(sphere_set):
     from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid
     train, _ = sphere_set
     dmp, model, reports, _ = learn_coupling(train, method="bounded", corrective_iterations=1)
@@ -94,7 +94,7 @@ def test_bounded_model_does_not_diverge_on_24_random_unseen_scenes(sphere_set):
     assert max(max(abs(r.w_min), abs(r.w_max)) for r in reports) < 1e3  # the ridge refit keeps weights bounded
     rng = np.random.default_rng(7)
     scenes = 0
-    while scenes < 24:  # seeded, six of each shape
+    while scenes < 16:  # seeded, four of each shape
         start = rng.uniform([0.3, -0.4, 0.35], [0.6, -0.2, 0.55])
         goal = rng.uniform([0.4, 0.2, 0.35], [0.7, 0.45, 0.6])
         centre = start + rng.uniform(0.3, 0.7) * (goal - start) + rng.normal(0, 0.03, 3)

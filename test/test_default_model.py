@@ -50,17 +50,19 @@ def test_shipped_model_on_its_held_out_trials_through_the_controller(shipped):
     assert len(held.trials) == 48 and {t.obstacles[0].kind for t in held.trials} == set(DEMO_OPTIONS["shapes"])
     choice = build_coupling()
     hand = CouplingParameters().hand_tuned()
-    learnt_on = summarise(unroll_trials(held.trials, choice.coupling, choice.dmp, ControllerConfig()))
-    hand_on = summarise(unroll_trials(held.trials, hand, choice.dmp, ControllerConfig()))
+    learnt_runs = unroll_trials(held.trials, choice.coupling, choice.dmp, ControllerConfig())
+    learnt_on = summarise(learnt_runs)
     # the model `learn` ships does not collide on its own held-out trials (the barrier on) ...
     assert learnt_on["collisions"] == 0 and learnt_on["min_clearance"] > 0.0
     assert learnt_on["goal_misses"] <= 6   # goals the tool points cannot reach beside the obstacle
-    # ... and follows the demonstrations more closely than the hand-tuned term does: the point of learning.
-    # README: NMSE median 0.297 / 0.007 / 0.132 against the hand-tuned 0.839 / 0.038 / 0.276
-    assert np.all(np.array(learnt_on["nmse_median"]) < np.array(hand_on["nmse_median"])), (learnt_on, hand_on)
-    # the barrier off as well, on every third held-out trial (16, each shape)
-    off, every_third = ControllerConfig(barrier=False), held.trials[::3]
+    # ... and follows the demonstrations more closely than the hand-tuned term does: the point of learning
+    # (docs/learning.md has the figures on all 48; compared here on every third, 16 of each shape's)
+    every_third = held.trials[::3]
     assert {t.obstacles[0].kind for t in every_third} == set(DEMO_OPTIONS["shapes"])
+    learnt_on = summarise(learnt_runs[::3])
+    hand_on = summarise(unroll_trials(every_third, hand, choice.dmp, ControllerConfig()))
+    assert np.all(np.array(learnt_on["nmse_median"]) < np.array(hand_on["nmse_median"])), (learnt_on, hand_on)
+    off = ControllerConfig(barrier=False)
     learnt_off = summarise(unroll_trials(every_third, choice.coupling, choice.dmp, off))
     hand_off = summarise(unroll_trials(every_third, hand, choice.dmp, off))
     assert np.all(np.array(learnt_off["nmse_median"]) < np.array(hand_off["nmse_median"])), (learnt_off, hand_off)

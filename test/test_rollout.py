@@ -94,14 +94,24 @@ def _csvs(folder):
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
 
 
-def test_two_jobs_write_the_csvs_of_one(tmp_path):
+@pytest.fixture(scope="module")
+def one_process(tmp_path_factory):
+    """``dmp-oa rollout`` of the two scenes in one process: ``(scene files, CSVs)``."""
+    tmp_path = tmp_path_factory.mktemp("one_process")
     files = scene_files(tmp_path)
-    for jobs in ("1", "2"):
-        r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / f"rollout_{jobs}", "--jobs", jobs)
-        assert r.returncode == 0, r.stderr
-        # the lines come in the scenes' order whatever finishes first
-        assert [line.split(":")[0] for line in r.stdout.splitlines()[1:]] == [f.stem for f in files]
-    assert _csvs(tmp_path / "rollout_1") == _csvs(tmp_path / "rollout_2") and len(_csvs(tmp_path / "rollout_1")) == 2
+    r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "rollout_1", "--jobs", "1")
+    assert r.returncode == 0, r.stderr
+    assert [line.split(":")[0] for line in r.stdout.splitlines()[1:]] == [f.stem for f in files]
+    return files, _csvs(tmp_path / "rollout_1")
+
+
+def test_two_jobs_write_the_csvs_of_one(tmp_path, one_process):
+    files, csvs = one_process
+    r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "rollout_2", "--jobs", "2")
+    assert r.returncode == 0, r.stderr
+    # the lines come in the scenes' order whatever finishes first
+    assert [line.split(":")[0] for line in r.stdout.splitlines()[1:]] == [f.stem for f in files]
+    assert _csvs(tmp_path / "rollout_2") == csvs and len(csvs) == 2
     # through the physics too (its worker holds a simulator and a judge process)
     for jobs in ("1", "2"):
         r = dmp_oa("simulate", "--scene", "box", "two_obstacles", "--out", tmp_path / f"simulate_{jobs}", "--jobs", jobs)
@@ -111,11 +121,9 @@ def test_two_jobs_write_the_csvs_of_one(tmp_path):
     assert r.returncode == 2 and "--jobs must be at least 1" in r.stderr
 
 
-def test_a_local_ray_instance_writes_the_csvs_of_one_process(tmp_path):
+def test_a_local_ray_instance_writes_the_csvs_of_one_process(tmp_path, one_process):
     pytest.importorskip("ray", reason="the optional extra .[ray] is not installed")
-    files = scene_files(tmp_path)
-    r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "one")
-    assert r.returncode == 0, r.stderr
+    files, csvs = one_process
     r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "ray", "--ray", "--jobs", "2")
     assert r.returncode == 0, r.stderr
-    assert _csvs(tmp_path / "one") == _csvs(tmp_path / "ray")
+    assert _csvs(tmp_path / "ray") == csvs

@@ -98,10 +98,15 @@ def test_a_ctrl_c_while_a_child_starts_still_stops_that_child(tmp_path, monkeypa
         return process
 
     monkeypatch.setattr(subprocess, "Popen", popen_interrupted_inside)
-    with ProcessSupervisor(log_dir=tmp_path, grace=0.5) as supervisor:
-        with pytest.raises(KeyboardInterrupt):
-            supervisor.start("sleeper", [sys.executable, "-c", "import time; time.sleep(600)"])
-        child = supervisor.children["sleeper"]
-        assert child.alive
-    assert not child.alive
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # Ctrl-C's default meaning in a Python program (a pytest-xdist worker ignores SIGINT)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with ProcessSupervisor(log_dir=tmp_path, grace=0.5) as supervisor:
+            with pytest.raises(KeyboardInterrupt):
+                supervisor.start("sleeper", [sys.executable, "-c", "import time; time.sleep(600)"])
+            child = supervisor.children["sleeper"]
+            assert child.alive
+        assert not child.alive
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
