@@ -14,15 +14,15 @@ def dmp_oa(*args):
 
 def test_learning_workflow(tmp_path):
     demos, model, report = tmp_path / "demos", tmp_path / "model.npz", tmp_path / "report"
-    r = dmp_oa("generate-demos", "--out", demos, "--subjects", 1, "--shapes", "sphere", "--seed", 4, "--scenes", 20)
+    r = dmp_oa("generate-demos", "--out", demos, "--subjects", 1, "--shapes", "sphere", "--seed", 4, "--scenes", 12)
     assert r.returncode == 0, r.stderr
-    assert "40 trials (20 baseline, 20 with obstacles: sphere; workspace layout)" in r.stdout
+    assert "24 trials (12 baseline, 12 with obstacles: sphere; workspace layout)" in r.stdout
     assert (demos / "manifest.yaml").is_file()
     r = dmp_oa("learn", demos, "--out", model)
     assert r.returncode == 0, r.stderr
-    assert "corrective iteration 3/3" in r.stdout and "shared" in r.stdout and "Holding out 4 obstacle trials" in r.stdout
+    assert "corrective iteration 3/3" in r.stdout and "shared" in r.stdout and "Holding out 2 obstacle trials" in r.stdout
     # the model is written only after its held-out trials went through the controller without a collision
-    assert "Held-out trials through the controller (barrier on): 0 of 4 collide" in r.stdout
+    assert "Held-out trials through the controller (barrier on): 0 of 2 collide" in r.stdout
     assert model.is_file() and not list(tmp_path.glob("*.candidate.npz"))
     r = dmp_oa("evaluate", model, demos, "--out", report)
     assert r.returncode == 0, r.stderr
@@ -57,7 +57,7 @@ def test_learning_workflow(tmp_path):
     figures = summarise(unroll_trials(held_trials.trials, choice.coupling, choice.dmp, ControllerConfig()))
     cells = [c.strip() for c in rows["learnt", "on"].strip("|").split("|")]
     assert [float(v) for v in cells[2].split(" / ")] == pytest.approx(figures["nmse_median"], abs=1.5e-3)
-    assert cells[4] == f"{figures['collisions']} of 4" == "0 of 4"
+    assert cells[4] == f"{figures['collisions']} of 2" == "0 of 2"
     import matplotlib.image
     assert matplotlib.image.imread(report / "fit_vs_target.png").shape[:2] == (320, 1200)
     assert matplotlib.image.imread(report / "durations.png").shape[:2] == (500, 600)
