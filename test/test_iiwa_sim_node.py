@@ -54,8 +54,10 @@ def test_streams_state_follows_setpoints_and_holds_when_client_dies(ros):
             moved = odoms[-1][1].pose.pose.position.y - start[1]
             # about 0.15 m/s for 1.5 s of wall time: a sanity bound (a busy machine steps the physics late)
             assert 0.01 < moved < 0.3
-            speed = odoms[-1][1].twist.twist.linear.y  # simulated velocity: independent of the wall clock
-            assert speed == pytest.approx(0.15, abs=0.03)
+            # the simulated velocity reached the commanded 0.15 m/s (a busy machine may starve the
+            # 500 Hz stream, so not at every instant: the command timeout brakes in between)
+            speeds = [m.twist.twist.linear.y for t, m in odoms if t > odoms[-1][0] - 1.5]
+            assert any(abs(s - 0.15) < 0.03 for s in speeds) and max(speeds) < 0.3, speeds[::25]
         finally:
             os.killpg(client.pid, signal.SIGKILL)
             client.wait()

@@ -83,7 +83,10 @@ def _map_ray(make_worker, worker_args, items, jobs, address):
         if address:
             ray.init(address=address, log_to_driver=False)
         else:  # a local instance of our own
-            ray.init(num_cpus=max(jobs, 1), include_dashboard=False, log_to_driver=False)
+            # Ray gives a starting worker 60 s to register and then starts another: on a loaded
+            # machine that becomes a loop of restarts; the worker imports are the slow part here
+            ray.init(num_cpus=max(jobs, 1), include_dashboard=False, log_to_driver=False,
+                     _system_config={"worker_register_timeout_seconds": 600})
     try:
         actor = ray.remote(num_cpus=1)(_RayWorker)
         pool = ActorPool([actor.remote(make_worker, tuple(worker_args)) for _ in range(min(jobs, len(items)) or 1)])
