@@ -17,6 +17,7 @@ from dmp_obstacle_avoidance.control.controller import ControllerConfig, Reactive
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety
 from dmp_obstacle_avoidance.coupling.features import FeatureBasis
 from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
+from dmp_obstacle_avoidance.tools.system_run import ros_environment
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -128,7 +129,7 @@ def node(seconds=5.0, executor="single"):
     from diagnostic_msgs.msg import DiagnosticStatus
     from nav_msgs.msg import Odometry
     domain = 150 + os.getpid() % 80
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = ros_environment(domain)   # as dmp-oa demo runs the nodes
     exe = os.path.join(os.path.dirname(sys.executable), "dmp_controller")
     proc = subprocess.Popen([exe, "--ros-args", "--params-file", str(ROOT / "config" / "controller.yaml"),
                              "-p", f"executor:={executor}", "-p", "movement_duration:=60.0"], env=env,

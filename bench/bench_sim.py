@@ -11,6 +11,7 @@ import numpy as np
 from _common import emit
 
 from dmp_obstacle_avoidance.sim.simulator import ArmSimulator
+from dmp_obstacle_avoidance.tools.system_run import ros_environment
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -72,8 +73,7 @@ def node(seconds=10.0):
     from nav_msgs.msg import Odometry
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
     domain = 100 + os.getpid() % 100
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               FASTDDS_BUILTIN_TRANSPORTS=os.environ.get("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4"))
+    env = ros_environment(domain)   # as dmp-oa demo runs the nodes
     exe = os.path.join(os.path.dirname(sys.executable), "iiwa_sim")
     proc = subprocess.Popen([exe, "--ros-args", "--params-file", str(ROOT / "config" / "iiwa_sim.yaml")],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

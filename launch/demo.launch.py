@@ -1,5 +1,4 @@
 """ros2 launch dmp_obstacle_avoidance demo.launch.py [scenario:=NAME] [use_learnt_model:=true|false]
-[fastdds_transports:=UDPv4|DEFAULT]
 
 The three nodes of ``dmp-oa demo`` with their YAML files from the package's
 share directory: iiwa_sim, dmp_controller, obstacle_scenario. (``dmp-oa demo``
@@ -25,14 +24,13 @@ def generate_launch_description():
                               description="config/scenarios/<name>.yaml or a path to a scenario YAML"),
         DeclareLaunchArgument("use_learnt_model", default_value="true",
                               description="false: the hand-tuned eq. 5.1b coupling only"),
-        DeclareLaunchArgument("fastdds_transports", default_value="UDPv4",
-                              description="Fast DDS builtin transports; UDPv4: a killed node cannot freeze the "
-                                          "others' shared-memory traffic (docs/architecture.md)"),
-        SetEnvironmentVariable("FASTDDS_BUILTIN_TRANSPORTS", LaunchConfiguration("fastdds_transports")),
-        # a publish must never block a control loop when a peer dies (as dmp-oa demo runs the nodes)
-        SetEnvironmentVariable("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS"),
-        # ... and no wait inside Fast DDS longer than 2 ms (the writers' max_blocking_time)
+        # UDP on 127.0.0.1 alone (no shared-memory ports a killed node could leave locked) and writers
+        # that wait at most 2 ms; SYSTEM_DEFAULT lets rmw_fastrtps apply that profile as it is
+        # (docs/architecture.md, "A peer that dies"); as dmp-oa demo runs the nodes
         SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE", os.path.join(config, "fastdds_profile.xml")),
+        SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "SYSTEM_DEFAULT"),
+        # a publish must never block a control loop when a peer dies
+        SetEnvironmentVariable("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS"),
         Node(package=PACKAGE, executable="iiwa_sim", name="iiwa_sim", output="screen",
              parameters=[os.path.join(config, "iiwa_sim.yaml")]),
         Node(package=PACKAGE, executable="dmp_controller", name="dmp_controller", output="screen",

@@ -1,7 +1,9 @@
 """The whole system: iiwa_sim, dmp_controller and obstacle_scenario as separate
 processes over DDS (own ROS_DOMAIN_ID, localhost), recorded by ``DemoSystem``."""
+import os
 import time
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -77,6 +79,12 @@ def _killed_while_moving(tmp_path, node: str):
         system.wait_ready({"/ee_state": "iiwa_sim", "/status": "dmp_controller", "/iiwa_sim/status": "iiwa_sim"})
         system.start_scenario()
         assert system.spin_until(lambda: system.scenario_time() >= 0.3, 60.0), "the scenario did not start"
+        # UDP alone between the nodes: a shared-memory port the killed node held locked would stall the
+        # survivor's Fast DDS threads (config/fastdds_profile.xml); Fast DDS names its threads
+        threads = {(Path("/proc") / str(child.process.pid) / "task" / tid / "comm").read_text().strip()
+                   for child in system.supervisor.children.values()
+                   for tid in os.listdir(Path("/proc") / str(child.process.pid) / "task")}
+        assert any(t.startswith("dds.udp") for t in threads) and not any(t.startswith("dds.shm") for t in threads)
         killed = time.monotonic_ns()
         system.supervisor.kill(node)
         system.recorder.spin(1.5)

@@ -40,21 +40,23 @@ DemoError = SystemRunError  # compatibility: the name before ``dmp-oa demo``'s e
 
 
 def ros_environment(domain: Optional[int] = None) -> dict:
-    """This environment on its own DDS domain, discovery limited to localhost."""
+    """This environment on its own DDS domain, discovery and traffic limited to this host."""
     env = dict(os.environ)
     if domain is None:
         domain = int(env.get("ROS_DOMAIN_ID", 100 + os.getpid() % 100))
     env["ROS_DOMAIN_ID"] = str(domain)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    # Fast DDS's shared-memory transport: a SIGKILLed peer froze the others' traffic within ~10 ms in
-    # 2 of 5 runs here (the kill test); UDP alone survived 6 of 6. A node that dies must not stop the rest.
-    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     # A publish must never block the control loop: with synchronous publication a SIGKILLed peer
     # left the controller's main thread blocked inside Publisher.publish (py-spy) for seconds.
     # Asynchronous publication queues the sample and a Fast DDS thread sends it.
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
-    # ... and no wait inside Fast DDS longer than 2 ms (config/fastdds_profile.xml)
-    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_path("fastdds_profile.xml")))
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" not in env:
+        # UDP on 127.0.0.1 alone and writers that wait at most 2 ms (config/fastdds_profile.xml). The
+        # profile is the localhost restriction: LOCALHOST would make rmw_fastrtps add its shared-memory
+        # transport, whose ports a SIGKILLed peer can leave locked (docs/architecture.md).
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(config_path("fastdds_profile.xml"))
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+    else:  # the caller's own Fast DDS profile: discovery stays on the host unless told otherwise
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
