@@ -4,8 +4,9 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-# one pytest-xdist worker per core this process may use, whole files per worker (their shared fixtures)
-PYTEST_ARGS ?= -n auto --dist loadfile
+# one process: the tests that start nodes keep the cores to themselves. `make test PYTEST_ARGS="-n auto
+# --dist loadfile"` runs a pytest-xdist worker per core (each with its own ROS domains; docs/performance.md)
+PYTEST_ARGS ?=
 
 .PHONY: all demo test bench model venv clean
 all: test
