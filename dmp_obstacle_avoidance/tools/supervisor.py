@@ -11,11 +11,11 @@ from __future__ import annotations
 import atexit
 import contextlib
 import os
-import threading
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
