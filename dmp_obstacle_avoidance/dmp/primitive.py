@@ -38,8 +38,6 @@ from dataclasses import dataclass
 from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
-from scipy.signal import savgol_filter
 
 from dmp_obstacle_avoidance.dmp.minimum_jerk import minimum_jerk_profile
 
@@ -96,6 +94,11 @@ def derivatives(t: np.ndarray, y: np.ndarray, window_s: float = 0.05,
     samples; irregular time stamps are accepted and the result is interpolated
     back onto them. ``window_s`` is the filter window in seconds.
     """
+    # Imported here: scipy.signal and scipy.interpolate take about 1.5 s to import, and a node
+    # that only runs a stored model never differentiates a demonstration.
+    from scipy.interpolate import make_interp_spline
+    from scipy.signal import savgol_filter
+
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     if y.ndim == 1:
