@@ -222,12 +222,66 @@ def test_controller_backends_agree_in_the_influence_band_and_at_the_limits():
     assert len(flags) > 2  # acceleration, velocity and workspace limits acted on the way
 
 
+#: module-level names a kernel module shares with its numpy reference (constants and limit flags)
+REFERENCES = ("dmp_obstacle_avoidance.common.barrier_constants", "dmp_obstacle_avoidance.control.barrier",
+              "dmp_obstacle_avoidance.coupling.features", "dmp_obstacle_avoidance.geometry.shapes",
+              "dmp_obstacle_avoidance.common.limits")
+
+
+def _literal_assignments(path):
+    """Module-level names assigned a number (or a tuple of numbers) literally in a source file."""
+    import ast
+
+    def literal(node):
+        if isinstance(node, ast.Constant):
+            return isinstance(node.value, (int, float)) and not isinstance(node.value, bool)
+        if isinstance(node, ast.UnaryOp):
+            return literal(node.operand)
+        return isinstance(node, ast.Tuple) and bool(node.elts) and all(literal(e) for e in node.elts)
+
+    names = set()
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Assign) and literal(node.value):
+            for target in node.targets:
+                elts = target.elts if isinstance(target, ast.Tuple) else [target]
+                names.update(e.id for e in elts if isinstance(e, ast.Name))
+    return names
+
+
+def test_every_constant_a_kernel_shares_with_its_reference_comes_from_the_reference():
+    """No kernel module retypes a constant of the numpy reference (a drift would change the safety
+    filter in one backend only): each it uses is imported, and the flags are ``LimitFlag``'s bits."""
+    import importlib
+    from pathlib import Path
+    from dmp_obstacle_avoidance.common.limits import LimitFlag
+    import dmp_obstacle_avoidance.compiled as compiled
+    shared = set()
+    for name in REFERENCES:
+        shared |= {n for n in vars(importlib.import_module(name)) if n.isupper()}
+    shared |= {f"F_{flag.name}" for flag in LimitFlag}
+    kernels = sorted(Path(compiled.__file__).parent.glob("*.py"))
+    retyped = {(path.name, n) for path in kernels for n in _literal_assignments(path) & shared}
+    assert not retyped, f"constants retyped in a kernel module instead of imported: {sorted(retyped)}"
+    seen = 0
+    for path in kernels:
+        module = importlib.import_module(f"dmp_obstacle_avoidance.compiled.{path.stem}")
+        for name, value in vars(module).items():
+            if name.startswith("F_") and name[2:] in LimitFlag.__members__:
+                assert value == int(LimitFlag[name[2:]]), name
+                seen += 1
+            for reference in REFERENCES:
+                source = importlib.import_module(reference)
+                if name.isupper() and name in vars(source):
+                    assert value == vars(source)[name], f"{path.stem}.{name} != {reference}.{name}"
+                    seen += 1
+    assert seen >= 16  # the ten flags, the barrier's constants, the shared tolerances
+
+
 def test_barrier_filters_agree():
     """control.barrier (numpy) and compiled.barrier on random states near every shape, with one to
     four obstacles, moving or not: the same filtered acceleration and flags."""
-    from dmp_obstacle_avoidance.compiled.barrier import ACTIVATION as compiled_activation, barrier_filter
+    from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
     from dmp_obstacle_avoidance.control.barrier import ACTIVATION, BarrierConfig, filter_acceleration
-    assert compiled_activation == ACTIVATION
     rng = np.random.default_rng(21)
     config = BarrierConfig(margin=0.005, k0=100.0, k1=20.0)
     acted = braked = 0

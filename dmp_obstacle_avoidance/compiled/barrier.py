@@ -8,14 +8,12 @@ import math
 import numpy as np
 from numba import njit
 
+from dmp_obstacle_avoidance.common.barrier_constants import (ACTIVATION, CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
+                                                              GRADIENT_STEP, SWEEPS)
+from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, closest_point, signed_distance
 
-GRADIENT_STEP = 1e-6   # control.barrier.GRADIENT_STEP
-SWEEPS = 30            # control.barrier.SWEEPS
-ACTIVATION = 0.3       # control.barrier.ACTIVATION
-ESCAPE_MIN = 0.02         # control.barrier.ESCAPE_MIN
-CURVATURE_STEP = 1e-3  # control.barrier.CURVATURE_STEP
-F_BARRIER, F_BARRIER_BRAKE = 128, 256
+F_BARRIER, F_BARRIER_BRAKE = int(LimitFlag.BARRIER), int(LimitFlag.BARRIER_BRAKE)
 
 
 @njit(cache=True)
@@ -95,11 +93,12 @@ def escape_tangent(n, y, center, goal, out):
         for j in range(3):
             out[j] /= size
         return
-    for axis in range(2):  # world z, then world x
-        e = 2 if axis == 0 else 0
+    for a in range(len(FALLBACK_AXES)):
+        axis = FALLBACK_AXES[a]
+        along = axis[0] * n[0] + axis[1] * n[1] + axis[2] * n[2]
         size = 0.0
         for j in range(3):
-            out[j] = (1.0 if j == e else 0.0) - n[e] * n[j]
+            out[j] = axis[j] - along * n[j]
             size += out[j] * out[j]
         size = math.sqrt(size)
         if size > 1e-6:

@@ -18,6 +18,7 @@ import math
 from numba import njit
 
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_VELOCITY, closest_point, ray_point, signed_distance
+from dmp_obstacle_avoidance.coupling.features import DEGENERATE
 
 MI_NK, MI_NB, MI_NK3, MI_CENTER, MI_NEAREST, MI_CLOSEST, MI_NSURF, MI_RADIAL3, MI_SQUARED, \
     MI_PI_MINUS, MI_TAU_SCALED, MI_RELATIVE = range(12)
@@ -25,7 +26,6 @@ MI_WIDTH = 12
 MF_GOAL_SCALE, MF_AXIS = 0, 1
 MF_WIDTH = 4
 
-_EPS = 1e-9
 
 
 @njit(cache=True)
@@ -60,7 +60,7 @@ def rotated_velocity(v, u, axis, out):
     vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
     uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
     denom2 = vv * uu
-    valid = denom2 > _EPS * _EPS
+    valid = denom2 > DEGENERATE * DEGENERATE
     c0 = v[1] * u[2] - v[2] * u[1]
     c1 = v[2] * u[0] - v[0] * u[2]
     c2 = v[0] * u[1] - v[1] * u[0]
@@ -70,7 +70,7 @@ def rotated_velocity(v, u, axis, out):
         inv = 1.0 / math.sqrt(cross2)
         for j in range(3):
             out[j] = (u[j] * vu - v[j] * uu) * inv
-    elif uu > _EPS * _EPS:
+    elif uu > DEGENERATE * DEGENERATE:
         unit_fallback(u, axis, out)
         s = math.sqrt(uu)
         for j in range(3):
@@ -170,8 +170,8 @@ def add_obstacle_features(m, mi, mf, mk, mb, mk3, kind, row, surface, n_surface,
                 v[j] = row[j] - y[j]
         if mi[m, MI_RADIAL3] == 1:
             direction = p
-            if d0 > _EPS:
-                den = max(d0, _EPS)
+            if d0 > DEGENERATE:
+                den = max(d0, DEGENERATE)
                 for j in range(3):
                     direction[j] = -v[j] / den
             else:

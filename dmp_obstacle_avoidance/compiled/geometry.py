@@ -17,6 +17,8 @@ import math
 import numpy as np
 from numba import njit
 
+from dmp_obstacle_avoidance.geometry.shapes import ELLIPSOID_MAX_ITERATIONS
+
 SPHERE, ELLIPSOID, CYLINDER, BOX = 0, 1, 2, 3
 KIND_CODES = {"sphere": SPHERE, "ellipsoid": ELLIPSOID, "cylinder": CYLINDER, "box": BOX}
 
@@ -27,9 +29,6 @@ OB_SIZE = 15
 OB_BOUND = 18
 OB_ROUND = 19
 OB_WIDTH = 20
-
-#: Same cap as ``obstacles.ELLIPSOID_MAX_ITERATIONS``.
-ELLIPSOID_MAX_ITERATIONS = 80
 
 
 @njit(cache=True, inline="always")

@@ -21,7 +21,7 @@ import math
 
 from numba import njit
 
-from dmp_obstacle_avoidance.common.limits import SPEED_LIMIT_GAIN
+from dmp_obstacle_avoidance.common.limits import SPEED_LIMIT_GAIN, LimitFlag
 from dmp_obstacle_avoidance.compiled.barrier import F_BARRIER, barrier_filter
 from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
 from dmp_obstacle_avoidance.dmp.temporal_coupling import slowed_time_scale
@@ -45,9 +45,11 @@ CF_BARRIER_CURVATURE = 26   # the first this many barrier rows keep the curvatur
 CF_BARRIER_SLOWDOWN, CF_BARRIER_SLOWDOWN_RETURN, CF_BARRIER_SLOWDOWN_CORRECTION = 27, 28, 29
 CF_WIDTH = 30
 
-# limits.LimitFlag bit values, repeated here so the kernel needs no Python objects
-F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE, F_COUPLING_CLAMP, F_COUPLING_NONFINITE, \
-    F_GOAL_REACHED, F_JERK = 1, 2, 4, 8, 16, 32, 64, 512
+# LimitFlag's bits as plain ints: numba compiles a module global in as a constant
+F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE = (int(LimitFlag.ACCELERATION), int(LimitFlag.VELOCITY),
+                                                        int(LimitFlag.WORKSPACE), int(LimitFlag.NONFINITE))
+F_COUPLING_CLAMP, F_COUPLING_NONFINITE = int(LimitFlag.COUPLING_CLAMP), int(LimitFlag.COUPLING_NONFINITE)
+F_GOAL_REACHED, F_JERK = int(LimitFlag.GOAL_REACHED), int(LimitFlag.JERK)
 
 #: ``dmp.temporal_coupling.slowed_time_scale``, compiled: one definition for both ticks
 time_scale_step = njit(cache=True)(slowed_time_scale)

@@ -48,25 +48,10 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from dmp_obstacle_avoidance.common.barrier_constants import (ACTIVATION, CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
+                                                              GRADIENT_STEP, SWEEPS)
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
-
-#: Finite-difference step of the distance gradient (m): exact enough for the normal, and the
-#: same recipe in the numpy and compiled filters for every shape.
-GRADIENT_STEP = 1e-6
-#: Hildreth sweeps over the active conditions (converges in 1 for one, a few for several)
-SWEEPS = 30
-#: Obstacles whose barrier is above this (m) get no condition: far away, it cannot bind.
-ACTIVATION = 0.3
-#: Step (m) of the second difference that gives the distance's curvature along the velocity.
-CURVATURE_STEP = 1e-3
-
-
-#: Below this size of the escape direction (dimensionless), the fallback axes are used.
-ESCAPE_MIN = 0.02
-#: World z (over the obstacle), then world x.
-FALLBACK_AXES = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0))
-
 
 @dataclass
 class BarrierConfig:

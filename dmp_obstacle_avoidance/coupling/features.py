@@ -44,7 +44,8 @@ import numpy as np
 from dmp_obstacle_avoidance.common.vectors import orthogonal_unit
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 
-_EPS = 1e-9
+#: Below this, a length or a squared length (over its square) counts as zero: a degenerate direction.
+DEGENERATE = 1e-9
 
 
 def parse_beta(value) -> float:
@@ -94,7 +95,7 @@ class FeatureConfig:
         if self.n_surface_points < 0:
             raise ValueError("features.n_surface_points must be >= 0")
         axis = np.asarray(self.headon_axis, float).reshape(-1)
-        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < _EPS:
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < DEGENERATE:
             raise ValueError(f"features.headon_axis must be a non-zero 3-vector, got {self.headon_axis!r}")
         self.headon_axis = (axis / np.linalg.norm(axis)).tolist()
         self.goal_distance_scale = float(self.goal_distance_scale)
@@ -127,7 +128,7 @@ def rotated_velocity(v: np.ndarray, u: np.ndarray, headon_axis: np.ndarray):
     vv = _dot(v, v)
     uu = _dot(u, u)
     denom2 = vv * uu
-    valid = denom2 > _EPS * _EPS
+    valid = denom2 > DEGENERATE * DEGENERATE
     cross = np.cross(v, u)
     cross2 = _dot(cross, cross)
     theta = np.arctan2(np.sqrt(cross2), vu)
@@ -142,7 +143,7 @@ def rotated_velocity(v: np.ndarray, u: np.ndarray, headon_axis: np.ndarray):
     if not all_regular:
         ub = np.broadcast_to(u, ru.shape)
         fallback = orthogonal_unit(ub, headon_axis) * np.sqrt(uu)[..., None]
-        fallback = np.where((uu > _EPS * _EPS)[..., None], fallback, 0.0)
+        fallback = np.where((uu > DEGENERATE * DEGENERATE)[..., None], fallback, 0.0)
         ru = np.where(regular[..., None], ru, fallback)
     return ru, theta
 
@@ -294,9 +295,9 @@ class FeatureBasis:
                 else:
                     direction, _ = rotated_velocity(V0, U, self._axis)
             else:
-                away = -V0 / np.maximum(d0, _EPS)[..., None]
+                away = -V0 / np.maximum(d0, DEGENERATE)[..., None]
                 # on the centre: push along the head-on axis
-                direction = np.where((d0 > _EPS)[..., None], away, self._axis)
+                direction = np.where((d0 > DEGENERATE)[..., None], away, self._axis)
             field3 = self._distance_term(d0[..., None], self._k3)  # (T, O, K3)
             if weighted:
                 field3 *= weights[:, None]

@@ -1,0 +1,21 @@
+"""The collision barrier's fixed numbers, read by both of its implementations
+(``control.barrier``, the numpy reference, and ``compiled.barrier``, the kernel).
+
+They live below both layers so that the kernel takes them from here, not from a
+copy: numba freezes a module global at compile time, so a kernel that imports
+these compiles them in as constants.
+"""
+
+#: Finite-difference step of the distance gradient (m): exact enough for the normal, and the
+#: same recipe in the numpy and compiled filters for every shape.
+GRADIENT_STEP = 1e-6
+#: Hildreth sweeps over the active conditions (converges in 1 for one, a few for several).
+SWEEPS = 30
+#: Obstacles whose barrier is above this (m) get no condition: far away, it cannot bind.
+ACTIVATION = 0.3
+#: Step (m) of the second difference that gives the distance's curvature along the velocity.
+CURVATURE_STEP = 1e-3
+#: Below this size of the escape direction (dimensionless), the fallback axes are used.
+ESCAPE_MIN = 0.02
+#: The escape direction's fallbacks, in order: world z (over the obstacle), then world x.
+FALLBACK_AXES = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0))
