@@ -85,7 +85,9 @@ import time
 import numpy as np
 from _common import emit
 
-from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import SHAPES, TUNING_SEED, clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
@@ -263,7 +265,7 @@ def arm_model_clearance_at_goal(scene, times, config=None) -> float:
         if ob is None:
             continue
         controller.upsert_obstacle(("scene", 0), ob, float(t))
-        rows = controller.obstacles()[controller.barrier_first:]
+        rows = controller.obstacles()[controller.obstacle_layout().barrier_first:]
         least = min(least, min(float(row.signed_distance(goal)) for row in rows) - config.barrier_margin)
     return least
 
@@ -273,7 +275,8 @@ SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "link 
 
 def _init_sim():
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
-    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, defaults, sim_config
+    from dmp_obstacle_avoidance.common.parameters import defaults
+    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, sim_config
     choice = build_coupling()
     on = defaults(IIWA_SIM)
     off = dict(on, link_avoidance=False)
@@ -387,7 +390,8 @@ def arm_clearance_at_goal_any_posture(loop, scene, samples: int = 30, tolerance:
 
 def _init_arm():
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
-    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, defaults, sim_config
+    from dmp_obstacle_avoidance.common.parameters import defaults
+    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, sim_config
     _STATE["arm"] = ClosedLoop(sim_config(defaults(IIWA_SIM)), judge_process=False)
 
 

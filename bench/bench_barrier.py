@@ -14,7 +14,7 @@ import time
 import numpy as np
 from _common import emit
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety

@@ -13,7 +13,8 @@ import numpy as np
 from _common import emit, stats, ticker, time_call
 
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety
 from dmp_obstacle_avoidance.coupling.features import FeatureBasis
 from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Sphere
@@ -33,7 +34,7 @@ def core():
         c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
         for i in range(n):
             c.upsert_obstacle(i, kinds[i % 4](np.array([0.3 + 0.05 * i, 0.4, 0.8])), 0.0)
-        c.set_goal([0.5, 0.3, 0.5], 0.0)
+        c.set_goal([0.5, 0.3, 0.5])
         tick = ticker(c)
 
         emit("controller_tick", obstacles=n, n_regressors=basis.n_regressors, **stats(time_call(tick, 3000)))
@@ -50,7 +51,7 @@ def barrier_cost():
                                    config=ControllerConfig(movement_duration=1000.0, barrier=barrier))
             c.warm_up()
             c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
-            c.set_goal([0.5, 0.3, 0.5], 0.0)
+            c.set_goal([0.5, 0.3, 0.5])
             for i in range(n):
                 centre = [0.5, -0.25 + 0.01 * i, 0.5 + 0.02 * i]
                 c.upsert_obstacle(("o", i), Sphere(centre, 0.03) if i % 2 == 0 else Box(centre, [0.05] * 3), 0.0)
@@ -71,7 +72,7 @@ def obstacle_update():
         rng = np.random.default_rng(1)
         for i in range(others):
             c.upsert_obstacle(("crowd", i), Sphere([0.5, rng.uniform(-0.3, 0.3), 1.0], 0.015), 0.0)
-        c.set_goal([0.5, 0.3, 0.5], 0.0)
+        c.set_goal([0.5, 0.3, 0.5])
         clock = {"t": 0.0, "i": 0}
 
         def update_and_tick():
@@ -116,7 +117,7 @@ def crowd(obstacles=(1, 4, 8, 16, 1000)):
             direction /= np.linalg.norm(direction)
             c.upsert_obstacle(("crowd", i), Sphere(np.array([0.5, -0.2, 0.5]) + rng.uniform(0.12, 0.3) * direction,
                                                    0.01), 0.0)
-        c.set_goal([0.5, 0.3, 0.5], 0.0)
+        c.set_goal([0.5, 0.3, 0.5])
         tick = ticker(c)
 
         emit("controller_tick_crowd", obstacles=n, budget=c.config.obstacle_budget,

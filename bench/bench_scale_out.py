@@ -15,7 +15,7 @@ from pathlib import Path
 import yaml
 from _common import emit
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel

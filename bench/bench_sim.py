@@ -35,7 +35,8 @@ def closed_loop(scenarios=("sphere_mid_motion", "box", "cylinder_around", "movin
     """``dmp-oa simulate``'s loop (controller + simulator cores, simulated time), one scene at a
     time: simulated seconds per wall second, with whole-arm avoidance on and off."""
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
-    from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig
+    from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+    from dmp_obstacle_avoidance.control.config import ControllerConfig
     from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
     from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
     from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig

@@ -22,7 +22,8 @@ import numpy as np
 from _common import emit, stats, ticker, time_call
 
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.coupling import steering_term
 from dmp_obstacle_avoidance.dmp import DMP
 from dmp_obstacle_avoidance.coupling.model_files import default_model_path
@@ -48,7 +49,7 @@ def ours_controller(n, coupling="learnt", backend="compiled"):
     c.update_measurement(START, None, 0.0)
     for i, centre in enumerate(obstacles(n)):
         c.upsert_obstacle(i, Sphere(centre, 0.04), 0.0)
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     return ticker(c, DT)
 
 

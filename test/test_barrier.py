@@ -8,7 +8,9 @@ import pytest
 
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.control.barrier import curvature_term
-from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
@@ -196,13 +198,14 @@ def test_the_curvature_term_is_kept_for_the_points_that_move_with_the_controlled
     c.tick(0.001, 0.001)
     for k, x in enumerate((0.45, 0.55)):
         c.upsert_obstacle(("a", k), Sphere([x, 0.0, 0.5], 0.05), 0.0)
-    barrier = c.obstacles()[c.barrier_first:]
+    layout = c.obstacle_layout()
+    barrier = c.obstacles()[layout.barrier_first:]
     tool, arm = len(config.tool_point_offsets), len(config.forearm_point_offsets + config.housing_point_offsets)
-    assert c.curvature_rows == 2 * (1 + tool) and len(barrier) == 2 * (1 + tool + arm)
+    assert layout.curvature_rows == 2 * (1 + tool) and len(barrier) == 2 * (1 + tool + arm)
     tool_radii = sorted(r - config.barrier_margin for r in config.tool_point_radii) * 2
-    assert sorted(ob.rounding for ob in barrier[2:c.curvature_rows]) == sorted(tool_radii)
+    assert sorted(ob.rounding for ob in barrier[2:layout.curvature_rows]) == sorted(tool_radii)
     arm_radii = sorted(r - config.barrier_margin for r in config.forearm_point_radii + config.housing_point_radii) * 2
-    assert sorted(ob.rounding for ob in barrier[c.curvature_rows:]) == sorted(arm_radii)
+    assert sorted(ob.rounding for ob in barrier[layout.curvature_rows:]) == sorted(arm_radii)
 
 
 @pytest.mark.parametrize("backend", ["numpy", "compiled"])

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig
+from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.random_scenes import RandomScene
 from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
 from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere

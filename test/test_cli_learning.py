@@ -49,7 +49,7 @@ def test_learning_workflow(tmp_path):
     result = evaluate_trial(dmp, learnt, trial)
     assert [float(v) for v in held[0][2:5]] == pytest.approx(np.round(result.nmse, 3), abs=1.5e-3)
     assert float(held[0][5]) == pytest.approx(1000 * result.min_clearance, abs=0.06)
-    from dmp_obstacle_avoidance.control.controller import ControllerConfig
+    from dmp_obstacle_avoidance.control.config import ControllerConfig
     from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
     from dmp_obstacle_avoidance.learning.held_out import summarise, unroll_trials
     _, held_trials = load_demo_set(demos).split(5)

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from dmp_obstacle_avoidance.closed_loop.simulation import CSV_COLUMNS, ClosedLoop
-from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF, ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.random_scenes import clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel
@@ -126,7 +128,7 @@ def test_tool_points_touch_exactly_when_their_shifted_copies_do():
     n_housing = len(config.housing_point_offsets)
     # the coupling's grown obstacle, the barrier's exact one (the same for a sphere), then a copy per arm point
     assert n_tool and n_forearm and n_housing and len(obstacles) == 2 + n_tool + n_forearm + n_housing
-    assert controller.coupling_obstacles == 1 and controller.barrier_first == 1
+    assert controller.obstacle_layout().coupling_rows == 1 and controller.obstacle_layout().barrier_first == 1
     points = controller.tool_points
     offsets = points[1:, :3] - points[0, :3]
     np.testing.assert_allclose(offsets[:n_tool], np.outer(config.tool_point_offsets, [0.0, 0.0, 1.0]), atol=1e-12)

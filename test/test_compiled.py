@@ -11,7 +11,8 @@ from scipy.spatial.transform import Rotation
 from dmp_obstacle_avoidance.compiled import geometry
 from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
 from dmp_obstacle_avoidance.compiled.packing import PackedObstacles, obstacle_row, pack_coupling
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.random_scenes import random_obstacle as sampled_obstacle
 from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
 from dmp_obstacle_avoidance.coupling.features import FeatureBasis, FeatureConfig
@@ -150,7 +151,7 @@ def _run_pair(coupling, obstacles_at, seconds=3.0, dt=0.001, measured=False, on_
         c = ReactiveController(coupling=coupling, config=ControllerConfig(backend=backend, **config))
         assert c.backend == backend
         c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
-        c.set_goal([0.5, 0.3, 0.5], 0.0)
+        c.set_goal([0.5, 0.3, 0.5])
         out = []
         for i in range(int(seconds / dt)):
             now = (i + 1) * dt

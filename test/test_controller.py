@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere, min_signed_distance
 
 START = np.array([0.5, -0.3, 0.5])
@@ -35,7 +36,7 @@ def test_holds_before_goal_then_reaches_goal_and_holds():
     sps = run(c, 0.2)
     assert all(np.array_equal(sp.position, START) and not sp.velocity.any() for sp in sps)
     assert c.mode == "holding"
-    assert c.set_goal(GOAL, 0.2) is None
+    assert c.set_goal(GOAL) is None
     sps = run(c, 5.0, t0=0.2)
     assert c.mode == "holding" and c.reason == "goal reached"
     assert np.linalg.norm(sps[-1].position - GOAL) < 0.003
@@ -47,22 +48,22 @@ def test_avoids_sphere_on_path_and_converges():
     c = fresh()
     sphere = Sphere([0.5, 0.0, 0.5], 0.08)
     c.upsert_obstacle(("scene", 0), sphere, 0.0)
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     ys = np.array([sp.position for sp in run(c, 6.0)])
     assert min_signed_distance([sphere], ys).min() > 0.02
     assert np.linalg.norm(ys[-1] - GOAL) < 0.003
     nominal = fresh()
-    nominal.set_goal(GOAL, 0.0)
+    nominal.set_goal(GOAL)
     ys0 = np.array([sp.position for sp in run(nominal, 6.0)])
     assert min_signed_distance([sphere], ys0).min() < 0  # the test can fail
 
 
 def test_retarget_while_moving_is_smooth():
     c = fresh()
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     sps = run(c, 0.8)
     new_goal = GOAL + np.array([0.0, 0.05, 0.06])  # within retarget_radius: the movement bends
-    c.set_goal(new_goal, 0.8)
+    c.set_goal(new_goal)
     assert c.state.t > 0.7  # the same movement, retargeted
     sps += run(c, 6.0, t0=0.8)
     acc = np.array([sp.acceleration for sp in sps])
@@ -72,7 +73,7 @@ def test_retarget_while_moving_is_smooth():
 
 def test_stop_decelerates_within_the_limit_then_holds():
     c = fresh(max_acceleration=5.0)
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     run(c, 0.9)
     c.stop()
     sps = run(c, 0.5, t0=0.9)
@@ -85,7 +86,7 @@ def test_stop_decelerates_within_the_limit_then_holds():
 
 def test_stale_measurement_pauses_within_100_ms_and_resumes_the_same_movement():
     c = fresh()
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     run(c, 0.5)
     movement, phase, speed = c.movement_index, c.state.x, float(np.linalg.norm(c.velocity))
     assert speed < 0.5  # the 100 ms promise: 50 ms to notice, then at most 50 ms braking at 10 m/s^2
@@ -115,7 +116,7 @@ def test_stale_measurement_pauses_within_100_ms_and_resumes_the_same_movement():
 
 def test_limits_act_and_are_reported():
     c = fresh(max_velocity=0.2, workspace_max=[0.9, 0.1, 1.2])
-    c.set_goal([0.5, 0.1, 0.5], 0.0)
+    c.set_goal([0.5, 0.1, 0.5])
     sps = run(c, 0.01)
     c.config.workspace_max = [0.9, 0.05, 1.2]  # tighter than the goal: the box clips
     sps += run(c, 6.0, t0=0.01)
@@ -129,12 +130,12 @@ def test_refuses_bad_inputs_and_output_stays_finite():
     c = fresh()
     assert "not finite" in c.update_measurement([np.nan, 0, 0], None, 1.0)
     assert "out of order" in c.update_measurement(START, None, -1.0)
-    assert "not finite" in c.set_goal([np.inf, 0, 0], 0.0)
-    assert "workspace" in c.set_goal([5.0, 0, 0], 0.0)
+    assert "not finite" in c.set_goal([np.inf, 0, 0])
+    assert "workspace" in c.set_goal([5.0, 0, 0])
     # degenerate obstacles: the arm on an obstacle's centre, inside a box
     c.upsert_obstacle("s", Sphere(START, 0.05), 0.0)
     c.upsert_obstacle("b", Box(START + [0, 0.1, 0], [0.3, 0.05, 0.3]), 0.0)
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     for sp in run(c, 4.0, dt=0.001) + run(c, 0.5, t0=4.0, dt=0.05):
         assert np.all(np.isfinite(sp.position)) and np.all(np.isfinite(sp.velocity))
         assert np.linalg.norm(sp.acceleration) <= c.config.max_acceleration + 1e-9
@@ -142,11 +143,11 @@ def test_refuses_bad_inputs_and_output_stays_finite():
 
 def test_reset_and_start():
     c = fresh(default_goal=[0.4, 0.2, 0.6])
-    c.start(0.0)
+    c.start()
     run(c, 0.5)
     c.reset()
     assert c.mode == "holding" and c.goal is None
-    c.start(0.5)
+    c.start()
     sps = run(c, 5.0, t0=0.5)
     assert np.linalg.norm(sps[-1].position - [0.4, 0.2, 0.6]) < 0.003
 
@@ -160,28 +161,28 @@ def test_config_validation():
 
 def test_repeated_goal_is_a_heartbeat_not_a_restart():
     c = fresh()
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     run(c, 5.0)
     assert c.mode == "holding" and c.reason == "goal reached"
     for i in range(5):  # the same goal again, as a publisher's heartbeat sends it
-        c.set_goal(GOAL, 5.0 + i)
+        c.set_goal(GOAL)
         assert c.mode == "holding"
-    c.set_goal(START, 10.0)
+    c.set_goal(START)
     run(c, 0.1, t0=10.0)
     c.stop()
     run(c, 1.0, t0=10.1)
-    c.set_goal(START, 11.1)  # after a stop the heartbeat does not restart the arm...
+    c.set_goal(START)  # after a stop the heartbeat does not restart the arm...
     assert c.mode == "holding"
-    c.start(11.1)  # ...an explicit start does
+    c.start()  # ...an explicit start does
     assert c.mode == "moving"
 
 
 def test_far_new_goal_starts_a_fresh_movement_with_its_timing():
     c = fresh()
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     run(c, 0.3)
     assert c.mode == "moving"
-    c.set_goal(START, 0.3)  # 0.6 m away: not a retarget
+    c.set_goal(START)  # 0.6 m away: not a retarget
     assert c.state.t == 0.0 and c.state.x == 1.0
     speed_before = np.linalg.norm(c.velocity)
     sps = run(c, 0.3, t0=0.3)
@@ -192,7 +193,7 @@ def test_far_new_goal_starts_a_fresh_movement_with_its_timing():
 
 def test_a_stall_of_the_controller_itself_is_not_taken_for_a_dead_feed():
     c = fresh()
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     run(c, 0.5)
     # the controller's own process stalls for 80 ms (longer than ee_timeout); the states the arm
     # sent meanwhile are still queued when the next tick runs
@@ -221,7 +222,7 @@ def test_a_coupling_of_the_users_own_runs_on_the_numpy_tick():
     c.update_measurement(START, None, 0.0)
     c.upsert_obstacle("s", Sphere([0.5, 0.0, 0.52], 0.05), 0.0)
     c.upsert_obstacle("far", Sphere([0.5, 0.0, 1.5], 0.05), 0.0)  # beyond influence_radius: culled
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     sps = run(c, 3.0)
     assert calls and set(calls) == {1}
     assert max(np.linalg.norm(sp.coupling) for sp in sps) > 1.0
@@ -236,7 +237,7 @@ def test_obstacles_out_of_reach_change_nothing_and_cost_no_rows(backend):
         c.upsert_obstacle("near", Sphere([0.5, 0.0, 0.53], 0.04), 0.0)
         for i in range(crowd):
             c.upsert_obstacle(("far", i), Sphere([0.3 + 0.002 * i, 1.2, 1.1], 0.01), 0.0)
-        c.set_goal(GOAL, 0.0)
+        c.set_goal(GOAL)
         points = np.array([sp.position for sp in run(c, 1.5)])
         return points, c
     alone, _ = path(0)
@@ -247,7 +248,7 @@ def test_obstacles_out_of_reach_change_nothing_and_cost_no_rows(backend):
 
 def test_more_obstacles_within_reach_than_the_budget_brake_the_movement_until_they_leave():
     c = fresh(obstacle_budget=4, movement_duration=1.0)
-    c.set_goal(GOAL, 0.0)
+    c.set_goal(GOAL)
     run(c, 0.3)
     assert c.mode == "moving"
     ahead = c.position + np.array([0.12, 0.15, 0.0])

@@ -3,13 +3,15 @@ controller's enums and obstacle verbs that replaced node-side logic."""
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
 from dmp_obstacle_avoidance.coupling.model_files import ModelFileError, default_model_path
 from dmp_obstacle_avoidance.geometry.shapes import Cylinder, Sphere
-from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, defaults as parameter_defaults
+from dmp_obstacle_avoidance.common.parameters import defaults as parameter_defaults
+from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER
 
 
 def test_parameters_match_the_node_table():
@@ -75,7 +77,7 @@ def test_obstacle_verbs_and_the_planned_path():
     c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
     c.tick(0.001, 0.001)
     assert c.planned_path().shape == (0, 3)  # not moving: nothing planned
-    c.set_goal([0.5, 0.3, 0.5], 0.001)
+    c.set_goal([0.5, 0.3, 0.5])
     path = c.planned_path(points=20)
     assert path.shape == (21, 3) and np.allclose(path[0], c.state.y)
     assert np.linalg.norm(path[-1] - [0.5, 0.3, 0.5]) < 0.01 and c.state.t == 0.0  # the state itself is untouched
@@ -85,8 +87,8 @@ def test_obstacle_verbs_and_the_planned_path():
     # and housing points (the barrier's)
     points = len(c.config.tool_point_offsets) + len(c.config.forearm_point_offsets) \
         + len(c.config.housing_point_offsets)
-    assert c.obstacles_version != version and len(c.obstacles()) == 2 + points and c.coupling_obstacles == 1
-    assert c.barrier_first == 1
+    assert c.obstacles_version != version and len(c.obstacles()) == 2 + points and c.obstacle_layout().coupling_rows == 1
+    assert c.obstacle_layout().barrier_first == 1
     assert not c.refresh_obstacle(("a", 1), ("another",), 0.01)  # a different signature: not a mere refresh
     assert c.delete_obstacle(("a", 1)) and c.obstacles() == []
     c.upsert_obstacle(("a", 2), Sphere([0.5, 0.0, 0.5], 0.05), 0.0)

@@ -8,7 +8,7 @@ import copy
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig
+from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety, ShapeRoutedCoupling
 from dmp_obstacle_avoidance.learning.default_model import DEMO_OPTIONS, HELD_OUT_EVERY, LEARN_OPTIONS

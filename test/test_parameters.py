@@ -1,13 +1,14 @@
-"""One parameter table per node: the YAML files, the core configs and the docs agree with it."""
+"""One parameter table per node: the YAML files, the core configs and the docs are made from it."""
 import math
 from pathlib import Path
 
 import pytest
 import yaml
 
+from dmp_obstacle_avoidance.common.parameters import defaults
+from dmp_obstacle_avoidance.control.config import CONTROLLER, ControllerConfig
+from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, TABLES
 from dmp_obstacle_avoidance.tools.cli import main as cli_main
-from dmp_obstacle_avoidance.control.controller import ControllerConfig
-from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, IIWA_SIM, TABLES, defaults
 from dmp_obstacle_avoidance.sim.ik import IKGains
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -15,23 +16,65 @@ YAML = {"dmp_controller": "controller.yaml", "iiwa_sim": "iiwa_sim.yaml", "obsta
 
 
 @pytest.mark.parametrize("node", sorted(TABLES))
-def test_shipped_yaml_equals_the_table_defaults(node):
-    shipped = yaml.safe_load((ROOT / "config" / YAML[node]).read_text())[node]["ros__parameters"]
-    table = defaults(TABLES[node])
-    assert sorted(shipped) == sorted(table), "a parameter is missing from the YAML or the table"
-    for name, value in table.items():
-        if isinstance(value, float):
-            assert shipped[name] == pytest.approx(value, rel=1e-15), name
-        else:
-            assert shipped[name] == value, name
+def test_shipped_yaml_is_generated_from_the_table(node, tmp_path):
+    out = tmp_path / "node.yaml"
+    assert cli_main(["params", node, "--yaml", "--out", str(out)]) == 0
+    shipped = (ROOT / "config" / YAML[node]).read_text()
+    assert shipped == out.read_text(), f"config/{YAML[node]} is stale: dmp-oa params {node} --yaml --out ..."
+    values = yaml.safe_load(shipped)[node]["ros__parameters"]   # and it reads back as the defaults, typed
+    assert values == defaults(TABLES[node])
+    assert all(type(values[name]) is type(p.default) for name, p in TABLES[node].items())
 
 
-def test_core_configs_have_the_table_defaults():
-    config = ControllerConfig()
-    shared = [name for name in CONTROLLER if name in ControllerConfig.__dataclass_fields__]
-    assert len(shared) >= 15
-    for name in shared:
-        assert getattr(config, name) == CONTROLLER[name].default, name
+def test_the_core_configs_are_made_from_the_controller_table():
+    """ControllerConfig's fields are the table's ``controller`` entries and CouplingParameters' its
+    ``coupling`` entries, with their defaults; the rest are the node's own."""
+    from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters
+    assert list(ControllerConfig.__dataclass_fields__) == [n for n, p in CONTROLLER.items() if p.group == "controller"]
+    assert list(CouplingParameters.__dataclass_fields__) == [n for n, p in CONTROLLER.items() if p.group == "coupling"]
+    config, coupling = ControllerConfig(), CouplingParameters()
+    for name, p in CONTROLLER.items():
+        owner = {"controller": config, "coupling": coupling}.get(p.group)
+        if owner is not None:
+            assert getattr(owner, name) == p.default, name
+    assert {p.group for p in CONTROLLER.values()} == {"node", "controller", "coupling"}
+
+
+def test_the_config_refuses_what_the_table_refuses_and_the_cross_field_rules():
+    with pytest.raises(ValueError, match=r"max_velocity must be in \[0.01, 10.0\]"):
+        ControllerConfig(max_velocity=55.0).validate()
+    with pytest.raises(ValueError, match="obstacle_budget must be in"):
+        ControllerConfig(obstacle_budget=0).validate()
+    with pytest.raises(ValueError, match="influence_band must not exceed influence_radius"):
+        ControllerConfig(influence_radius=0.2, influence_band=0.3).validate()
+    with pytest.raises(ValueError, match="tool_point_offsets and tool_point_radii must have one length"):
+        ControllerConfig(tool_point_radii=[0.05]).validate()
+    config = ControllerConfig(max_acceleration=5, default_goal=(0.4, 0.1, 0.5), barrier=False).validate()
+    assert config.max_acceleration == 5.0 and isinstance(config.max_acceleration, float)
+    assert config.default_goal == [0.4, 0.1, 0.5]
+
+
+def test_one_entry_makes_a_config_field_with_its_default_and_its_range():
+    """What docs/parameters.md's "Adding a parameter" shows, on a copy of the controller's table."""
+    from dmp_obstacle_avoidance.common.parameters import Parameter, check_fields, config_dataclass, markdown, \
+        yaml_text
+    table = {**CONTROLLER, "approach_speed": Parameter("approach_speed", 0.2, "speed cap near the goal", "m/s",
+                                                       (0.01, 1.0), live=True, group="controller")}
+
+    @config_dataclass(table, group="controller")
+    class Extended:
+        def validate(self):
+            return check_fields(self, self.PARAMETERS)
+
+    assert Extended().approach_speed == 0.2 and Extended().movement_duration == ControllerConfig().movement_duration
+    with pytest.raises(ValueError, match=r"approach_speed must be in \[0.01, 1.0\]"):
+        Extended(approach_speed=3.0).validate()
+    assert "| `approach_speed` | double | `0.2` | [0.01, 1] | m/s | yes |" in markdown("dmp_controller", table)
+    assert yaml.safe_load(yaml_text("dmp_controller", table))["dmp_controller"]["ros__parameters"][
+        "approach_speed"] == 0.2
+
+
+def test_sim_config_has_the_table_defaults():
     from dmp_obstacle_avoidance.sim.simulator import SimConfig
     sim = SimConfig()
     for name in ("q_init", "orientation", "tool_offset", "kp", "kd", "command_timeout", "reach"):

@@ -5,7 +5,8 @@ import sys
 import numpy as np
 import pytest
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
 from dmp_obstacle_avoidance.geometry.scenes import load_scene
 
@@ -37,7 +38,7 @@ def tick_by_tick(scene):
     c = ReactiveController(dmp=choice.dmp, coupling=choice.coupling,
                            config=ControllerConfig(movement_duration=scene.duration))
     c.update_measurement(scene.start, np.zeros(3), 0.0)
-    c.set_goal(scene.goal, 0.0, force=True)
+    c.set_goal(scene.goal, force=True)
     positions, sent = [scene.start], set()
     cap = int(round((scene.duration + 1.0 + 0.5 * scene.duration) * 1000))  # rollout_scene's settle default
     for i in range(1, cap + 1):

@@ -22,7 +22,8 @@ from typing import Optional
 import numpy as np
 
 from dmp_obstacle_avoidance.closed_loop.judge import ClearanceJudge
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.geometry.scenes import Scene
 from dmp_obstacle_avoidance.sim.simulator import ArmSimulator, SimConfig
@@ -132,7 +133,7 @@ class ClosedLoop:
                                           orientation=state.ee_orientation)
 
         feed(0.0)
-        controller.set_goal(scene.goal, 0.0, force=True)
+        controller.set_goal(scene.goal, force=True)
         rows_t, rows_y, rows_q, rows_c, rows_n, rows_sp, rows_a = [], [], [], [], [], [], []
         judge = self.judge
         if judge is not None:

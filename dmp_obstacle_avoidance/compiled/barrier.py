@@ -8,8 +8,7 @@ import math
 import numpy as np
 from numba import njit
 
-from dmp_obstacle_avoidance.common.barrier_constants import (ACTIVATION, CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
-                                                              GRADIENT_STEP, SWEEPS)
+from dmp_obstacle_avoidance.common.barrier_constants import CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES, GRADIENT_STEP, SWEEPS
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, closest_point, signed_distance
 

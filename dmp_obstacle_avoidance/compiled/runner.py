@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dmp_obstacle_avoidance.common.barrier_constants import ACTIVATION
 from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
-from dmp_obstacle_avoidance.compiled.barrier import ACTIVATION
 from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_CURVATURE,
                    CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_BARRIER_SLOWDOWN,
                    CF_BARRIER_SLOWDOWN_CORRECTION, CF_BARRIER_SLOWDOWN_RETURN, CF_MAX_JERK, CF_COUPLING_MAX,

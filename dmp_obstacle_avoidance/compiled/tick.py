@@ -2,7 +2,7 @@
 (eq. 3.1-3.2) and the setpoint limits, in one ``@njit`` call.
 
 ``ReactiveController`` keeps the numpy implementation of the same tick as the
-reference (``ReactiveController._moving_step_numpy``); the two are held equal
+reference (``control.moving_step.moving_step``); the two are held equal
 by ``test/test_compiled.py``. Arrays (all float64 unless noted):
 
 * ``state`` (``ST_*``): the DMP state, updated in place;

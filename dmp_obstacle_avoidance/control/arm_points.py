@@ -25,6 +25,34 @@ import math
 import numpy as np
 
 
+#: The iiwa's flange and wrist around the tool axis above the flange face (measured on the URDF's collision
+#: meshes with the flange down: link 7 is 4-5 cm in radius up to 5 cm, link 6 about 6 cm up to 9 cm, link 5
+#: leaves the axis above that): sphere centres up the axis and their radii, 2 cm apart so that the spheres
+#: over-reach the links by at most ~1 cm.
+TOOL_POINT_OFFSETS = (0.02, 0.04, 0.06, 0.08, 0.10)
+TOOL_POINT_RADII = (0.045, 0.055, 0.063, 0.065, 0.07)
+#: The iiwa's forearm near the wrist (link 5, about 7 cm in radius), which null-space motion barely moves:
+#: the wrist and, 16 cm from it, the forearm's round part (between them link 5 is only the housing below).
+FOREARM_POINT_OFFSETS = (0.0, 0.16)
+FOREARM_POINT_RADII = (0.07, 0.07)
+#: The iiwa's joint-6 housing: link 5 carries joint 6 on one side of the forearm, 3-10 cm off its axis from 5 cm
+#: past the wrist to 10 cm towards the elbow (link_5.stl), and nothing on the other side. Spheres that far
+#: sideways, along the wrist joint's axis (tool axis x towards the elbow; the controller's elbow model places it
+#: within 1 mm of the simulated iiwa's on the IK's postures), at these distances from the wrist towards the elbow.
+HOUSING_POINT_OFFSETS = (-0.02, 0.03, 0.08)
+HOUSING_POINT_RADII = (0.055, 0.055, 0.055)
+HOUSING_SIDEWAYS = 0.045
+#: The iiwa's planar elbow-up model: the wrist centre up the tool axis from the flange face, the shoulder
+#: (joint 2) in the world, shoulder to elbow (joint 4) and elbow to wrist (joint 6).
+WRIST_OFFSET = 0.13
+SHOULDER = (0.0, 0.0, 0.36)
+UPPER_ARM_LENGTH = 0.42
+FOREARM_LENGTH = 0.40
+#: Every arm point off: the controlled point alone avoids (whole-arm avoidance off).
+ARM_POINTS_OFF = {"tool_point_offsets": [], "tool_point_radii": [], "forearm_point_offsets": [],
+                  "forearm_point_radii": [], "housing_point_offsets": [], "housing_point_radii": []}
+
+
 def rotation_from_quaternion(quaternion) -> np.ndarray:
     """3 x 3 rotation of a unit quaternion (x, y, z, w)."""
     x, y, z, w = np.asarray(quaternion, float) / np.linalg.norm(quaternion)

@@ -4,32 +4,21 @@ untrained shapes routed to the hand-tuned term) and the hand-tuned eq. 5.1b
 term. Used by the ``dmp_controller`` node, the CLI and the benches."""
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
 from typing import List, NamedTuple, Optional
 
+from dmp_obstacle_avoidance.common.parameters import config_dataclass
+from dmp_obstacle_avoidance.control.config import CONTROLLER
 from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model
 from dmp_obstacle_avoidance.coupling.models import CouplingModel
 from dmp_obstacle_avoidance.coupling.safety import CouplingSafety
 from dmp_obstacle_avoidance.dmp import DMP
 
-#: Hand-tuned eq. 5.1b gains for 2 s movements; C_t acts as C_t / tau^2 on the
-#: acceleration, so slower movements need larger gains for the same detour.
-DEFAULT_GAMMA = (4000.0, 4000.0, 40.0)
 
-
-@dataclass
+@config_dataclass(CONTROLLER, group="coupling")
 class CouplingParameters:
-    """The coupling entries of the controller's parameter table (same names and defaults)."""
-
-    use_learnt_model: bool = True
-    model_file: str = ""
-    untrained_shapes: str = "hand_tuned"      # hand_tuned | model
-    gamma: list = field(default_factory=lambda: list(DEFAULT_GAMMA))
-    k: float = 2.0
-    beta: float = 20.0 / math.pi
-    coupling_max: float = 100.0
-    project_orthogonal: bool = True
+    """The ``coupling`` entries of the controller's parameter table (``control.config``); the
+    hand-tuned eq. 5.1b gains there are for 2 s movements: C_t acts as C_t / tau^2 on the
+    acceleration, so slower movements need larger gains for the same detour."""
 
     @classmethod
     def from_mapping(cls, values) -> "CouplingParameters":

@@ -15,7 +15,8 @@ from typing import Optional
 
 import numpy as np
 
-from dmp_obstacle_avoidance.control.controller import ControllerConfig, ReactiveController
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.geometry.scenes import Scene
 
@@ -53,7 +54,7 @@ def rollout_scene(scene: Scene, coupling=None, dmp=None, config: Optional[Contro
     resend = max(1, int(round(rate_hz / obstacle_rate_hz)))
     start = np.asarray(scene.start, float)
     controller.update_measurement(start, np.zeros(3), 0.0)
-    controller.set_goal(scene.goal, 0.0, force=True)
+    controller.set_goal(scene.goal, force=True)
     t, y, yd, ydd, ct, flags, scale = [0.0], [start], [np.zeros(3)], [np.zeros(3)], [np.zeros(3)], [0], [1.0]
     present = {}
     reached = np.inf

@@ -174,7 +174,7 @@ class DmpControllerNode(Node):
             return
         p = msg.pose.position
         before = self.controller.goal
-        reason = self.controller.set_goal([p.x, p.y, p.z], self._now())
+        reason = self.controller.set_goal([p.x, p.y, p.z])
         if reason:
             self.refusals.refuse("goal", reason)
         elif self.controller.goal is not before:
@@ -187,7 +187,7 @@ class DmpControllerNode(Node):
             self.refusals.refuse("obstacle", f"{problems[0]} ({len(problems)} in this message)")
 
     def _on_start(self, request, response):
-        reason = self.controller.start(self._now())
+        reason = self.controller.start()
         response.success = reason is None
         response.message = reason or f"moving to {list(self.values['default_goal'])}"
         return response

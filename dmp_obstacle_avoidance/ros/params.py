@@ -15,7 +15,7 @@ from typing import Callable, Dict, Optional
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 
-from dmp_obstacle_avoidance.ros.parameter_tables import Parameter
+from dmp_obstacle_avoidance.common.parameters import Parameter
 
 
 class ConfigError(Exception):

@@ -14,7 +14,7 @@
 * ``simulate``: scenes through the controller and the arm simulator in simulated time -> ``DIR/<scene>.csv``.
   ``rollout`` and ``simulate`` take ``--jobs N`` and ``--ray [ADDRESS]`` (tools.scale_out).
 * ``import-bag``: append a rosbag2 recording of a demonstration to a set.
-* ``params``: the nodes' parameter tables (``--markdown`` for docs/parameters.md).
+* ``params``: the nodes' parameter tables (``--markdown``: docs/parameters.md; ``NODE --yaml``: config/<node>.yaml).
 """
 from __future__ import annotations
 
@@ -231,7 +231,8 @@ def _rounded(values, digits: int = 3):
 
 def _controller_values(params) -> dict:
     """A controller parameter file's values (the shipped defaults without one)."""
-    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, defaults, load_parameter_file
+    from dmp_obstacle_avoidance.common.parameters import defaults
+    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, load_parameter_file
     try:
         return load_parameter_file(params) if params else defaults(CONTROLLER)
     except ValueError as exc:
@@ -302,7 +303,8 @@ def cmd_simulate(args) -> int:
     """Each scene through the controller and the arm simulator cores, closed in
     simulated time (closed_loop.simulation): the arm judged, not a point."""
     from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
-    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, defaults, load_parameter_file
+    from dmp_obstacle_avoidance.common.parameters import defaults
+    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, load_parameter_file
     from dmp_obstacle_avoidance.tools.scale_out import map_in_order
     from dmp_obstacle_avoidance.tools.scene_workers import describe_simulated, simulate_worker
     try:
@@ -337,11 +339,18 @@ def cmd_import_bag(args) -> int:
 
 
 def cmd_params(args) -> int:
-    from dmp_obstacle_avoidance.ros.parameter_tables import TABLES, markdown
+    from dmp_obstacle_avoidance.common.parameters import markdown, yaml_text
+    from dmp_obstacle_avoidance.ros.parameter_tables import TABLES
+    if args.yaml and not args.node:
+        print("dmp-oa params --yaml: name the node (dmp_controller, iiwa_sim or obstacle_scenario)", file=sys.stderr)
+        return 2
     nodes = [args.node] if args.node else list(TABLES)
-    text = "\n".join(markdown(node) for node in nodes)
-    if args.markdown:
-        text = PARAMETERS_HEADER + "\n" + text
+    if args.yaml:
+        text = yaml_text(args.node, TABLES[args.node])
+    else:
+        text = "\n".join(markdown(node, TABLES[node]) for node in nodes)
+        if args.markdown:
+            text = PARAMETERS_HEADER + "\n" + text
     if args.out:
         Path(args.out).write_text(text)
         print(f"Wrote {args.out}")
@@ -352,9 +361,29 @@ def cmd_params(args) -> int:
 
 PARAMETERS_HEADER = """# Node parameters
 
-Generated from `dmp_obstacle_avoidance/ros/parameter_tables.py` by `dmp-oa params --markdown --out docs/parameters.md`;
-the shipped `config/<node>.yaml` files hold exactly these defaults. *live*: a change at run time
-(`ros2 param set`) takes effect on the next tick; *restart*: refused at run time with that reason.
+Generated from the tables in `dmp_obstacle_avoidance/control/config.py` (the controller's) and
+`dmp_obstacle_avoidance/ros/parameter_tables.py` (the others') by `dmp-oa params --markdown --out docs/parameters.md`;
+the shipped `config/<node>.yaml` files are generated from them too (`dmp-oa params <node> --yaml`).
+*live*: a change at run time (`ros2 param set`) takes effect on the next tick; *restart*: refused at run time
+with that reason.
+
+## Adding a parameter
+
+One entry in the table, then its use. For a controller setting, the entry's `group="controller"`
+makes it a field of `ControllerConfig` with its default and range check; the node declares it, and
+a live one reaches the running controller:
+
+```python
+# dmp_obstacle_avoidance/control/config.py, in CONTROLLER
+P("approach_speed", 0.2, "speed cap while the point is within 5 cm of the goal", "m/s", (0.01, 1.0),
+  live=True, group="controller"),
+```
+
+`ControllerConfig().approach_speed` is then 0.2, `ControllerConfig(approach_speed=3.0).validate()`
+refuses it with the range, and `ros2 param set /dmp_controller approach_speed 0.1` changes it on the
+next tick. Regenerate the files the tests compare: `dmp-oa params --markdown --out docs/parameters.md`
+and `dmp-oa params dmp_controller --yaml --out config/controller.yaml`. `group="coupling"` makes it a
+field of `CouplingParameters` instead, and `group="node"` (the default) leaves it to the node.
 """
 
 
@@ -449,6 +478,8 @@ def build_parser() -> argparse.ArgumentParser:
                                            "unit, live or restart-only)")
     params.add_argument("node", nargs="?", choices=["dmp_controller", "iiwa_sim", "obstacle_scenario"])
     params.add_argument("--markdown", action="store_true", help="with the docs header")
+    params.add_argument("--yaml", action="store_true", help="the node's ROS parameter file with every default "
+                        "(config/<node>.yaml is this)")
     params.add_argument("--out", help="write to this file")
     params.set_defaults(func=cmd_params)
 

@@ -124,7 +124,8 @@ def write_report(model_path, demos, out, shapes=None, progress=None, held_out_ev
               f"{sum(r.diverged for _, r in results)} diverge.", ""]
 
     if controller_values is None:
-        from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, defaults
+        from dmp_obstacle_avoidance.common.parameters import defaults
+        from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER
         controller_values = defaults(CONTROLLER)
     section, _ = controller_comparison(model_path, held.trials, controller_values, progress)
     lines += section

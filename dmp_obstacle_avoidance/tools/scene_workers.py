@@ -52,7 +52,7 @@ def simulate_worker(values: dict, sim_values: dict, model: Optional[str], arm_po
     import atexit
 
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
-    from dmp_obstacle_avoidance.control.controller import ARM_POINTS_OFF
+    from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
     from dmp_obstacle_avoidance.ros.parameter_tables import sim_config
     choice, config = _setup(values, model)
     sim_values = dict(sim_values)
