@@ -98,7 +98,7 @@ def test_coupling_term_equals_numpy_models(name):
     model = _models()[name]
     packed = pack_coupling(model)
     rng = np.random.default_rng(5)
-    phi, scratch, out = np.zeros(packed.mW.shape[2]), np.zeros(16), np.zeros(3)
+    phi, scratch, out = np.zeros(packed.model_weights.shape[2]), np.zeros(16), np.zeros(3)
     kinds = ["sphere", "ellipsoid", "cylinder", "box"]
     for trial in range(120):
         n = int(rng.integers(1, 5))
@@ -125,9 +125,10 @@ def test_coupling_term_equals_numpy_models(name):
         pob = PackedObstacles(obstacles, packed)
         # weights enter the kernel as the influence taper: give radius/band that reproduce them
         for i, w in enumerate(weights):
-            pob.of[i, geometry.OB_BOUND] = _bound_for_weight(pob.of[i], y, w)
-        coupling_raw(packed.mi, packed.mf, packed.mk, packed.mb, packed.mk3, packed.mW, pob.oi, pob.of,
-                     pob.osurf, pob.n, y, yd, goal, True, tau, 10.0, 1.0, phi, scratch, out)
+            pob.obstacle_rows[i, geometry.OB_BOUND] = _bound_for_weight(pob.obstacle_rows[i], y, w)
+        coupling_raw(packed.model_options, packed.model_scalars, packed.distance_decays, packed.angle_decays,
+                     packed.phi3_decays, packed.model_weights, pob.obstacle_codes, pob.obstacle_rows,
+                     pob.surface_points, pob.n, y, yd, goal, True, tau, 10.0, 1.0, phi, scratch, out)
         scale = max(1.0, float(np.abs(ref).max()))
         np.testing.assert_allclose(out, ref, rtol=0, atol=TOL * scale * 100, err_msg=f"trial {trial}")
 
@@ -181,6 +182,7 @@ def _assert_runs_equal(runs):
         assert x[4:] == pytest.approx(y[4:], abs=TOL), f"tick {i}"
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("kind", ["sphere", "ellipsoid", "cylinder", "box"])
 def test_controller_backends_agree_on_every_shape(kind):
     rng = np.random.default_rng({"sphere": 1, "ellipsoid": 2, "cylinder": 3, "box": 4}[kind])
@@ -188,6 +190,7 @@ def test_controller_backends_agree_on_every_shape(kind):
     _assert_runs_equal(_run_pair(_models()["routed"], lambda i: {("s", 0): ob} if i == 300 else {}))
 
 
+@pytest.mark.system
 def test_controller_backends_agree_with_moving_obstacles_and_the_default_model():
     from dmp_obstacle_avoidance.coupling.model_files import load_model
     dmp, coupling, _ = load_model("", True, None, CouplingModel.hand_tuned(gamma=(4000.0, 4000.0, 40.0)))
@@ -210,6 +213,7 @@ def test_controller_backends_agree_with_moving_obstacles_and_the_default_model()
     assert max(np.linalg.norm(r[3]) for r in runs[1]) > 1.0  # the coupling acted: the runs compare something
 
 
+@pytest.mark.system
 def test_controller_backends_agree_in_the_influence_band_and_at_the_limits():
     spheres = {("far", i): Sphere([0.5 + 0.03 * i, 0.05 * i - 0.3, 0.9 + 0.01 * i], 0.03) for i in range(12)}
     def tighten(i, c):
@@ -299,7 +303,8 @@ def test_barrier_filters_agree():
         ref, ref_flags = filter_acceleration(a_nominal, y, yd, obstacles, config, 10.0, goal=goal)
         pob = PackedObstacles(obstacles, pack_coupling(_models()["routed"]))
         acc = a_nominal.copy()
-        flags = barrier_filter(acc, y, yd, goal, pob.oi, pob.of, pob.n, config.margin, config.k0, config.k1,
+        flags = barrier_filter(acc, y, yd, goal, pob.obstacle_codes, pob.obstacle_rows, pob.n, config.margin, config.k0,
+                               config.k1,
                                config.slide, pob.n if config.curvature else 0, ACTIVATION, 10.0)
         np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-9, err_msg=f"trial {trial}")
         assert flags == int(ref_flags), trial
@@ -308,6 +313,7 @@ def test_barrier_filters_agree():
     assert acted > 100 and braked > 5  # both branches compared
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("slowdown", [{}, {"barrier_slowdown": 2.0},
                                       {"barrier_slowdown": 2.0, "barrier_slowdown_correction": 5.0}])
 def test_controller_backends_agree_with_the_barrier(slowdown):

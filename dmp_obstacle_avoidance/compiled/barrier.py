@@ -8,7 +8,8 @@ import math
 import numpy as np
 from numba import njit
 
-from dmp_obstacle_avoidance.common.barrier_constants import CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES, GRADIENT_STEP, SWEEPS
+from dmp_obstacle_avoidance.common.barrier_constants import (CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
+                                                              GRADIENT_STEP, SWEEPS)
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, closest_point, signed_distance
 
@@ -122,7 +123,8 @@ def _project(acc, normals, bounds, m):
 
 
 @njit(cache=True)
-def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curvature_rows, activation, max_acc):
+def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margin, k0, k1, slide, curvature_rows,
+activation, max_acc):
     """Filter ``acc`` in place; returns the barrier flags. The first ``curvature_rows`` obstacles get
     the curvature term (``control.barrier.barrier_conditions``)."""
     normals = np.empty((max(n_obs, 1), 3))
@@ -138,32 +140,32 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curva
     relative = np.empty(3)
     for i in range(n_obs):
         # the bounding sphere first: d >= |y - c| - bound, so a far obstacle is skipped without its distance
-        gap = math.sqrt((y[0] - of[i, OB_CENTER]) ** 2 + (y[1] - of[i, OB_CENTER + 1]) ** 2
-                        + (y[2] - of[i, OB_CENTER + 2]) ** 2) - of[i, OB_BOUND]
+        gap = math.sqrt((y[0] - obstacle_rows[i, OB_CENTER]) ** 2 + (y[1] - obstacle_rows[i, OB_CENTER + 1]) ** 2
+                        + (y[2] - obstacle_rows[i, OB_CENTER + 2]) ** 2) - obstacle_rows[i, OB_BOUND]
         if gap - margin > activation:
             continue
-        d = distance_and_normal(oi[i, 0], of[i], y, n)
+        d = distance_and_normal(obstacle_codes[i, 0], obstacle_rows[i], y, n)
         h = d - margin
         if h > activation:
             continue
         hdot = 0.0
         na = 0.0
         for j in range(3):
-            relative[j] = yd[j] - of[i, OB_VELOCITY + j]
+            relative[j] = yd[j] - obstacle_rows[i, OB_VELOCITY + j]
             hdot += n[j] * relative[j]
             na += n[j] * acc[j]
         b = -k1 * hdot - k0 * h
         owed[m], distances[m] = -1, d
         if i < curvature_rows:
             if na < b:
-                b -= curvature_term(oi[i, 0], of[i], y, relative, d)
+                b -= curvature_term(obstacle_codes[i, 0], obstacle_rows[i], y, relative, d)
             else:
                 owed[m] = i
         if na < b:
             violated = True
         for j in range(3):
             normals[m, j] = n[j]
-            centers[m, j] = of[i, OB_CENTER + j]
+            centers[m, j] = obstacle_rows[i, OB_CENTER + j]
         bounds[m] = b
         m += 1
     if not violated:
@@ -172,8 +174,8 @@ def barrier_filter(acc, y, yd, goal, oi, of, n_obs, margin, k0, k1, slide, curva
         i = owed[r]
         if i >= 0:
             for j in range(3):
-                relative[j] = yd[j] - of[i, OB_VELOCITY + j]
-            bounds[r] -= curvature_term(oi[i, 0], of[i], y, relative, distances[r])
+                relative[j] = yd[j] - obstacle_rows[i, OB_VELOCITY + j]
+            bounds[r] -= curvature_term(obstacle_codes[i, 0], obstacle_rows[i], y, relative, distances[r])
     nominal = acc.copy()
     if slide > 0.0:
         tangent = np.empty(3)

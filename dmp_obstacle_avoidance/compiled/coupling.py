@@ -5,11 +5,14 @@ The reference is ``FeatureBasis.evaluate`` + ``CouplingModel.raw`` /
 ``ShapeRoutedCoupling.raw`` in numpy; this is the same arithmetic per
 obstacle and point, over the packed arrays of ``compiled.packing``:
 
-* model int row ``MI_*``: grid sizes and feature options; float row ``MF_*``:
-  goal-distance scale and head-on axis; ``k``, ``beta``, ``phi3_k`` padded rows;
-  ``W`` (M, 3, R_max) effective weights (weights / feature scale), zero padded.
-* obstacle int row ``(kind, model, n_surface)``; float row as in
-  ``compiled.geometry``; surface points (O, S_max, 3).
+* per model: ``model_options`` (int row ``MI_*``: grid sizes and feature
+  options), ``model_scalars`` (``MF_*``: goal-distance scale, head-on axis),
+  ``distance_decays`` (k), ``angle_decays`` (beta), ``phi3_decays`` (phi3_k),
+  zero-padded rows, and ``model_weights`` (M, 3, R_max): the effective weights
+  (weights / feature scale);
+* per obstacle: ``obstacle_codes`` (int row ``(kind, model, n_surface)``),
+  ``obstacle_rows`` (float row, ``compiled.geometry``'s ``OB_*``) and
+  ``surface_points`` (O, S_max, 3).
 """
 from __future__ import annotations
 
@@ -102,56 +105,57 @@ def influence_weight(row, y, radius, band):
 
 
 @njit(cache=True)
-def add_obstacle_features(m, mi, mf, mk, mb, mk3, kind, row, surface, n_surface,
+def add_obstacle_features(m, model_options, model_scalars, distance_decays, angle_decays, phi3_decays, kind, row,
+                          surface, n_surface,
                           y, yd, goal, has_goal, tau, weight, phi, scratch):
     """Add one obstacle's features, times ``weight``, to ``phi`` ((F, 3) flat)."""
-    nk, nb, nk3 = mi[m, MI_NK], mi[m, MI_NB], mi[m, MI_NK3]
-    axis = mf[m, MF_AXIS:MF_AXIS + 3]
-    squared = mi[m, MI_SQUARED] == 1
+    nk, nb, nk3 = model_options[m, MI_NK], model_options[m, MI_NB], model_options[m, MI_NK3]
+    axis = model_scalars[m, MF_AXIS:MF_AXIS + 3]
+    squared = model_options[m, MI_SQUARED] == 1
     u = scratch[0:3]
     v = scratch[3:6]
     p = scratch[6:9]
     ru = scratch[9:12]
     ru0 = scratch[12:15]
     for j in range(3):
-        u[j] = yd[j] - row[OB_VELOCITY + j] if mi[m, MI_RELATIVE] == 1 else yd[j]
-        if mi[m, MI_TAU_SCALED] == 1:
+        u[j] = yd[j] - row[OB_VELOCITY + j] if model_options[m, MI_RELATIVE] == 1 else yd[j]
+        if model_options[m, MI_TAU_SCALED] == 1:
             u[j] = u[j] * tau
     w = weight
-    scale = mf[m, MF_GOAL_SCALE]
+    scale = model_scalars[m, MF_GOAL_SCALE]
     if has_goal and scale > 0.0:
         dg = max(signed_distance(kind, row, goal), 0.0)
         w = (1.0 - math.exp(-(dg / scale) ** 2)) * weight
-    n_points = mi[m, MI_CENTER] + mi[m, MI_NEAREST] + n_surface
+    n_points = model_options[m, MI_CENTER] + model_options[m, MI_NEAREST] + n_surface
     grid = nk * nb
     d0 = 0.0
     for point in range(n_points):
-        if mi[m, MI_CENTER] == 1 and point == 0:
+        if model_options[m, MI_CENTER] == 1 and point == 0:
             for j in range(3):
                 p[j] = row[j]
-        elif mi[m, MI_NEAREST] == 1 and point == mi[m, MI_CENTER]:
-            if mi[m, MI_CLOSEST] == 1:
+        elif model_options[m, MI_NEAREST] == 1 and point == model_options[m, MI_CENTER]:
+            if model_options[m, MI_CLOSEST] == 1:
                 closest_point(kind, row, y, p)
             else:
                 ray_point(kind, row, y, p)
         else:
-            s = point - mi[m, MI_CENTER] - mi[m, MI_NEAREST]
+            s = point - model_options[m, MI_CENTER] - model_options[m, MI_NEAREST]
             for j in range(3):
                 p[j] = surface[s, j]
         for j in range(3):
             v[j] = p[j] - y[j]
         theta = rotated_velocity(v, u, axis, ru)
         d = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-        if point == 0 and mi[m, MI_CENTER] == 1:
+        if point == 0 and model_options[m, MI_CENTER] == 1:
             d0 = d
             for j in range(3):
                 ru0[j] = ru[j]
         base = point * grid
         for ki in range(nk):
-            radial = _distance_term(squared, d, mk[m, ki]) * w
+            radial = _distance_term(squared, d, distance_decays[m, ki]) * w
             for bi in range(nb):
-                angular = theta * math.exp(theta * -mb[m, bi])
-                if mi[m, MI_PI_MINUS] == 1:
+                angular = theta * math.exp(theta * -angle_decays[m, bi])
+                if model_options[m, MI_PI_MINUS] == 1:
                     angular = angular * (math.pi - theta)
                 g = radial * angular
                 f = 3 * (base + ki * nb + bi)
@@ -159,16 +163,16 @@ def add_obstacle_features(m, mi, mf, mk, mb, mk3, kind, row, surface, n_surface,
                     phi[f + j] += g * ru[j]
     if nk3 > 0:
         direction = ru0
-        if mi[m, MI_CENTER] == 0:
+        if model_options[m, MI_CENTER] == 0:
             for j in range(3):
                 v[j] = row[j] - y[j]
             d0 = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-            if mi[m, MI_RADIAL3] == 0:
+            if model_options[m, MI_RADIAL3] == 0:
                 rotated_velocity(v, u, axis, ru0)
         else:
             for j in range(3):
                 v[j] = row[j] - y[j]
-        if mi[m, MI_RADIAL3] == 1:
+        if model_options[m, MI_RADIAL3] == 1:
             direction = p
             if d0 > DEGENERATE:
                 den = max(d0, DEGENERATE)
@@ -179,33 +183,35 @@ def add_obstacle_features(m, mi, mf, mk, mb, mk3, kind, row, surface, n_surface,
                     direction[j] = axis[j]
         first = n_points * grid
         for ki in range(nk3):
-            field = _distance_term(squared, d0, mk3[m, ki]) * w
+            field = _distance_term(squared, d0, phi3_decays[m, ki]) * w
             f = 3 * (first + ki)
             for j in range(3):
                 phi[f + j] += field * direction[j]
 
 
 @njit(cache=True)
-def coupling_raw(mi, mf, mk, mb, mk3, mW, oi, of, osurf, n_obs, y, yd, goal, has_goal, tau,
+def coupling_raw(model_options, model_scalars, distance_decays, angle_decays, phi3_decays, model_weights,
+                 obstacle_codes, obstacle_rows, surface_points, n_obs, y, yd, goal, has_goal, tau,
                  influence_radius, influence_band, phi, scratch, out):
     """``sum_m W_m phi_m(obstacles routed to m)`` into ``out`` (3,)."""
     out[0], out[1], out[2] = 0.0, 0.0, 0.0
-    n_models = mi.shape[0]
+    n_models = model_options.shape[0]
     for m in range(n_models):
         used = False
         phi[:] = 0.0
         for i in range(n_obs):
-            if oi[i, 1] != m:
+            if obstacle_codes[i, 1] != m:
                 continue
-            weight = influence_weight(of[i], y, influence_radius, influence_band)
+            weight = influence_weight(obstacle_rows[i], y, influence_radius, influence_band)
             if weight == 0.0:
                 continue
             used = True
-            add_obstacle_features(m, mi, mf, mk, mb, mk3, oi[i, 0], of[i], osurf[i], oi[i, 2],
+            add_obstacle_features(m, model_options, model_scalars, distance_decays, angle_decays, phi3_decays,
+                                  obstacle_codes[i, 0], obstacle_rows[i], surface_points[i], obstacle_codes[i, 2],
                                   y, yd, goal, has_goal, tau, weight, phi, scratch)
         if not used:
             continue
-        W = mW[m]
+        W = model_weights[m]
         n_reg = W.shape[1]
         for a in range(3):
             acc = 0.0

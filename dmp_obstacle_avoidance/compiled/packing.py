@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
-from dmp_obstacle_avoidance.geometry.shapes import SHAPES, Box, Cylinder, Ellipsoid, Sphere
-from dmp_obstacle_avoidance.compiled.coupling import (MF_AXIS, MF_GOAL_SCALE, MF_WIDTH, MI_CENTER, MI_CLOSEST, MI_NB, MI_NEAREST, MI_NK,
-                       MI_NK3, MI_NSURF, MI_PI_MINUS, MI_RADIAL3, MI_RELATIVE, MI_SQUARED, MI_TAU_SCALED,
-                       MI_WIDTH)
+from dmp_obstacle_avoidance.compiled.coupling import (MF_AXIS, MF_GOAL_SCALE, MF_WIDTH, MI_CENTER, MI_CLOSEST, MI_NB,
+                                                      MI_NEAREST, MI_NK, MI_NK3, MI_NSURF, MI_PI_MINUS, MI_RADIAL3,
+                                                      MI_RELATIVE, MI_SQUARED, MI_TAU_SCALED, MI_WIDTH)
 from dmp_obstacle_avoidance.compiled.geometry import (KIND_CODES, OB_BOUND, OB_CENTER, OB_ROTATION, OB_ROUND, OB_SIZE,
                                                       OB_VELOCITY, OB_WIDTH)
-from dmp_obstacle_avoidance.compiled.tick import DP_ALPHA_GOAL, DP_ALPHA_X, DP_ALPHA_Z, DP_AMPLITUDE, DP_BETA_Z, DP_SUBSTEPS, DP_WIDTH
+from dmp_obstacle_avoidance.compiled.tick import (DP_ALPHA_GOAL, DP_ALPHA_X, DP_ALPHA_Z, DP_AMPLITUDE, DP_BETA_Z,
+                                                  DP_SUBSTEPS, DP_WIDTH)
+from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
+from dmp_obstacle_avoidance.geometry.shapes import SHAPES, Box, Cylinder, Ellipsoid, Sphere
 
 
 class PackedDMP:
@@ -48,16 +49,16 @@ class PackedCoupling:
         n_k3 = max(max(len(m.basis.config.phi3_k), 1) for m in models)
         n_reg = max(m.basis.n_regressors for m in models)
         M = len(models)
-        self.mi = np.zeros((M, MI_WIDTH), np.int64)
-        self.mf = np.zeros((M, MF_WIDTH))
-        self.mk = np.zeros((M, max(n_k, 1)))
-        self.mb = np.zeros((M, max(n_b, 1)))
-        self.mk3 = np.zeros((M, n_k3))
-        self.mW = np.zeros((M, 3, n_reg))
+        self.model_options = np.zeros((M, MI_WIDTH), np.int64)
+        self.model_scalars = np.zeros((M, MF_WIDTH))
+        self.distance_decays = np.zeros((M, max(n_k, 1)))
+        self.angle_decays = np.zeros((M, max(n_b, 1)))
+        self.phi3_decays = np.zeros((M, n_k3))
+        self.model_weights = np.zeros((M, 3, n_reg))
         self.n_surface = np.zeros(M, np.int64)
         for r, model in enumerate(models):
             c = model.basis.config
-            row = self.mi[r]
+            row = self.model_options[r]
             row[MI_NK], row[MI_NB], row[MI_NK3] = len(c.k), len(c.beta), len(c.phi3_k)
             row[MI_CENTER], row[MI_NEAREST] = int(c.include_center), int(c.include_nearest)
             row[MI_CLOSEST] = int(c.surface_point == "closest")
@@ -66,12 +67,12 @@ class PackedCoupling:
             row[MI_SQUARED] = int(c.distance == "exp_squared")
             row[MI_PI_MINUS], row[MI_TAU_SCALED] = int(c.pi_minus_theta), int(c.tau_scaled_velocity)
             row[MI_RELATIVE] = int(c.relative_velocity)
-            self.mf[r, MF_GOAL_SCALE] = c.goal_distance_scale
-            self.mf[r, MF_AXIS:MF_AXIS + 3] = c.headon_axis
-            self.mk[r, :len(c.k)] = c.k
-            self.mb[r, :len(c.beta)] = c.beta
-            self.mk3[r, :len(c.phi3_k)] = c.phi3_k
-            self.mW[r, :, :model.basis.n_regressors] = model._effective
+            self.model_scalars[r, MF_GOAL_SCALE] = c.goal_distance_scale
+            self.model_scalars[r, MF_AXIS:MF_AXIS + 3] = c.headon_axis
+            self.distance_decays[r, :len(c.k)] = c.k
+            self.angle_decays[r, :len(c.beta)] = c.beta
+            self.phi3_decays[r, :len(c.phi3_k)] = c.phi3_k
+            self.model_weights[r, :, :model.basis.n_regressors] = model._effective
             self.n_surface[r] = c.n_surface_points
         self.phi = np.zeros(n_reg)
         self.max_surface = int(self.n_surface.max())
@@ -128,13 +129,13 @@ class PackedObstacles:
         coupled = n if coupled is None else coupled  # the rest are the barrier's only: no surface points
         rows = [_rows(ob, packed, width, i < coupled) for i, ob in enumerate(obstacles)]
         if rows:
-            self.oi = np.array([r[0] for r in rows], np.int64)
-            self.of = np.array([r[1] for r in rows])
-            self.osurf = np.array([r[2] for r in rows])
+            self.obstacle_codes = np.array([r[0] for r in rows], np.int64)
+            self.obstacle_rows = np.array([r[1] for r in rows])
+            self.surface_points = np.array([r[2] for r in rows])
         else:
-            self.oi = np.zeros((1, 3), np.int64)
-            self.of = np.zeros((1, OB_WIDTH))
-            self.osurf = np.zeros((1, width, 3))
+            self.obstacle_codes = np.zeros((1, 3), np.int64)
+            self.obstacle_rows = np.zeros((1, OB_WIDTH))
+            self.surface_points = np.zeros((1, width, 3))
 
 
     @classmethod
@@ -150,14 +151,15 @@ class PackedObstacles:
         self.n = n_bodies + len(layout.considered) * n_points
         width = max(packed.max_surface, 1)
         if self.n == 0:
-            self.oi, self.of, self.osurf = np.zeros((1, 3), np.int64), np.zeros((1, OB_WIDTH)), np.zeros((1, width, 3))
+            self.obstacle_codes, self.obstacle_rows, self.surface_points = np.zeros((1, 3), np.int64), np.zeros((1,
+            OB_WIDTH)), np.zeros((1, width, 3))
             return self
-        self.oi = np.zeros((self.n, 3), np.int64)
-        self.of = np.zeros((self.n, OB_WIDTH))
-        self.osurf = np.zeros((self.n, width, 3))
+        self.obstacle_codes = np.zeros((self.n, 3), np.int64)
+        self.obstacle_rows = np.zeros((self.n, OB_WIDTH))
+        self.surface_points = np.zeros((self.n, width, 3))
         for i, ob in enumerate(bodies):
             index, row, surface = _rows(ob, packed, width, i < len(layout.grown))
-            self.oi[i], self.of[i], self.osurf[i] = index, row, surface
+            self.obstacle_codes[i], self.obstacle_rows[i], self.surface_points[i] = index, row, surface
         if len(layout.considered) and n_points:
             base = [_rows(ob, packed, width, False) for ob in layout.considered]
             order = np.array(layout.copy_order(), np.int64).reshape(-1, 2)
@@ -166,8 +168,8 @@ class PackedObstacles:
             copies[:, OB_CENTER:OB_CENTER + 3] -= np.asarray(layout.offsets, float)[point]
             copies[:, OB_ROUND] += layout.copy_radii[point]
             copies[:, OB_BOUND] += layout.copy_radii[point]
-            self.of[n_bodies:] = copies
-            self.oi[n_bodies:] = np.array([index for index, _, _ in base], np.int64)[obstacle]
+            self.obstacle_rows[n_bodies:] = copies
+            self.obstacle_codes[n_bodies:] = np.array([index for index, _, _ in base], np.int64)[obstacle]
         return self
 
 

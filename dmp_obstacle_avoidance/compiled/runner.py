@@ -20,7 +20,8 @@ from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVAT
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
                    CF_BARRIER_FIRST, CF_COUPLING_OBSTACLES, CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH,
                    CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
-                   ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_TIME_SCALE, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD, moving_tick)
+                   ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_TIME_SCALE, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD,
+                   moving_tick)
 
 _STATE_FIELDS = (("y", ST_Y), ("yd", ST_YD), ("ydd", ST_YDD), ("goal", ST_GOAL),
                  ("goal_target", ST_GOAL_TARGET), ("y0", ST_Y0))
@@ -124,7 +125,8 @@ class CompiledTick:
         self.cfg[CF_DT] = dt
         d, c, o = self.dmp, self.coupling, self.obstacles
         flags = moving_tick(d.weights, d.centers, d.widths, d.params, st, self.setpoint, self.measured, self.cfg,
-                            c.mi, c.mf, c.mk, c.mb, c.mk3, c.mW, o.oi, o.of, o.osurf, o.n,
+                            c.model_options, c.model_scalars, c.distance_decays, c.angle_decays, c.phi3_decays,
+                            c.model_weights, o.obstacle_codes, o.obstacle_rows, o.surface_points, o.n,
                             self.out, c.phi, self.scratch, d.psi)
         state.x, state.t, state.time_scale = float(st[ST_X]), float(st[ST_T]), float(st[ST_TIME_SCALE])
         controller.last_coupling = self.out.copy()
@@ -148,5 +150,6 @@ class CompiledTick:
         cfg[CF_WORKSPACE_MIN:CF_WORKSPACE_MIN + 3], cfg[CF_WORKSPACE_MAX:CF_WORKSPACE_MAX + 3] = -2.0, 2.0
         d, c = self.dmp, self.coupling
         moving_tick(d.weights, d.centers, d.widths, d.params, state, setpoint, measured, cfg,
-                    c.mi, c.mf, c.mk, c.mb, c.mk3, c.mW, packed.oi, packed.of, packed.osurf, packed.n,
+                    c.model_options, c.model_scalars, c.distance_decays, c.angle_decays, c.phi3_decays, c.model_weights,
+                    packed.obstacle_codes, packed.obstacle_rows, packed.surface_points, packed.n,
                     np.zeros(3), c.phi, np.zeros(16), d.psi)

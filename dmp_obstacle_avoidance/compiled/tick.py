@@ -125,7 +125,8 @@ def safety_filter(c, yd, max_norm, project):
 
 @njit(cache=True)
 def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
-                mi, mf, mk, mb, mk3, mW, oi, of, osurf, n_obs, coupling, phi, scratch, psi):
+                model_options, model_scalars, distance_decays, angle_decays, phi3_decays, model_weights, obstacle_codes,
+                obstacle_rows, surface_points, n_obs, coupling, phi, scratch, psi):
     dt = cfg[CF_DT]
     flags = 0
     if cfg[CF_MEASURED_FEATURES] != 0.0:
@@ -137,7 +138,8 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
     coupling[:] = 0.0
     n_coupled = min(n_obs, int(cfg[CF_COUPLING_OBSTACLES]))
     if n_coupled > 0:
-        coupling_raw(mi, mf, mk, mb, mk3, mW, oi, of, osurf, n_coupled, y, yd,
+        coupling_raw(model_options, model_scalars, distance_decays, angle_decays, phi3_decays, model_weights,
+                     obstacle_codes, obstacle_rows, surface_points, n_coupled, y, yd,
                      state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3], True, state[ST_TAU],
                      cfg[CF_INFLUENCE_RADIUS], cfg[CF_INFLUENCE_BAND], phi, scratch, coupling)
         flags |= safety_filter(coupling, yd, cfg[CF_COUPLING_MAX], cfg[CF_PROJECT] != 0.0)
@@ -172,7 +174,8 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
         nominal = scratch[6:9]
         nominal[:] = acc
         barrier_flags = barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3],
-                                oi[first:], of[first:], n_obs - first, cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_K0],
+                                obstacle_codes[first:], obstacle_rows[first:], n_obs - first, cfg[CF_BARRIER_MARGIN],
+                                cfg[CF_BARRIER_K0],
                                 cfg[CF_BARRIER_K1], cfg[CF_BARRIER_SLIDE], int(cfg[CF_BARRIER_CURVATURE]),
                                 cfg[CF_BARRIER_ACTIVATION], max_acc)
         flags |= barrier_flags
