@@ -78,24 +78,37 @@ nearer the shoulder than the elbow's limit allows); ``avoidance_sim_feasible`` r
 over the others.
 """
 import argparse
-import math
 import multiprocessing
 import time
+from typing import NamedTuple, Optional
 
 import numpy as np
 from _common import emit
 
+from dmp_obstacle_avoidance.closed_loop.bounds import PointBounds, arm_model_clearance_at_goal, point_bounds
+
 from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
 from dmp_obstacle_avoidance.control.config import ControllerConfig
-from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import SHAPES, TUNING_SEED, clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel, steering_term
 from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model_file
+from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_at_goal, arm_clearance_at_goal_any_posture,
+                                                         flange_blocked_at_goal, goal_out_of_reach, wrist_reach)
 
 CONFIGS = ("shipped default controller", "shipped, controlled point only", "learnt alone", "hand-tuned alone",
            "barrier alone", "Pastor gamma 1000", "Pastor gamma 10000")
+
+
+class SceneResult(NamedTuple):
+    """One scene's figures: per configuration a row of outcomes, and (offline) its bounds."""
+
+    index: int
+    shape: str
+    fair: bool
+    bounds: Optional[PointBounds]
+    rows: dict
 
 
 class Pastor:
@@ -126,89 +139,6 @@ def configurations():
     }
 
 
-def inscribed_radius(ob) -> float:
-    kind = ob.kind
-    if kind == "sphere":
-        return ob.radius
-    if kind == "ellipsoid":
-        return float(min(ob.semi_axes))
-    if kind == "cylinder":
-        return min(ob.radius, ob.height / 2)
-    return float(min(ob.half))
-
-
-def ball_detour(start, goal, center, radius) -> float:
-    """Length of the shortest path from ``start`` to ``goal`` (both outside) around the ball."""
-    d = goal - start
-    s = float(np.clip((center - start) @ d / (d @ d), 0.0, 1.0))
-    if np.linalg.norm(start + s * d - center) >= radius:
-        return float(np.linalg.norm(d))
-    a, b = float(np.linalg.norm(start - center)), float(np.linalg.norm(goal - center))
-    angle = math.acos(float(np.clip((start - center) @ (goal - center) / (a * b), -1.0, 1.0)))
-    arc = angle - math.acos(min(1.0, radius / a)) - math.acos(min(1.0, radius / b))
-    return (math.sqrt(max(a * a - radius * radius, 0.0)) + math.sqrt(max(b * b - radius * radius, 0.0))
-            + radius * max(arc, 0.0))
-
-
-def detour_lower_bound(start, goal, center, radius) -> float:
-    """Shortest path from start to goal around a ball, over the straight distance, minus 1."""
-    a, b = np.linalg.norm(start - center), np.linalg.norm(goal - center)
-    if a <= radius or b <= radius:
-        return float("nan")
-    return ball_detour(start, goal, center, radius) / float(np.linalg.norm(goal - start)) - 1.0
-
-
-def shortest_path_bound(start, goal, body, rng, samples: int = 400) -> float:
-    """A length no path from ``start`` to ``goal`` outside the convex ``body`` can beat.
-
-    Every ball inside the body is an obstacle too, so the path is at least
-    as long as the way around the worst of them: balls centred on the
-    straight segment and at random points of the body, each of radius
-    ``-signed_distance`` (inside the body). Rigorous, and tighter than the
-    inscribed sphere at the centre for long boxes and cylinders."""
-    candidates = np.vstack([np.linspace(start, goal, 200), body.center[None],
-                            body.center + rng.uniform(-body.bounding_radius, body.bounding_radius, (samples, 3))])
-    depth = -np.asarray(body.signed_distance(candidates), float)
-    best = float(np.linalg.norm(goal - start))
-    for center, radius in zip(candidates[depth > 0], depth[depth > 0]):
-        best = max(best, ball_detour(start, goal, center, radius))
-    return best
-
-
-def overhead_bound_from_appearance(rs, clearance: float):
-    """Per scene, the least path overhead of any avoidance that keeps ``clearance``
-    from the obstacle (at its appearance pose): the nominal path up to the
-    appearance, then the shortest way round from there (turning on the spot:
-    a dynamic system does worse). ``None`` when the nominal point is already
-    within ``clearance`` at the appearance or the goal is: no path keeps it."""
-    timed = rs.scene.obstacles[0]
-    body = timed.obstacle.rounded(clearance)  # the exact clearance: the shape swept by a ball
-    k = min(int(np.searchsorted(rs.nominal_t, timed.appear)), len(rs.nominal_t) - 1)
-    here, goal = rs.nominal_y[k], np.asarray(rs.scene.goal, float)
-    if float(body.signed_distance(here)) < 0.0 or float(body.signed_distance(goal)) < 0.0:
-        return None
-    steps = np.linalg.norm(np.diff(rs.nominal_y, axis=0), axis=1)
-    rng = np.random.default_rng(0)
-    return (float(steps[:k].sum()) + shortest_path_bound(here, goal, body, rng)) / float(steps.sum()) - 1.0
-
-
-def acceleration_lower_bound(rs, clearance: float, horizon: float = 1.0, samples: int = 1000) -> float:
-    """The least peak acceleration that can keep ``clearance`` from the obstacle after it appears.
-
-    With ``|a| <= A`` from the nominal state ``(p, v)`` at the appearance, the point at time ``t``
-    later lies in the ball ``B(p + v t, A t^2 / 2)``; when that ball is inside the obstacle grown
-    by ``clearance`` (its signed distance there at most ``-A t^2 / 2``), contact cannot be avoided.
-    So ``A >= max_t 2 (clearance - d(p + v t)) / t^2`` (moving obstacles at their velocity): v^2 / 2D
-    head-on at distance D. Rigorous, and weak: it ignores that the path must stay clear at every t."""
-    timed = rs.scene.obstacles[0]
-    t, y = rs.nominal_t, rs.nominal_y
-    k = min(int(np.searchsorted(t, timed.appear)), len(t) - 2)
-    velocity = (y[k + 1] - y[max(k - 1, 0)]) / (t[k + 1] - t[max(k - 1, 0)])
-    later = np.linspace(horizon / samples, horizon, samples)
-    depth = clearance - clearance_along(timed, t[k] + later, y[k] + np.outer(later, velocity))
-    return float(np.max(np.where(depth > 0.0, 2.0 * depth / later ** 2, 0.0)))
-
-
 _STATE = {}
 
 
@@ -221,7 +151,8 @@ def run_scene(item):
     dmp, configs = _STATE["dmp"], _STATE["configs"]
     timed = rs.scene.obstacles[0]
     nominal_length = float(np.linalg.norm(np.diff(rs.nominal_y, axis=0), axis=1).sum())
-    inflation = ControllerConfig().obstacle_inflation + ControllerConfig().barrier_margin
+    margin = ControllerConfig().barrier_margin
+    inflation = ControllerConfig().obstacle_inflation + margin
     rows = {}
     for name, (coupling, config) in configs.items():
         run = rollout_scene(rs.scene, coupling, dmp, config)
@@ -234,40 +165,14 @@ def run_scene(item):
                       "overhead": length / nominal_length - 1.0,
                       "peak_acc": float(np.linalg.norm(run.ydd, axis=1).max()) if finite else np.inf,
                       "barrier_ticks": int(run.limit_counts.get("barrier", 0))}
-    bound = {"inscribed": detour_lower_bound(rs.scene.start, rs.scene.goal, timed.obstacle.center,
-                                             inscribed_radius(timed.obstacle) + inflation),
-             "tool": overhead_bound_from_appearance(rs, inflation),
-             "point": overhead_bound_from_appearance(rs, ControllerConfig().barrier_margin),
-             "tool_acceleration": acceleration_lower_bound(rs, inflation)}
+    bounds = point_bounds(rs, inflation, margin)
     # can the inflated tool be at the goal at all? (an obstacle 3-4.5 cm from it: the barrier stops short)
     later = np.linspace(timed.appear, 2.0 * rs.scene.duration + 1.0, 80)
     goal_free = float(clearance_along(timed, later, np.repeat(rs.scene.goal[None], len(later), 0)).min()) >= inflation
-    arm_goal_free = goal_free and arm_model_clearance_at_goal(rs.scene, later) >= 0.0
+    arm_goal_free = goal_free and arm_model_clearance_at_goal(rs.scene, later, dmp=dmp) >= 0.0
     for row in rows.values():
         row["goal_free"], row["arm_goal_free"] = goal_free, arm_goal_free
-    return rs_index, rs.shape, rs.fair, bound, rows
-
-
-def arm_model_clearance_at_goal(scene, times, config=None) -> float:
-    """The barrier's least ``h = d - margin`` with the setpoint at the goal, over all its rows
-    (the controlled point and the shipped tool, forearm and housing points, placed for the goal)
-    and over ``times``: below 0 the shipped controller's own model of the arm cannot be at that
-    goal, so its barrier stops short of it (a goal miss by design, as for ``goal_free``)."""
-    config = config or ControllerConfig()
-    controller = ReactiveController(dmp=_STATE.get("dmp"), coupling=CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)),
-                                    config=config)
-    goal, timed = np.asarray(scene.goal, float), scene.obstacles[0]
-    controller.update_measurement(goal, np.zeros(3), 0.0)
-    controller.tick(0.001, 0.001)  # the arm points placed for the setpoint at the goal
-    least = np.inf
-    for t in (times if np.any(timed.obstacle.velocity) else times[:1]):
-        ob = timed.at(float(t))
-        if ob is None:
-            continue
-        controller.upsert_obstacle(("scene", 0), ob, float(t))
-        rows = controller.obstacles()[controller.obstacle_layout().barrier_first:]
-        least = min(least, min(float(row.signed_distance(goal)) for row in rows) - config.barrier_margin)
-    return least
+    return SceneResult(rs_index, rs.shape, rs.fair, bounds, rows)
 
 
 SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "link avoidance off (tool points on)")
@@ -285,107 +190,7 @@ def _init_sim():
     _STATE["sim"] = {SIM_CONFIGS[0]: (ClosedLoop(sim_config(on)), ControllerConfig()),
                      SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point),
                      SIM_CONFIGS[2]: (ClosedLoop(sim_config(off)), ControllerConfig())}
-    _STATE["reach"] = wrist_reach(_STATE["sim"][SIM_CONFIGS[0]][0])
-
-
-def _arm_clearance_at_goal(loop, scene, max_distance=0.2) -> float:
-    """The arm at rest at the goal (flange down) against the obstacle's last pose."""
-    timed = scene.obstacles[0]
-    sim = loop.simulator
-    sim.place_at(scene.goal)
-    end = min(timed.vanish - 1e-6, 2.0 * scene.duration + 1.0)
-    sim.set_obstacles({"goal": timed.at(max(end, timed.appear))})
-    distance = sim.world.closest_link(max_distance)[0]
-    sim.set_obstacles({})
-    return float(distance)
-
-
-def _window(scene, count=12):
-    """The settling window's times, ``[duration, 2 duration + 1]``, from the obstacle's appearance on."""
-    return np.linspace(max(scene.duration, scene.obstacles[0].appear), 2.0 * scene.duration + 1.0, count)
-
-
-def _flange_blocked_at_goal(loop, scene, tolerance=0.01) -> bool:
-    """Whether the flange (link 7, fixed by the end-effector pose with the orientation held) penetrates
-    the obstacle by more than ``tolerance`` with the end effector at the goal, throughout the settling
-    window (``[duration, 2 duration + 1]``): then no end effector within ``tolerance`` of the goal keeps
-    link 7 clear (PyBullet's penetration depth is the shortest translation that separates the two)."""
-    import pybullet as pb
-    timed = scene.obstacles[0]
-    sim = loop.simulator
-    world = sim.world
-    sim.place_at(scene.goal)
-    blocked = True
-    for t in _window(scene):
-        ob = timed.at(float(t))
-        if ob is None:
-            blocked = False
-            break
-        sim.set_obstacles({"goal": ob})
-        points = pb.getClosestPoints(world.robot, world.bodies["goal"][0], 2.0 * tolerance,
-                                     linkIndexA=world.ee_link, physicsClientId=world.client)
-        if min((p[8] for p in points), default=np.inf) >= -tolerance:
-            blocked = False
-            break
-    sim.set_obstacles({})
-    return blocked
-
-
-def _arm_clearance_over_window(sim, scene) -> float:
-    """The arm as placed: its links' largest clearance to the obstacle over the settling window (the
-    obstacle absent at one of its times: inf)."""
-    timed, best = scene.obstacles[0], -np.inf
-    for t in _window(scene):
-        ob = timed.at(float(t))
-        if ob is None:
-            best = np.inf
-            break
-        sim.set_obstacles({"goal": ob})
-        best = max(best, float(sim.world.closest_link(0.2)[0]))
-    sim.set_obstacles({})
-    return best
-
-
-def _yawed(rotation, yaw: float) -> list:
-    """``rotation`` turned by ``yaw`` about its own z axis (the tool's axis), as (x, y, z, w)."""
-    import pinocchio as pin
-    return pin.Quaternion(rotation @ pin.exp3(np.array([0.0, 0.0, yaw]))).coeffs().tolist()
-
-
-def arm_clearance_at_goal_any_posture(loop, scene, samples: int = 30, tolerance: float = 0.01, seed: int = 0):
-    """``(own, any)``: the real arm (PyBullet's link shapes) at rest with the end effector at the goal and the tool
-    pointing down: the largest clearance of its links to the obstacle over the settling window
-    (``_window``) and over the arm's postures. The postures are the IK's own (``place_at``) and, while
-    none is clearer than ``-tolerance``, up to ``samples`` more: each from a random start posture,
-    which its null space is pulled towards (the elbow's swivel), with the tool turned by a random yaw
-    about its axis; a posture the IK cannot bring within 2 mm and 0.01 rad of the pose is skipped.
-
-    Below ``-tolerance``, every posture tried has a link inside the obstacle by more than the goal
-    tolerance, at every time of the window: no arm that keeps its links clear, the tool pointing
-    down, holds the end effector within the tolerance of that goal. Links 6 and 7 move with the tool's
-    pose, up to that yaw (PyBullet's penetration depth is the least translation that frees them), so
-    for them the sample covers the postures; for links 1-5 the swivel is sampled. ``own`` is the IK's
-    own posture's clearance alone."""
-    import pinocchio as pin
-    sim = loop.simulator
-    goal = np.asarray(scene.goal, float)
-    down = sim.ik.rotation_target.copy()
-    sim.place_at(goal)
-    own = best = _arm_clearance_over_window(sim, scene)
-    rng = np.random.default_rng(seed)
-    lower, upper = sim.arm.lower + 0.05, sim.arm.upper - 0.05
-    for _ in range(samples):
-        if best >= -tolerance:
-            break
-        orientation = _yawed(down, float(rng.uniform(-np.pi, np.pi)))
-        sim.place_at(goal, posture=rng.uniform(lower, upper), orientation=orientation)
-        placement = sim.arm.forward(sim.ik.q_ref)
-        wanted = sim.ik.rotation_from_xyzw(orientation)
-        if np.linalg.norm(sim.arm.ee_position(sim.ik.q_ref) - goal) > 0.002 \
-                or np.linalg.norm(pin.log3(wanted @ placement.rotation.T)) > 0.01:
-            continue
-        best = max(best, _arm_clearance_over_window(sim, scene))
-    return own, best
+    _STATE["reach"] = wrist_reach(_STATE["sim"][SIM_CONFIGS[0]][0].simulator)
 
 
 def _init_arm():
@@ -397,33 +202,7 @@ def _init_arm():
 
 def run_arm_at_goal(item):
     rs_index, rs = item
-    return rs_index, arm_clearance_at_goal_any_posture(_STATE["arm"], rs.scene, seed=rs_index)
-
-
-def wrist_reach(loop):
-    """``(shoulder, wrist_from_point, nearest, farthest)``: the iiwa's shoulder (joint 2), the wrist
-    centre (joint 6) from the end effector with the orientation held, and the shoulder-to-wrist
-    distances its elbow's URDF limits allow. The shoulder (joints 1-3) and the wrist (joints 5-7)
-    are spherical and the elbow (joint 4) has no offset, so that distance depends on the elbow
-    angle alone: ``sqrt(a^2 + b^2 + 2 a b cos q4)``."""
-    import pinocchio as pin
-    sim = loop.simulator
-    arm = sim.arm
-    q = sim.ik.q_ref.copy()
-    pin.forwardKinematics(arm.model, arm.data, q)
-    shoulder, elbow, wrist = (arm.data.oMi[j].translation.copy() for j in (2, 4, 6))
-    a, b = float(np.linalg.norm(elbow - shoulder)), float(np.linalg.norm(wrist - elbow))
-    bend = max(abs(float(arm.lower[3])), abs(float(arm.upper[3])))
-    nearest = math.sqrt(a * a + b * b + 2.0 * a * b * math.cos(bend))
-    return shoulder, wrist - arm.ee_position(q), nearest, a + b
-
-
-def _goal_out_of_reach(scene, reach, tolerance=0.01) -> bool:
-    """No end effector within ``tolerance`` of the goal, orientation held, is reachable: its wrist
-    would be nearer the shoulder than the elbow's limit allows, or farther than the arm's length."""
-    shoulder, wrist_from_point, nearest, farthest = reach
-    distance = float(np.linalg.norm(np.asarray(scene.goal, float) + wrist_from_point - shoulder))
-    return distance + tolerance < nearest or distance - tolerance > farthest
+    return rs_index, arm_clearance_at_goal_any_posture(_STATE["arm"].simulator, rs.scene, seed=rs_index)
 
 
 def run_scene_sim(item):
@@ -444,9 +223,10 @@ def run_scene_sim(item):
                       "closest_link": run.closest_link, "limits_kept": run.joint_limits_kept,
                       "arm_clearance_at_appearance": float(run.clearance[appear]),
                       "speed": float(run.t[-1] / wall)}
-    goal_clearance = _arm_clearance_at_goal(_STATE["sim"][SIM_CONFIGS[0]][0], rs.scene)
-    flange_blocked = _flange_blocked_at_goal(_STATE["sim"][SIM_CONFIGS[0]][0], rs.scene)
-    out_of_reach = _goal_out_of_reach(rs.scene, _STATE["reach"])
+    shipped = _STATE["sim"][SIM_CONFIGS[0]][0].simulator
+    goal_clearance = arm_clearance_at_goal(shipped, rs.scene)
+    flange_blocked = flange_blocked_at_goal(shipped, rs.scene)
+    out_of_reach = goal_out_of_reach(rs.scene, _STATE["reach"])
     # before the obstacle appears every configuration moves alike: touching then is nobody's doing
     contact_at_appearance = rows[SIM_CONFIGS[1]]["arm_clearance_at_appearance"] <= 0.0
     for row in rows.values():
@@ -455,7 +235,7 @@ def run_scene_sim(item):
         row["contact_at_appearance"], row["flange_blocked_at_goal"] = contact_at_appearance, flange_blocked
         row["goal_out_of_reach"] = out_of_reach
         row["feasible"] = not (contact_at_appearance or flange_blocked or out_of_reach)
-    return rs_index, rs.shape, rs.fair, None, rows
+    return SceneResult(rs_index, rs.shape, rs.fair, None, rows)
 
 
 def summary_sim(rows):
@@ -476,29 +256,29 @@ def summary_sim(rows):
 def main_sim(args, scenes, started):
     with multiprocessing.Pool(args.jobs, initializer=_init_sim) as pool:
         results = sorted(pool.imap_unordered(run_scene_sim, list(enumerate(scenes)), chunksize=2))
-    fair = [r for r in results if r[2]]
+    fair = [r for r in results if r.fair]
     emit("avoidance_sim_scenes", seed=args.seed, scenes=len(results), fair=len(fair),
-         unfair=len(results) - len(fair), arm_fair=sum(r[4][SIM_CONFIGS[0]]["arm_fair"] for r in fair),
-         arm_goal_free=sum(r[4][SIM_CONFIGS[0]]["arm_goal_free"] for r in fair),
-         infeasible_contact_at_appearance=sum(r[4][SIM_CONFIGS[0]]["contact_at_appearance"] for r in fair),
-         infeasible_flange_blocked_at_goal=sum(r[4][SIM_CONFIGS[0]]["flange_blocked_at_goal"] for r in fair),
-         infeasible_goal_out_of_reach=sum(r[4][SIM_CONFIGS[0]]["goal_out_of_reach"] for r in fair),
-         infeasible=sum(not r[4][SIM_CONFIGS[0]]["feasible"] for r in fair),
-         success_upper_bound=round(sum(r[4][SIM_CONFIGS[0]]["feasible"] for r in fair) / max(len(fair), 1), 4),
+         unfair=len(results) - len(fair), arm_fair=sum(r.rows[SIM_CONFIGS[0]]["arm_fair"] for r in fair),
+         arm_goal_free=sum(r.rows[SIM_CONFIGS[0]]["arm_goal_free"] for r in fair),
+         infeasible_contact_at_appearance=sum(r.rows[SIM_CONFIGS[0]]["contact_at_appearance"] for r in fair),
+         infeasible_flange_blocked_at_goal=sum(r.rows[SIM_CONFIGS[0]]["flange_blocked_at_goal"] for r in fair),
+         infeasible_goal_out_of_reach=sum(r.rows[SIM_CONFIGS[0]]["goal_out_of_reach"] for r in fair),
+         infeasible=sum(not r.rows[SIM_CONFIGS[0]]["feasible"] for r in fair),
+         success_upper_bound=round(sum(r.rows[SIM_CONFIGS[0]]["feasible"] for r in fair) / max(len(fair), 1), 4),
          moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
          seconds=round(time.monotonic() - started, 1))
     for name in SIM_CONFIGS:
-        emit("avoidance_sim", configuration=name, seed=args.seed, **summary_sim([r[4][name] for r in fair]))
+        emit("avoidance_sim", configuration=name, seed=args.seed, **summary_sim([r.rows[name] for r in fair]))
         emit("avoidance_sim_arm_fair", configuration=name, seed=args.seed,
-             **summary_sim([r[4][name] for r in fair if r[4][name]["arm_fair"]]))
+             **summary_sim([r.rows[name] for r in fair if r.rows[name]["arm_fair"]]))
         emit("avoidance_sim_feasible", configuration=name, seed=args.seed,
-             **summary_sim([r[4][name] for r in fair if r[4][name]["feasible"]]))
+             **summary_sim([r.rows[name] for r in fair if r.rows[name]["feasible"]]))
         emit("avoidance_sim_arm_goal_free", configuration=name, seed=args.seed,
-             **summary_sim([r[4][name] for r in fair if r[4][name]["arm_fair"] and r[4][name]["arm_goal_free"]]))
+             **summary_sim([r.rows[name] for r in fair if r.rows[name]["arm_fair"] and r.rows[name]["arm_goal_free"]]))
         for kind in SHAPES:
             emit("avoidance_sim_by_shape", configuration=name, shape=kind,
-                 **summary_sim([r[4][name] for r in fair if r[1] == kind]))
-        emit("avoidance_sim_unfair", configuration=name, **summary_sim([r[4][name] for r in results if not r[2]]))
+                 **summary_sim([r.rows[name] for r in fair if r.shape == kind]))
+        emit("avoidance_sim_unfair", configuration=name, **summary_sim([r.rows[name] for r in results if not r.fair]))
 
 
 def summary(rows):
@@ -540,14 +320,14 @@ def main():
         return main_sim(args, scenes, started)
     with multiprocessing.Pool(args.jobs, initializer=_init) as pool:
         results = sorted(pool.imap_unordered(run_scene, list(enumerate(scenes)), chunksize=4))
-    fair = [r for r in results if r[2]]
-    bounds = np.array([r[3]["inscribed"] for r in fair if np.isfinite(r[3]["inscribed"])])
-    tool = np.array([r[3]["tool"] for r in fair if r[3]["tool"] is not None])
-    point = np.array([r[3]["point"] for r in fair if r[3]["point"] is not None])
+    fair = [r for r in results if r.fair]
+    bounds = np.array([r.bounds.inscribed for r in fair if np.isfinite(r.bounds.inscribed)])
+    tool = np.array([r.bounds.tool for r in fair if r.bounds.tool is not None])
+    point = np.array([r.bounds.point for r in fair if r.bounds.point is not None])
     # the blocked scenes at 0 %: the least the median over every fair scene can be
     tool_all = np.concatenate([tool, np.zeros(len(fair) - len(tool))])
-    tool_static = np.array([r[3]["tool"] for r in fair if r[3]["tool"] is not None
-                            and not np.any(scenes[r[0]].scene.obstacles[0].obstacle.velocity)])
+    tool_static = np.array([r.bounds.tool for r in fair if r.bounds.tool is not None
+                            and not np.any(scenes[r.index].scene.obstacles[0].obstacle.velocity)])
     emit("avoidance_scenes", seed=args.seed, scenes=len(results), fair=len(fair), unfair=len(results) - len(fair),
          moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
          overhead_lower_bound_pct_median=round(100 * float(np.median(bounds)), 2),
@@ -561,35 +341,35 @@ def main():
          tool_overhead_bound_static_pct_p90=round(100 * float(np.percentile(tool_static, 90)), 2),
          point_overhead_bound_pct_median=round(100 * float(np.median(point)), 2),
          point_overhead_bound_pct_p90=round(100 * float(np.percentile(point, 90)), 2),
-         tool_acceleration_bound_p90=round(float(np.percentile([r[3]["tool_acceleration"] for r in fair], 90)), 2),
-         tool_acceleration_bound_above_5_share=round(float(np.mean([r[3]["tool_acceleration"] > 5.0
+         tool_acceleration_bound_p90=round(float(np.percentile([r.bounds.tool_acceleration for r in fair], 90)), 2),
+         tool_acceleration_bound_above_5_share=round(float(np.mean([r.bounds.tool_acceleration > 5.0
                                                                      for r in fair])), 4),
          seconds=round(time.monotonic() - started, 1))
     # what the point's judge does not see: can the real arm hold that goal at all?
     with multiprocessing.Pool(args.jobs, initializer=_init_arm) as pool:
-        arm = dict(pool.imap_unordered(run_arm_at_goal, [(r[0], scenes[r[0]]) for r in fair], chunksize=4))
+        arm = dict(pool.imap_unordered(run_arm_at_goal, [(r.index, scenes[r.index]) for r in fair], chunksize=4))
     for r in fair:
-        for row in r[4].values():
-            row["arm_feasible"] = arm[r[0]][1] >= -0.01
-    feasible = sum(arm[r[0]][1] >= -0.01 for r in fair)
+        for row in r.rows.values():
+            row["arm_feasible"] = arm[r.index].best >= -0.01
+    feasible = sum(arm[r.index].best >= -0.01 for r in fair)
     emit("avoidance_arm_ceiling", seed=args.seed, fair=len(fair),
-         arm_inside_at_goal_own_posture=sum(arm[r[0]][0] < 0.0 for r in fair),
-         arm_blocked_at_goal_own_posture=sum(arm[r[0]][0] < -0.01 for r in fair),
+         arm_inside_at_goal_own_posture=sum(arm[r.index].own < 0.0 for r in fair),
+         arm_blocked_at_goal_own_posture=sum(arm[r.index].own < -0.01 for r in fair),
          arm_blocked_at_goal_any_posture=len(fair) - feasible,
          success_upper_bound_arm_clear=round(feasible / max(len(fair), 1), 4),
          seconds=round(time.monotonic() - started, 1))
     for name in CONFIGS:
-        emit("avoidance", configuration=name, seed=args.seed, **summary([r[4][name] for r in fair]))
+        emit("avoidance", configuration=name, seed=args.seed, **summary([r.rows[name] for r in fair]))
         emit("avoidance_arm_feasible", configuration=name, seed=args.seed,
-             **summary([r[4][name] for r in fair if r[4][name]["arm_feasible"]]))
+             **summary([r.rows[name] for r in fair if r.rows[name]["arm_feasible"]]))
         emit("avoidance_goal_free", configuration=name, seed=args.seed,
-             **summary([r[4][name] for r in fair if r[4][name]["goal_free"]]))
+             **summary([r.rows[name] for r in fair if r.rows[name]["goal_free"]]))
         emit("avoidance_arm_goal_free", configuration=name, seed=args.seed,
-             **summary([r[4][name] for r in fair if r[4][name]["arm_goal_free"]]))
+             **summary([r.rows[name] for r in fair if r.rows[name]["arm_goal_free"]]))
         for kind in SHAPES:
             emit("avoidance_by_shape", configuration=name, shape=kind,
-                 **summary([r[4][name] for r in fair if r[1] == kind]))
-        unfair = [r[4][name] for r in results if not r[2]]
+                 **summary([r.rows[name] for r in fair if r.shape == kind]))
+        unfair = [r.rows[name] for r in results if not r.fair]
         emit("avoidance_unfair", configuration=name, **summary(unfair))
 
 

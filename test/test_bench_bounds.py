@@ -1,36 +1,22 @@
-"""The bounds ``bench/bench_avoidance.py`` reports. For the point's figures: the overhead
+"""The bounds ``bench/bench_avoidance.py`` reports (``closed_loop.bounds``, ``sim.goal_feasibility``). For the point's figures: the overhead
 bound, exact for a sphere, never longer than a path that really goes round, tighter than the
 inscribed sphere for a long box; the acceleration bound, the braking deceleration head-on.
 For the arm's: the --sim upper bound's flange and reach tests. The offline split of the
 goals the shipped arm model can be at."""
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from dmp_obstacle_avoidance.closed_loop.bounds import (acceleration_lower_bound, arm_model_clearance_at_goal,
+                                                       ball_detour, inscribed_radius, overhead_bound_from_appearance,
+                                                       shortest_path_bound)
 from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.random_scenes import RandomScene
 from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
 from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere
+from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_at_goal_any_posture, flange_blocked_at_goal,
+                                                         goal_out_of_reach, wrist_reach)
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-
-
-def _bench():
-    sys.path.insert(0, str(BENCH))  # the script imports its sibling _common
-    try:
-        spec = importlib.util.spec_from_file_location("bench_avoidance_under_test", BENCH / "bench_avoidance.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        return module
-    finally:
-        sys.path.remove(str(BENCH))
-
-
-bench = _bench()
 START, GOAL = np.array([0.3, 0.0, 0.4]), np.array([0.7, 0.0, 0.4])
 
 
@@ -43,7 +29,7 @@ def test_the_bound_around_a_sphere_is_the_tangent_arc_tangent_path():
     a, r = 0.2, 0.08  # start and goal 0.2 m either side of the centre, on one line
     angle = np.pi - 2.0 * np.arccos(r / a)
     exact = 2.0 * np.sqrt(a * a - r * r) + r * angle
-    bound = bench.shortest_path_bound(START, GOAL, sphere, np.random.default_rng(0))
+    bound = shortest_path_bound(START, GOAL, sphere, np.random.default_rng(0))
     assert abs(bound - exact) < 1e-9
 
 
@@ -53,8 +39,8 @@ def test_the_bound_never_exceeds_a_path_that_goes_round_and_beats_the_inscribed_
     over = np.array([START, [0.33, 0.0, 0.48], [0.67, 0.0, 0.48], GOAL])
     dense = np.vstack([np.linspace(p, q, 200) for p, q in zip(over[:-1], over[1:])])
     assert grown.signed_distance(dense).min() >= 0.0  # a feasible way round
-    bound = bench.shortest_path_bound(START, GOAL, grown, np.random.default_rng(0))
-    inscribed = bench.ball_detour(START, GOAL, long_box.center, bench.inscribed_radius(long_box) + 0.045)
+    bound = shortest_path_bound(START, GOAL, grown, np.random.default_rng(0))
+    inscribed = ball_detour(START, GOAL, long_box.center, inscribed_radius(long_box) + 0.045)
     assert inscribed < bound <= polyline_length(over)
     assert bound > float(np.linalg.norm(GOAL - START)) * 1.02
 
@@ -63,8 +49,8 @@ def test_no_bound_when_the_goal_is_within_the_clearance():
     near_goal = Sphere([0.7, 0.0, 0.45], 0.03)  # its surface 2 cm from the goal
     scene = Scene(START, GOAL, 1.0, [TimedObstacle(near_goal, 0.0)], name="near_goal")
     rs = RandomScene(scene, np.linspace(0.0, 1.0, 11), np.linspace(START, GOAL, 11), True, 0.2)
-    assert bench.overhead_bound_from_appearance(rs, 0.045) is None  # no path keeps the tool clear
-    assert bench.overhead_bound_from_appearance(rs, 0.005) >= 0.0
+    assert overhead_bound_from_appearance(rs, 0.045) is None  # no path keeps the tool clear
+    assert overhead_bound_from_appearance(rs, 0.005) >= 0.0
 
 
 def test_the_flange_blocks_a_goal_only_when_it_stays_inside_the_obstacle_by_more_than_the_tolerance():
@@ -79,7 +65,7 @@ def test_the_flange_blocks_a_goal_only_when_it_stays_inside_the_obstacle_by_more
 
         def blocked(obstacle, vanish=np.inf):
             scene = Scene(START, goal, 1.0, [TimedObstacle(obstacle, 0.0, vanish)], name="flange")
-            return bench._flange_blocked_at_goal(loop, scene)
+            return flange_blocked_at_goal(loop.simulator, scene)
         assert blocked(Sphere(flange, 0.05))
         # beside the flange (about 5 cm in radius): 2 cm inside it blocks, 5 mm inside does not
         assert blocked(Sphere(flange + [0.08, 0.0, 0.0], 0.05))
@@ -94,13 +80,12 @@ def test_a_goal_out_of_the_flange_down_arms_reach_is_one_the_ik_cannot_reach_eit
     middle of the workspace is in reach (the IK gets there)."""
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
     with ClosedLoop(judge_process=False) as loop:
-        reach = bench.wrist_reach(loop)
-        shoulder, wrist_from_point, nearest, farthest = reach
-        np.testing.assert_allclose(shoulder, [0.0, 0.0, 0.36], atol=1e-9)
-        assert 0.40 < nearest < 0.42 and farthest == pytest.approx(0.82)
+        reach = wrist_reach(loop.simulator)
+        np.testing.assert_allclose(reach.shoulder, [0.0, 0.0, 0.36], atol=1e-9)
+        assert 0.40 < reach.nearest < 0.42 and reach.farthest == pytest.approx(0.82)
         for goal, out in (([0.37, 0.06, 0.28], True), ([0.5, 0.1, 0.4], False), ([0.6, -0.2, 0.5], False)):
             scene = Scene(START, np.array(goal), 1.0, [], name="reach")
-            assert bench._goal_out_of_reach(scene, reach) is out
+            assert goal_out_of_reach(scene, reach) is out
             error = loop.simulator.place_at(goal)
             assert (error > 0.01) if out else (error < 1e-3), (goal, error)
 
@@ -113,11 +98,11 @@ def test_the_acceleration_bound_is_the_braking_deceleration_head_on():
     sphere = Sphere(START + [0.08, 0.0, 0.0], 0.05)
     scene = Scene(START, GOAL, 1.0, [TimedObstacle(sphere, 0.0)], name="head_on")
     rs = RandomScene(scene, t, towards, True, 0.03)
-    assert bench.acceleration_lower_bound(rs, 0.0) == pytest.approx(1.0 / (2 * 0.03), rel=1e-3)
+    assert acceleration_lower_bound(rs, 0.0) == pytest.approx(1.0 / (2 * 0.03), rel=1e-3)
     # 1 cm of clearance is 1 cm less room: v^2 / 2 (D - 1 cm)
-    assert bench.acceleration_lower_bound(rs, 0.01) == pytest.approx(1.0 / (2 * 0.02), rel=1e-3)
+    assert acceleration_lower_bound(rs, 0.01) == pytest.approx(1.0 / (2 * 0.02), rel=1e-3)
     away = RandomScene(scene, t, START - np.outer(t, [1.0, 0.0, 0.0]), True, 0.03)
-    assert bench.acceleration_lower_bound(away, 0.0) == 0.0
+    assert acceleration_lower_bound(away, 0.0) == 0.0
 
 
 def test_a_goal_is_blocked_for_the_arm_model_when_a_tool_point_there_would_be_inside_the_obstacle():
@@ -128,13 +113,13 @@ def test_a_goal_is_blocked_for_the_arm_model_when_a_tool_point_there_would_be_in
     times = np.linspace(0.0, 3.0, 4)
     above = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.0, 0.0, 0.10], 0.03), 0.0)])
     beside = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.12, 0.0, 0.0], 0.03), 0.0)])
-    assert bench.arm_model_clearance_at_goal(above, times) < -0.02
-    assert bench.arm_model_clearance_at_goal(above, times, ControllerConfig(**ARM_POINTS_OFF)) == \
+    assert arm_model_clearance_at_goal(above, times) < -0.02
+    assert arm_model_clearance_at_goal(above, times, ControllerConfig(**ARM_POINTS_OFF)) == \
         pytest.approx(0.10 - 0.03 - 0.04 - 0.005, abs=1e-3)
-    assert bench.arm_model_clearance_at_goal(beside, times) > 0.02
+    assert arm_model_clearance_at_goal(beside, times) > 0.02
     moving = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.12, 0.0, 0.10], 0.03,
                                                            velocity=[-0.04, 0.0, 0.0]), 0.0)])
-    assert bench.arm_model_clearance_at_goal(moving, times[:1]) > 0.0 > bench.arm_model_clearance_at_goal(moving, times)
+    assert arm_model_clearance_at_goal(moving, times[:1]) > 0.0 > arm_model_clearance_at_goal(moving, times)
 
 
 def test_a_goal_whose_wrist_is_inside_the_obstacle_is_blocked_in_every_posture_and_a_swivel_frees_an_elbow():
@@ -153,8 +138,8 @@ def test_a_goal_whose_wrist_is_inside_the_obstacle_is_blocked_in_every_posture_a
         elbow = sim.arm.data.oMi[4].translation.copy()
 
         def clearance(obstacle):
-            return bench.arm_clearance_at_goal_any_posture(
-                loop, Scene(START, goal, 1.0, [TimedObstacle(obstacle, 0.0)], name="arm"))
+            return arm_clearance_at_goal_any_posture(
+                sim, Scene(START, goal, 1.0, [TimedObstacle(obstacle, 0.0)], name="arm"))
         own, best = clearance(Sphere(goal + [0.0, 0.0, 0.13], 0.06))
         assert own < -0.05 and best < -0.05
         own, best = clearance(Sphere(elbow, 0.03))
