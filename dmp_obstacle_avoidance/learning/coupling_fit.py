@@ -34,7 +34,7 @@ import numpy as np
 
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety
 from dmp_obstacle_avoidance.coupling.unroll import unroll
-from dmp_obstacle_avoidance.learning.demonstrations import DemoSet, Trial
+from dmp_obstacle_avoidance.learning.demonstrations import DemonstrationError, DemoSet, Trial
 from dmp_obstacle_avoidance.dmp import DMP, derivatives
 from dmp_obstacle_avoidance.coupling.features import FeatureBasis
 from dmp_obstacle_avoidance.learning.regression import GramStats, fit_ard, fit_ard_sequential, fit_bounded, fit_ridge
@@ -53,7 +53,7 @@ STRUCTURES = ("per_axis", "shared")
 def baseline_dmp(demo_set: DemoSet, n_basis: int = 50) -> DMP:
     baselines = demo_set.baseline()
     if not baselines:
-        raise ValueError("the demonstration set has no baseline (obstacle-free) trials")
+        raise DemonstrationError("the demonstration set has no baseline (obstacle-free) trials")
     dmp = DMP(n_dims=3, n_basis=n_basis, amplitude_scaling=True)
     return dmp.fit_many([(tr.t, tr.y) for tr in baselines])
 
@@ -99,7 +99,7 @@ def training_data(dmp: DMP, basis: FeatureBasis, trials: List[Trial], structure:
         outs.append(tt.target)
         targets.append(tt)
     if not rows:
-        raise ValueError("no obstacle trials to learn from")
+        raise DemonstrationError("no obstacle trials to learn from")
     X = np.vstack(rows)
     scale = np.sqrt(np.mean(X * X, axis=0))
     if structure == "shared":  # one scale per vector feature keeps the model equivariant

@@ -58,7 +58,10 @@ def cmd_demo(args) -> int:
     from dmp_obstacle_avoidance.tools.system_run import SystemRunError, run_scenario
     names = shipped_scenarios() if args.all else [args.scenario]
     for name in names:
-        scenario_path(name)  # an unknown name fails before anything starts
+        try:
+            scenario_path(name)  # an unknown name fails before anything starts
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
     if args.coupling == "learnt":
         print(f"Default model: {ensure_default_model(progress=_progress)}")
     rows = []
@@ -167,7 +170,7 @@ def cmd_learn(args) -> int:
     from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
     from dmp_obstacle_avoidance.coupling.features import FeatureBasis
     from dmp_obstacle_avoidance.coupling.model_files import save_model
-    values = _controller_values(args.params)  # before learning: a bad file is refused at once
+    values = _parameter_values(args.params)  # before learning: a bad file is refused at once
     demo_set = load_demo_set(args.demos).select_shapes(args.shapes)
     held = None
     if args.held_out_every > 0:  # the trials `dmp-oa evaluate` scores are kept out of training
@@ -229,12 +232,13 @@ def _rounded(values, digits: int = 3):
     return [round(float(v), digits) for v in values]
 
 
-def _controller_values(params) -> dict:
-    """A controller parameter file's values (the shipped defaults without one)."""
+def _parameter_values(params, node: str = "dmp_controller") -> dict:
+    """A node's parameter file's values (the shipped defaults without one); a refused file is a
+    ``CliError`` with the reason."""
     from dmp_obstacle_avoidance.common.parameters import defaults
-    from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, load_parameter_file
+    from dmp_obstacle_avoidance.ros.parameter_tables import TABLES, load_parameter_file
     try:
-        return load_parameter_file(params) if params else defaults(CONTROLLER)
+        return load_parameter_file(params, node) if params else defaults(TABLES[node])
     except ValueError as exc:
         raise CliError(str(exc)) from None
 
@@ -252,7 +256,7 @@ def cmd_make_model(args) -> int:
 def cmd_evaluate(args) -> int:
     from dmp_obstacle_avoidance.tools.evaluation import write_report
     report = write_report(args.model, args.demos, args.out, shapes=args.shapes, progress=_progress,
-                          controller_values=_controller_values(args.params))
+                          controller_values=_parameter_values(args.params))
     print(f"Wrote {report}")
     return 0
 
@@ -280,19 +284,18 @@ def cmd_rollout(args) -> int:
     from dmp_obstacle_avoidance.learning.demonstrations import write_trial_csv
     from dmp_obstacle_avoidance.tools.scale_out import map_in_order
     from dmp_obstacle_avoidance.tools.scene_workers import describe_rollout, rollout_worker
-    values = _controller_values(args.params)
+    values = _parameter_values(args.params)
     choice, config = _controller_from(values, args.model)
     out = Path(args.out)
-    single_file = out.suffix == ".csv"  # the form before several scenes: --out FILE.csv for one scene
-    if single_file and len(args.scene) > 1:
-        raise CliError("--out names one CSV file but several scenes were given: pass a directory")
+    if out.suffix == ".csv":
+        raise CliError(f"--out is a directory (one <scene>.csv per scene), got the file name {out}")
     try:
         scenes = [load_scene(scene_file) for scene_file in args.scene]
     except (OSError, ValueError) as exc:
         raise CliError(str(exc)) from None
     print(f"Coupling: {choice.description}; {values['rate_hz']:g} Hz, barrier {'on' if config.barrier else 'off'}")
     for timed in map_in_order(rollout_worker, (values, args.model), scenes, **_scale_out(args)):
-        target = out if single_file else out / f"{timed.scene.name}.csv"
+        target = out / f"{timed.scene.name}.csv"
         target.parent.mkdir(parents=True, exist_ok=True)
         write_trial_csv(target, timed.run.t, timed.run.y)
         print(f"{describe_rollout(timed)} -> {target}")
@@ -303,13 +306,11 @@ def cmd_simulate(args) -> int:
     """Each scene through the controller and the arm simulator cores, closed in
     simulated time (closed_loop.simulation): the arm judged, not a point."""
     from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
-    from dmp_obstacle_avoidance.common.parameters import defaults
-    from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, load_parameter_file
     from dmp_obstacle_avoidance.tools.scale_out import map_in_order
     from dmp_obstacle_avoidance.tools.scene_workers import describe_simulated, simulate_worker
+    values = _parameter_values(args.params)
+    sim_values = _parameter_values(args.sim_params, "iiwa_sim")
     try:
-        values = _controller_values(args.params)
-        sim_values = load_parameter_file(args.sim_params, "iiwa_sim") if args.sim_params else defaults(IIWA_SIM)
         scenes = [load_scene(scenario_path(name)) for name in args.scene]
     except (OSError, ValueError) as exc:
         raise CliError(str(exc)) from None
@@ -511,9 +512,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # The user's mistakes (a bad file, a too small set) are reported without a traceback; any
+    # other exception is a bug and keeps its traceback.
+    from dmp_obstacle_avoidance.coupling.model_format import ModelFileError
+    from dmp_obstacle_avoidance.learning.demonstrations import DemonstrationError
     try:
         return int(args.func(args) or 0)
-    except (CliError, ValueError) as exc:
+    except (CliError, DemonstrationError, ModelFileError) as exc:
         print(f"dmp-oa {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -19,7 +19,7 @@ import numpy as np
 from dmp_obstacle_avoidance.learning.coupling_fit import (NormalEquations, baseline_dmp, coupling_targets, evaluate_trial, fit_weights,
                                 training_data)
 from dmp_obstacle_avoidance.coupling.unroll import unroll
-from dmp_obstacle_avoidance.learning.demonstrations import DemoSet, load_demo_set
+from dmp_obstacle_avoidance.learning.demonstrations import DemonstrationError, DemoSet, load_demo_set
 from dmp_obstacle_avoidance.coupling.model_files import load_model_file
 from dmp_obstacle_avoidance.tools.plotting import draw_obstacle, pyplot, save_figure
 
@@ -92,7 +92,7 @@ def write_report(model_path, demos, out, shapes=None, progress=None, held_out_ev
     demo_set = load_demo_set(demos).select_shapes(shapes)
     train, held = demo_set.split(held_out_every)
     if not held.trials:
-        raise ValueError("no held-out obstacle trials: the set is too small")
+        raise DemonstrationError("no held-out obstacle trials: the set is too small")
     plt = pyplot()
     lines = ["# Coupling model evaluation", "", f"Model: `{model_path}`  ",
              f"Demonstrations: `{demos}` ({len(demo_set.trials)} trials; every {held_out_every}th obstacle trial "
