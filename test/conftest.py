@@ -1,6 +1,28 @@
-"""Shared fixtures: demo trajectories used across the core tests."""
+"""Shared fixtures (demo trajectories), and the suite's three tiers.
+
+Every test is in one tier, a marker (``pytest -m core``, ``-m ros``, ``-m system``):
+
+* ``ros``: starts nodes as processes and talks to them over DDS (a module in ``ROS``);
+* ``system``: runs whole movements through obstacles -- through the controller, the
+  closed loop with physics, the command line or the three nodes (a module in ``SYSTEM``,
+  or a test marked ``@pytest.mark.system``);
+* ``core``: the rest, one component on a few inputs (minutes: ``pytest -m core``).
+"""
 import numpy as np
 import pytest
+
+TIERS = ("core", "ros", "system")
+ROS = {"test_dmp_controller_node", "test_iiwa_sim_node", "test_obstacle_scenario_node", "test_package_layout"}
+SYSTEM = {"test_whole_system", "test_cli_demo", "test_cli", "test_cli_learning", "test_closed_loop", "test_rollout",
+          "test_default_model", "test_bench_bounds"}
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if any(item.get_closest_marker(tier) for tier in TIERS):
+            continue
+        module = item.module.__name__.rpartition(".")[2]
+        item.add_marker("ros" if module in ROS else "system" if module in SYSTEM else "core")
 
 
 def minimum_jerk(t, y0, goal, duration):

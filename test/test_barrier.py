@@ -43,6 +43,7 @@ def sample_scenes():
     return scenes
 
 
+@pytest.mark.system
 def test_the_barrier_keeps_the_point_out_of_random_scenes_against_a_coupling_that_pushes_in(sample_scenes):
     config = ControllerConfig()
     contacts, acted = [], 0
@@ -57,6 +58,7 @@ def test_the_barrier_keeps_the_point_out_of_random_scenes_against_a_coupling_tha
     assert acted > 0.9 * len(sample_scenes)  # the coupling really drove the point at the obstacles
 
 
+@pytest.mark.system
 def test_without_the_barrier_that_coupling_collides(sample_scenes):
     """The check above can fail: the same coupling, barrier off, hits most of the same obstacles."""
     hits = sum(float(clearance_along(s.scene.obstacles[0], r.t, r.y).min()) <= 0.0
@@ -130,6 +132,7 @@ def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
     assert deviation[True] < 0.5 * deviation[False] and deviation[False] > 0.006, deviation
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("backend", ["numpy", "compiled"])
 def test_a_moving_obstacle_is_avoided_by_its_relative_velocity(backend):
     """A slow movement along +y and a sphere coming the other way at 0.1 m/s: the barrier acts on

@@ -28,19 +28,24 @@ def _processes_on_domain(domain: int):
     return found
 
 
-def test_demo_runs_one_scenario_and_writes_report_plots_and_bag(tmp_path):
+def test_demo_runs_one_scenario_and_writes_report_plots_and_bag_while_a_cpu_hog_keeps_both_cores_busy(tmp_path):
+    """The behaviour holds on a busy machine because the loop degrades gracefully
+    (compiled tick, catch-up physics, pause and resume), not because it is idle."""
     domain = unique_domain()
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     start = time.monotonic()
-    result = subprocess.run([str(DEMO), "demo", "--scenario", "sphere_mid_motion", "--out", str(tmp_path)],
-                            capture_output=True, text=True, timeout=240, env=env)
+    with cpu_hog(2) as hogs:
+        result = subprocess.run([str(DEMO), "demo", "--scenario", "sphere_mid_motion", "--out", str(tmp_path)],
+                                capture_output=True, text=True, timeout=400, env=env)
+        assert all(hog.poll() is None for hog in hogs), "the hog stopped early: the test measured an idle machine"
     elapsed = time.monotonic() - start
     assert result.returncode == 0, result.stdout + result.stderr
     assert "sphere_mid_motion: reached the goal" in result.stdout
-    assert elapsed < 180  # generous: about 20 s here
+    assert elapsed < 300  # generous: about 20 s here
     out = tmp_path / "sphere_mid_motion"
     report = (out / "report.md").read_text()
-    assert "**Success**" in report
+    assert "**Success**" in report and "contacts 0" in report
+    assert "| movement_rate_hz |" in report and "| missed_ticks |" in report  # the movement's loop figures
     rows = dict(line.strip("|").split("|")[:2] for line in report.splitlines()
                 if line.startswith("| ") and line.count("|") == 3)
     rows = {k.strip(): v.strip() for k, v in rows.items()}
@@ -60,28 +65,11 @@ def test_demo_runs_one_scenario_and_writes_report_plots_and_bag(tmp_path):
     from rosbags.rosbag2 import Reader
     with Reader(out / "bag") as bag:
         counts = {c.topic: c.msgcount for c in bag.connections}
-    # the bag holds the streams (sanity bounds: a second's worth at 250 Hz / 1 kHz; a busy machine slows the
-    # loop and the recorder, which is what bench_loop.py measures)
-    assert counts["/ee_state"] > 250 and counts["/setpoint"] > 1000
-    assert counts["/obstacles"] >= 1 and counts["/goal"] >= 1 and counts["/clearance"] > 100
+    # the bag holds the streams (sanity bounds, half a second's worth at 250 Hz / 1 kHz / 100 Hz: the hog slows
+    # the recorder, and how much it keeps up is what bench_loop.py measures)
+    assert counts["/ee_state"] > 125 and counts["/setpoint"] > 500
+    assert counts["/obstacles"] >= 1 and counts["/goal"] >= 1 and counts["/clearance"] > 50
     assert _processes_on_domain(domain) == []  # no orphaned node
-
-
-def test_demo_succeeds_while_a_cpu_hog_keeps_both_cores_busy(tmp_path):
-    """The behaviour holds on a busy machine because the loop degrades gracefully
-    (compiled tick, catch-up physics, pause and resume), not because it is idle."""
-    domain = unique_domain()
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    with cpu_hog(2) as hogs:
-        result = subprocess.run([str(DEMO), "demo", "--scenario", "sphere_mid_motion", "--out", str(tmp_path)],
-                                capture_output=True, text=True, timeout=400, env=env)
-        assert all(hog.poll() is None for hog in hogs), "the hog stopped early: the test measured an idle machine"
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert "sphere_mid_motion: reached the goal" in result.stdout
-    report = (tmp_path / "sphere_mid_motion" / "report.md").read_text()
-    assert "**Success**" in report and "contacts 0" in report
-    assert "| movement_rate_hz |" in report and "| missed_ticks |" in report  # the movement's loop figures
-    assert _processes_on_domain(domain) == []
 
 
 def test_demo_refuses_an_unknown_scenario_before_starting_anything(tmp_path):

@@ -12,12 +12,19 @@ def dmp_oa(*args):
     return result
 
 
-def test_learning_workflow(tmp_path):
-    demos, model, report = tmp_path / "demos", tmp_path / "model.npz", tmp_path / "report"
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    """A small sphere set, as ``generate-demos`` writes it: 12 scenes of one subject."""
+    demos = tmp_path_factory.mktemp("set") / "demos"
     r = dmp_oa("generate-demos", "--out", demos, "--subjects", 1, "--shapes", "sphere", "--seed", 4, "--scenes", 12)
     assert r.returncode == 0, r.stderr
     assert "24 trials (12 baseline, 12 with obstacles: sphere; workspace layout)" in r.stdout
     assert (demos / "manifest.yaml").is_file()
+    return demos
+
+
+def test_learning_workflow(tmp_path, demos):
+    model, report = tmp_path / "model.npz", tmp_path / "report"
     r = dmp_oa("learn", demos, "--out", model)
     assert r.returncode == 0, r.stderr
     assert "corrective iteration 3/3" in r.stdout and "shared" in r.stdout and "Holding out 2 obstacle trials" in r.stdout
@@ -67,9 +74,9 @@ def test_learning_workflow(tmp_path):
     scene = tmp_path / "scene.yaml"
     scene.write_text("start: [0.45, -0.35, 0.40]\ngoal: [0.55, 0.35, 0.50]\nduration: 1.3\nobstacles:\n"
                      "  - {shape: sphere, center: [0.5, 0.0, 0.42], radius: 0.06, appear: 0.3}\n")
-    r = dmp_oa("rollout", model, "--scene", scene, "--out", tmp_path / "traj.csv")
+    r = dmp_oa("rollout", model, "--scene", scene, "--out", tmp_path / "traj")
     assert r.returncode == 0, r.stderr
-    data = np.loadtxt(tmp_path / "traj.csv", delimiter=",", skiprows=1)
+    data = np.loadtxt(next((tmp_path / "traj").glob("*.csv")), delimiter=",", skiprows=1)
     assert np.all(np.isfinite(data)) and np.linalg.norm(data[-1, 1:] - [0.55, 0.35, 0.50]) < 0.01
 
 
@@ -80,15 +87,18 @@ def test_errors_are_reported_without_traceback(tmp_path):
     bad.write_bytes(b"not a zip")
     scene = tmp_path / "s.yaml"
     scene.write_text("start: [0, 0, 0]\ngoal: [1, 1, 1]\n")
-    r = dmp_oa("rollout", bad, "--scene", scene, "--out", tmp_path / "t.csv")
-    assert r.returncode == 2 and "not a readable" in r.stderr
+    r = dmp_oa("rollout", bad, "--scene", scene, "--out", tmp_path / "t")
+    assert r.returncode == 2 and "not a readable" in r.stderr and "Traceback" not in r.stderr
+    r = dmp_oa("rollout", "--scene", scene, "--out", tmp_path / "t.csv")
+    assert r.returncode == 2 and "--out is a directory" in r.stderr
     r = dmp_oa("generate-demos", "--out", tmp_path / "d", "--shapes", "torus")
     assert r.returncode == 2 and "invalid choice" in r.stderr
 
 
-def test_learn_refuses_a_model_whose_held_out_trials_collide_through_the_controller(tmp_path):
+def test_learn_refuses_a_model_whose_held_out_trials_collide_through_the_controller(tmp_path, capsys):
     """The check runs the controller as configured: with an acceleration limit of 0.1 m/s^2
     the barrier cannot brake in time, a held-out trial collides, and nothing is written."""
+    from dmp_obstacle_avoidance.tools.cli import main as cli_main
     demos, model = tmp_path / "demos", tmp_path / "model.npz"
     assert dmp_oa("generate-demos", "--out", demos, "--subjects", 1, "--shapes", "sphere", "--seed", 4,
                   "--scenes", 20).returncode == 0
@@ -102,5 +112,5 @@ def test_learn_refuses_a_model_whose_held_out_trials_collide_through_the_control
     assert r.returncode == 0 and model.is_file() and "collides: s01_" in r.stderr
     bad = tmp_path / "bad.yaml"
     bad.write_text("dmp_controller:\n  ros__parameters:\n    max_acceleration: -1.0\n")
-    r = dmp_oa("learn", demos, "--out", tmp_path / "other.npz", "--params", bad)
-    assert r.returncode == 2 and "max_acceleration" in r.stderr and "Traceback" not in r.stderr
+    assert cli_main(["learn", str(demos), "--out", str(tmp_path / "other.npz"), "--params", str(bad)]) == 2
+    assert "max_acceleration" in capsys.readouterr().err

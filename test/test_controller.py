@@ -209,6 +209,7 @@ def test_a_stall_of_the_controller_itself_is_not_taken_for_a_dead_feed():
     assert c.mode == "paused" and c.pauses == 1
 
 
+@pytest.mark.system
 def test_a_coupling_of_the_users_own_runs_on_the_numpy_tick():
     from dmp_obstacle_avoidance.coupling import steering_term
     calls = []
@@ -228,6 +229,7 @@ def test_a_coupling_of_the_users_own_runs_on_the_numpy_tick():
     assert max(np.linalg.norm(sp.coupling) for sp in sps) > 1.0
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("backend", ["compiled", "numpy"])
 def test_obstacles_out_of_reach_change_nothing_and_cost_no_rows(backend):
     """200 small spheres a metre from the path beside one on it: the tick considers the one alone,

@@ -33,6 +33,7 @@ def test_targets_vanish_without_obstacle_effect(sphere_set):
     assert data.X.shape[1] == 615
 
 
+@pytest.mark.system
 def test_unrolled_model_reproduces_held_out_trials(sphere_set, learnt):
     _, held = sphere_set
     dmp, model, reports, _ = learnt
@@ -46,6 +47,7 @@ def test_unrolled_model_reproduces_held_out_trials(sphere_set, learnt):
     assert model.metadata["corrective_iterations"] == 2 and len(reports) == 3
 
 
+@pytest.mark.system
 def test_without_corrective_iterations_the_unrolled_model_collides(sphere_set):
     train, held = sphere_set
     dmp, model, _, _ = learn_coupling(train, method="ridge", corrective_iterations=0)
@@ -53,6 +55,7 @@ def test_without_corrective_iterations_the_unrolled_model_collides(sphere_set):
     assert min(clearances) < 0  # what the corrective iterations fix (section 7.4's feedback loop)
 
 
+@pytest.mark.system
 def test_no_divergence_on_random_unseen_scenes(learnt):
     dmp, model, _, _ = learnt
     rng = np.random.default_rng(42)
@@ -86,6 +89,7 @@ def test_shared_structure_is_rotation_equivariant(sphere_set):
     assert np.allclose(c_rot, R.apply(c), atol=1e-9 * np.linalg.norm(c) + 1e-9)
 
 
+@pytest.mark.system
 def test_bounded_model_does_not_diverge_on_16_random_unseen_scenes(sphere_set):
     from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid
     train, _ = sphere_set

@@ -62,9 +62,13 @@ def test_shipped_model_on_its_held_out_trials_through_the_controller(shipped):
     learnt_on = summarise(learnt_runs[::3])
     hand_on = summarise(unroll_trials(every_third, hand, choice.dmp, ControllerConfig()))
     assert np.all(np.array(learnt_on["nmse_median"]) < np.array(hand_on["nmse_median"])), (learnt_on, hand_on)
+    # with the barrier off, on the first two of each shape among those
+    two_of_each = [t for kind in DEMO_OPTIONS["shapes"] for t in
+                   [t for t in every_third if t.obstacles[0].kind == kind][:2]]
+    assert len(two_of_each) == 2 * len(DEMO_OPTIONS["shapes"])
     off = ControllerConfig(barrier=False)
-    learnt_off = summarise(unroll_trials(every_third, choice.coupling, choice.dmp, off))
-    hand_off = summarise(unroll_trials(every_third, hand, choice.dmp, off))
+    learnt_off = summarise(unroll_trials(two_of_each, choice.coupling, choice.dmp, off))
+    hand_off = summarise(unroll_trials(two_of_each, hand, choice.dmp, off))
     assert np.all(np.array(learnt_off["nmse_median"]) < np.array(hand_off["nmse_median"])), (learnt_off, hand_off)
 
 

@@ -212,6 +212,7 @@ def reach_demo():
     return DMP().fit(t, minimum_jerk(t, [0.3, -0.3, 0.5], [0.3, 0.3, 0.5], 1.0))
 
 
+@pytest.mark.system
 def test_hand_tuned_coupling_avoids_sphere_on_path():
     """As movement_primitives tests its own term: random starts (10, seeded), sphere on the path."""
     dmp = reach_demo()
@@ -231,6 +232,7 @@ def test_hand_tuned_coupling_avoids_sphere_on_path():
     assert collided_without == 10  # every scene really blocks the path
 
 
+@pytest.mark.system
 def test_projection_makes_every_static_scene_converge():
     SCENES = 16   # seeded: one or two obstacles of random shapes
     dmp = reach_demo()

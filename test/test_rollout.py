@@ -56,39 +56,42 @@ def tick_by_tick(scene):
     return np.array(positions)
 
 
-def test_rollout_equals_the_controller_tick_for_tick(tmp_path):
-    files = scene_files(tmp_path)
-    r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "out")
-    assert r.returncode == 0, r.stderr
+def test_rollout_equals_the_controller_tick_for_tick(one_process):
+    files, csvs, stdout = one_process
     for f in files:
-        data = np.loadtxt(tmp_path / "out" / f"{f.stem}.csv", delimiter=",", skiprows=1)
+        data = np.loadtxt(csvs[f"{f.stem}.csv"].decode().splitlines(), delimiter=",", skiprows=1)
         expected = tick_by_tick(load_scene(f))
         assert data.shape == (len(expected), 4)
         assert np.allclose(data[:, 0], np.arange(len(expected)) * 0.001, atol=6e-6)
         assert np.abs(data[:, 1:] - expected).max() <= 5e-7  # the CSV's 6 decimals
         assert np.linalg.norm(expected[-1] - load_scene(f).goal) < 0.01
-        assert f"{f.stem}: " in r.stdout
-    static_line = next(line for line in r.stdout.splitlines() if line.startswith("static_box: "))
+        assert f"{f.stem}: " in stdout
+    static_line = next(line for line in stdout.splitlines() if line.startswith("static_box: "))
     assert "settled at" in static_line
 
 
-def test_rollout_takes_the_controller_yaml_and_refuses_bad_values(tmp_path):
+def test_rollout_takes_the_controller_yaml_and_refuses_bad_values(tmp_path, one_process, capsys):
+    from dmp_obstacle_avoidance.tools.cli import main as cli_main
+    _, csvs, _ = one_process
     (tmp_path / "s.yaml").write_text(SCENES["static_box"])
     params = tmp_path / "controller.yaml"
     params.write_text("dmp_controller:\n  ros__parameters:\n    barrier: false\n    use_learnt_model: false\n")
     r = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--params", params, "--out", tmp_path / "a")
     assert r.returncode == 0, r.stderr
     assert "barrier off" in r.stdout and "hand-tuned" in r.stdout
-    dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--out", tmp_path / "b")
     a = np.loadtxt(tmp_path / "a" / "s.csv", delimiter=",", skiprows=1)
-    b = np.loadtxt(tmp_path / "b" / "s.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(csvs["static_box.csv"].decode().splitlines(), delimiter=",", skiprows=1)  # the defaults
     assert a.shape != b.shape or np.abs(a - b).max() > 1e-3  # the file's parameters were used
     params.write_text("dmp_controller:\n  ros__parameters:\n    max_velocity: -1.0\n")
-    r = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--params", params, "--out", tmp_path / "c")
-    assert r.returncode == 2 and "max_velocity must be in" in r.stderr and "Traceback" not in r.stderr
+    assert cli_main(["rollout", "--scene", str(tmp_path / "s.yaml"), "--params", str(params),
+                     "--out", str(tmp_path / "c")]) == 2
+    assert "max_velocity must be in" in capsys.readouterr().err
     params.write_text("dmp_controller:\n  ros__parameters:\n    no_such_thing: 1\n")
-    r = dmp_oa("rollout", "--scene", tmp_path / "s.yaml", "--params", params, "--out", tmp_path / "c")
-    assert r.returncode == 2 and "no parameter 'no_such_thing'" in r.stderr
+    assert cli_main(["rollout", "--scene", str(tmp_path / "s.yaml"), "--params", str(params),
+                     "--out", str(tmp_path / "c")]) == 2
+    assert "no parameter 'no_such_thing'" in capsys.readouterr().err
+    assert cli_main(["rollout", "--scene", str(tmp_path / "s.yaml"), "--out", str(tmp_path / "c"), "--jobs", "0"]) == 2
+    assert "--jobs must be at least 1" in capsys.readouterr().err
 
 
 def _csvs(folder):
@@ -97,17 +100,17 @@ def _csvs(folder):
 
 @pytest.fixture(scope="module")
 def one_process(tmp_path_factory):
-    """``dmp-oa rollout`` of the two scenes in one process: ``(scene files, CSVs)``."""
+    """``dmp-oa rollout`` of the two scenes in one process: ``(scene files, CSVs, its output)``."""
     tmp_path = tmp_path_factory.mktemp("one_process")
     files = scene_files(tmp_path)
     r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "rollout_1", "--jobs", "1")
     assert r.returncode == 0, r.stderr
     assert [line.split(":")[0] for line in r.stdout.splitlines()[1:]] == [f.stem for f in files]
-    return files, _csvs(tmp_path / "rollout_1")
+    return files, _csvs(tmp_path / "rollout_1"), r.stdout
 
 
 def test_two_jobs_write_the_csvs_of_one(tmp_path, one_process):
-    files, csvs = one_process
+    files, csvs, _ = one_process
     r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "rollout_2", "--jobs", "2")
     assert r.returncode == 0, r.stderr
     # the lines come in the scenes' order whatever finishes first
@@ -118,13 +121,11 @@ def test_two_jobs_write_the_csvs_of_one(tmp_path, one_process):
         r = dmp_oa("simulate", "--scene", "box", "two_obstacles", "--out", tmp_path / f"simulate_{jobs}", "--jobs", jobs)
         assert r.returncode == 0, r.stderr
     assert _csvs(tmp_path / "simulate_1") == _csvs(tmp_path / "simulate_2")
-    r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "bad", "--jobs", "0")
-    assert r.returncode == 2 and "--jobs must be at least 1" in r.stderr
 
 
 def test_a_local_ray_instance_writes_the_csvs_of_one_process(tmp_path, one_process):
     pytest.importorskip("ray", reason="the optional extra .[ray] is not installed")
-    files, csvs = one_process
+    files, csvs, _ = one_process
     r = dmp_oa("rollout", "--scene", *files, "--out", tmp_path / "ray", "--ray", "--jobs", "2")
     assert r.returncode == 0, r.stderr
     assert _csvs(tmp_path / "ray") == csvs
