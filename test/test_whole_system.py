@@ -57,9 +57,17 @@ def test_the_closed_loop_and_the_three_node_system_agree(tmp_path):
     assert abs(closed.goal_error - system.goal_error) < 0.01
 
 
-def test_the_same_scene_without_coupling_collides(tmp_path):
-    result = _run(tmp_path, "none")
-    assert result.contacts > 0 or result.min_clearance <= 0.0
+def test_the_same_scene_without_coupling_collides():
+    """Without the coupling and the barrier the arm hits the scene's sphere: judged in the closed loop
+    (the cores the nodes run, which agree with the three processes above), as ``coupling: none``
+    configures the controller (no learnt model, gamma 0, barrier off)."""
+    from dmp_obstacle_avoidance.closed_loop.simulation import simulate_scene
+    from dmp_obstacle_avoidance.control.config import ControllerConfig
+    from dmp_obstacle_avoidance.coupling import CouplingModel
+    from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
+    run = simulate_scene(load_scene(scenario_path("sphere_mid_motion")), CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)),
+                         None, ControllerConfig(barrier=False))
+    assert run.contact or run.min_clearance <= 0.0
 
 
 def _status_after(system, topic, t_ns, predicate):
