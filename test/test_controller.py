@@ -240,7 +240,7 @@ def test_obstacles_out_of_reach_change_nothing_and_cost_no_rows(backend):
         for i in range(crowd):
             c.upsert_obstacle(("far", i), Sphere([0.3 + 0.002 * i, 1.2, 1.1], 0.01), 0.0)
         c.set_goal(GOAL)
-        points = np.array([sp.position for sp in run(c, 1.5)])
+        points = np.array([sp.position for sp in run(c, 0.8)])  # past the sphere on the path
         return points, c
     alone, _ = path(0)
     crowded, c = path(200)

@@ -254,7 +254,7 @@ def test_projection_makes_every_static_scene_converge():
                 obstacles.append(ob)
         coupling = lambda t, y, yd: model(t, y, yd, obstacles, goal=goal)
         # dt = 4 ms keeps the rollouts cheap; the alpha_z = 25 system is stable there
-        traj = dmp.rollout(dt=0.004, y0=start, goal=goal, coupling=coupling, duration=10.0)
+        traj = dmp.rollout(dt=0.004, y0=start, goal=goal, coupling=coupling, duration=6.0)
         assert np.all(np.isfinite(traj.y))
         converged += np.linalg.norm(traj.y[-1] - goal) < 0.01
     assert converged == SCENES
