@@ -1,9 +1,8 @@
 """The compiled moving tick: coupling term, its safety filter, the DMP step
 (eq. 3.1-3.2) and the setpoint limits, in one ``@njit`` call.
 
-``ReactiveController`` keeps the numpy implementation of the same tick as the
-reference (``control.moving_step.moving_step``); the two are held equal
-by ``test/test_compiled.py``. Arrays (all float64 unless noted):
+``control.moving_step.moving_step`` is the numpy implementation of the same
+tick, the reference; the two are held equal by ``test/test_compiled.py``. Arrays (all float64 unless noted):
 
 * ``state`` (``ST_*``): the DMP state, updated in place;
 * ``setpoint`` (9): position, velocity, acceleration, updated in place;

@@ -1,6 +1,6 @@
 """``ObstacleLayout``: the rows both ticks see for one obstacle set, and in what order.
 
-The controller considers a set of registry obstacles (``ReactiveController``'s
+The controller considers a set of registry obstacles (``ObstacleSet``'s
 selection: those the coupling or the barrier can meet, nearest first, at most
 ``obstacle_budget``). For them the tick sees, in this order:
 
@@ -14,7 +14,7 @@ selection: those the coupling or the barrier can meet, nearest first, at most
    points' copies come first (``rigid_points`` per obstacle): those points move rigidly with
    the controlled point, so the barrier's curvature term holds for them too.
 
-The Python obstacle objects of the copies (``ReactiveController.obstacles``) are only
+The Python obstacle objects of the copies (``ObstacleSet.objects``) are only
 built for the numpy reference; the compiled tick packs the copies' rows straight from
 the obstacles' rows and these offsets (``compiled.packing.PackedObstacles.from_layout``).
 """

@@ -112,7 +112,7 @@ class ObstacleSet:
 
     def follow(self, position):
         """Once the setpoint has moved past the tolerance, re-place the forearm points (the
-        obstacles are then re-selected by ``obstacle_layout``, which the moving step asks for)."""
+        obstacles are then re-selected by ``layout``, which the moving step asks for)."""
         p = position
         placed = self._forearm_placed_at
         reach_placed = self.config.forearm_point_offsets or self.config.housing_point_offsets
@@ -245,7 +245,7 @@ class ObstacleSet:
         return self._layout
 
     def objects(self):
-        """Every row of ``obstacle_layout()`` as an obstacle object, in row order (the numpy
+        """Every row of ``layout()`` as an obstacle object, in row order (the numpy
         tick's input; the compiled tick packs the copies without them). A point that did not
         move keeps its copy, so re-placing the forearm points re-builds theirs only."""
         layout = self.layout()
