@@ -45,6 +45,8 @@ def test_the_config_refuses_what_the_table_refuses_and_the_cross_field_rules():
         ControllerConfig(max_velocity=55.0).validate()
     with pytest.raises(ValueError, match="obstacle_budget must be in"):
         ControllerConfig(obstacle_budget=0).validate()
+    with pytest.raises(ValueError, match="default_goal must be a list of numbers"):
+        ControllerConfig(default_goal="123").validate()   # a string is iterable, not three numbers
     with pytest.raises(ValueError, match="influence_band must not exceed influence_radius"):
         ControllerConfig(influence_radius=0.2, influence_band=0.3).validate()
     with pytest.raises(ValueError, match="tool_point_offsets and tool_point_radii must have one length"):

@@ -53,6 +53,8 @@ class Parameter:
         if isinstance(self.default, bool):
             return bool(value) if type(value).__name__ in ("bool", "bool_") else value
         if isinstance(self.default, list):
+            if isinstance(value, str):
+                return value  # iterable, but not a list of numbers
             try:
                 return [float(v) for v in (value.reshape(-1) if hasattr(value, "reshape") else value)]
             except (TypeError, ValueError):
@@ -71,6 +73,8 @@ class Parameter:
             return None if isinstance(value, bool) else f"{self.name} must be true or false, got {value!r}"
         if isinstance(self.default, list):
             try:
+                if isinstance(value, str):
+                    raise TypeError(value)
                 values = [float(v) for v in value]
             except (TypeError, ValueError):
                 return f"{self.name} must be a list of numbers, got {value!r}"

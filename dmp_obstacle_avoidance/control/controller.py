@@ -75,8 +75,7 @@ class ReactiveController:
     @config.setter
     def config(self, config: ControllerConfig):
         self._config = config.validate()
-        self.obstacle_set.config = self._config
-        self.registry.timeout = self._config.obstacle_timeout
+        self.obstacle_set.set_config(self._config)
 
     def set_coupling_safety(self, safety):
         """Replace the coupling's safety filter (clamp, projection); the next tick uses it."""

@@ -73,6 +73,11 @@ class ObstacleSet:
         self.registry.upsert(key, obstacle, now, lifetime, signature)
         return None
 
+    def set_config(self, config: ControllerConfig):
+        """A new (validated) config: the next selection and layout use it."""
+        self.config = config
+        self.registry.timeout = config.obstacle_timeout
+
     @property
     def version(self) -> int:
         """Changes whenever the obstacle set does."""
