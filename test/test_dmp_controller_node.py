@@ -124,8 +124,9 @@ def test_ticks_at_the_configured_rate_and_publishes_every_tick(client, tmp_path,
         client.spin(5.0)
         ticks, elapsed = node_ticks(client) - before, time.monotonic() - started
         # a sanity bound on the node's own count (the rate itself is a bench figure: bench_controller.py,
-        # bench_loop.py); a busy machine gives the node less, never a tenth
-        assert ticks >= 0.25 * rate * elapsed, f"{ticks} ticks in {elapsed:.1f} s at {rate} Hz"
+        # bench_loop.py); a busy machine gives the node less (a fifth with two busy loops on one core),
+        # never a tenth
+        assert ticks >= 0.1 * rate * elapsed, f"{ticks} ticks in {elapsed:.1f} s at {rate} Hz"
         assert client.setpoints, "no setpoint received"
         assert float(client.status_value("rate_hz")) == rate
         assert client.status_value("backend") == "compiled"
@@ -207,9 +208,11 @@ def test_fuzzed_inputs_never_crash_or_break_limits(client, tmp_path):
         client.pub_ee.publish(old)
         ticks = node_ticks(client)
         client.spin(1.5)
+        # it kept ticking through the flood: the node's own count, from its status, grows by 100 (waited
+        # for, not timed: on a starved core the status this client has received lags the node)
+        client.wait(lambda: node_ticks(client) - ticks > 100)
         assert proc.poll() is None, "controller died"
         assert client.setpoints, "no setpoint received"
-        # it kept ticking through the flood (the node's own count; a sanity bound, not a rate)
         assert node_ticks(client) - ticks > 100, (ticks, node_ticks(client))
         for _, m in client.setpoints:
             p, v, a = position(m), velocity(m), acceleration(m)
@@ -309,8 +312,9 @@ def test_an_absurd_marker_is_refused_and_a_crowd_neither_slows_the_loop_nor_is_i
         client.goal(START)
         assert client.wait(lambda: client.status_value("movement") == "2", 10.0)
         assert client.wait(lambda: client.status_value("reason") == "goal reached", 30.0), client.status_value("reason")
-        # the node's own rate over that movement: a sanity bound here (the tick's cost is a bench row)
-        assert float(client.status_value("movement_rate_hz")) >= 0.5 * 500.0, client.status_value("movement_rate_hz")
+        # the node's own rate over that movement: a sanity bound here (the tick's cost with a crowd is a bench
+        # row, bench_controller.py controller_tick_crowd; two busy loops on one core leave the node about half)
+        assert float(client.status_value("movement_rate_hz")) >= 0.25 * 500.0, client.status_value("movement_rate_hz")
         assert np.linalg.norm(position(client.setpoints[-1][1]) - START) < 0.01
 
         client.goal(GOAL)  # its end is within reach of 50 of the crowd
@@ -321,6 +325,9 @@ def test_an_absurd_marker_is_refused_and_a_crowd_neither_slows_the_loop_nor_is_i
         ticks = node_ticks(client)
         client.setpoints.clear()
         client.spin(1.0)
+        # braking, it keeps ticking: its own count grows by 125 (waited for: on a starved core the status
+        # this client has received lags the node)
+        client.wait(lambda: node_ticks(client) - ticks >= 0.25 * 500.0, 10.0)
         assert node_ticks(client) - ticks >= 0.25 * 500.0, (ticks, node_ticks(client))
         braking = list(client.setpoints)
         assert braking and np.linalg.norm(velocity(braking[-1][1])) == 0.0  # braked to rest

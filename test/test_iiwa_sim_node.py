@@ -57,7 +57,10 @@ def test_streams_state_follows_setpoints_and_holds_when_client_dies(ros):
             # the simulated velocity reached the commanded 0.15 m/s (a busy machine may starve the
             # 500 Hz stream, so not at every instant: the command timeout brakes in between)
             speeds = [m.twist.twist.linear.y for t, m in odoms if t > odoms[-1][0] - 1.5]
-            assert any(abs(s - 0.15) < 0.03 for s in speeds) and max(speeds) < 0.3, speeds[::25]
+            # and never ran away: below the controller's speed limit (1 m/s). Only the idle machine keeps it near
+            # the command: this client's setpoints follow its wall clock, so a starved client's stream jumps
+            # ahead after a gap (0.58 m/s measured with two busy loops on one core) and the arm catches up
+            assert any(abs(s - 0.15) < 0.03 for s in speeds) and max(speeds) < 1.0, (max(speeds), speeds[::25])
         finally:
             os.killpg(client.pid, signal.SIGKILL)
             client.wait()
