@@ -8,11 +8,13 @@ PACKAGE = "dmp_obstacle_avoidance"
 ROOT = Path(__file__).resolve().parent.parent / PACKAGE
 
 #: folder -> layer; a module may import its own folder and lower layers only
-LAYERS = {"common": 0, "dmp": 1, "geometry": 1, "coupling": 2, "compiled": 3, "control": 4, "sim": 4,
-          "learning": 5, "ros": 5, "closed_loop": 5, "tools": 6}
+LAYERS = {"common": 0, "dmp": 1, "geometry": 1, "coupling": 2, "compiled": 3, "arm": 4, "control": 5, "sim": 5,
+          "learning": 6, "ros": 6, "closed_loop": 6, "tools": 7}
 #: third-party modules the core (below sim / ros / tools) must never import
-NOT_IN_CORE = ("rclpy", "pybullet", "pinocchio", "pin")
+NOT_IN_CORE = ("rclpy", "pybullet", "pinocchio", "pin", "coal")
 CORE = ("common", "dmp", "geometry", "coupling", "compiled", "control", "learning")
+#: the arm's kinematics and collision libraries, imported in ``arm/`` only (DESIGN.md 5c)
+ARM_ONLY = ("pinocchio", "pin", "coal")
 
 
 def module_name(path: Path) -> str:
@@ -121,6 +123,18 @@ def test_the_core_never_imports_ros_or_the_simulator():
         for imported, line in imports_of(path):
             target = imported[-1] if isinstance(imported, tuple) else imported
             if target.split(".")[0] in NOT_IN_CORE:
+                bad.append(f"{name}:{line} imports {target}")
+    assert not bad, "\n".join(bad)
+
+
+def test_pinocchio_and_coal_live_in_arm_only():
+    bad = []
+    for name, path in package_modules().items():
+        if folder_of(name) == "arm":
+            continue
+        for imported, line in imports_of(path):
+            target = imported[-1] if isinstance(imported, tuple) else imported
+            if target.split(".")[0] in ARM_ONLY:
                 bad.append(f"{name}:{line} imports {target}")
     assert not bad, "\n".join(bad)
 

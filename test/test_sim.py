@@ -7,7 +7,7 @@ import pytest
 
 from conftest import minimum_jerk
 from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere
-from dmp_obstacle_avoidance.sim.robot_model import ArmModel, iiwa_urdf_path
+from dmp_obstacle_avoidance.arm.kinematics import ArmModel, iiwa_urdf_path
 from dmp_obstacle_avoidance.sim.simulator import ArmSimulator, SimConfig
 
 
@@ -150,7 +150,7 @@ def test_clearance_equals_analytic_distance():
 
 def test_one_solve_ik_equals_the_explicit_pseudo_inverse(sim):
     """z + J^T (J J^T + l I)^-1 (v - J z) is J# v + (I - J# J) z, without forming J# or the projector."""
-    from dmp_obstacle_avoidance.sim.ik import damped_least_squares_step
+    from dmp_obstacle_avoidance.arm.ik import damped_least_squares_step
     rng = np.random.default_rng(4)
     arm = sim.arm
     for q in random_configurations(arm, 20, seed=3):

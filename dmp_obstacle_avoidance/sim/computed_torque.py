@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dmp_obstacle_avoidance.sim.robot_model import ArmModel
+from dmp_obstacle_avoidance.arm.kinematics import ArmModel
 
 
 class ComputedTorqueController:

@@ -13,8 +13,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
 import pybullet as pb
+
+from dmp_obstacle_avoidance.arm.kinematics import quaternion_xyzw, rotation_error, rotation_from_xyzw, yawed
 
 
 class ArmAtGoal(NamedTuple):
@@ -88,9 +89,9 @@ def arm_clearance_over_window(sim, scene) -> float:
     return best
 
 
-def yawed(rotation, yaw: float) -> list:
+def yawed_xyzw(rotation, yaw: float) -> list:
     """``rotation`` turned by ``yaw`` about its own z axis (the tool's axis), as (x, y, z, w)."""
-    return pin.Quaternion(rotation @ pin.exp3(np.array([0.0, 0.0, yaw]))).coeffs().tolist()
+    return quaternion_xyzw(yawed(rotation, yaw)).tolist()
 
 
 def arm_clearance_at_goal_any_posture(sim, scene, samples: int = 30, tolerance: float = 0.01,
@@ -117,12 +118,12 @@ def arm_clearance_at_goal_any_posture(sim, scene, samples: int = 30, tolerance: 
     for _ in range(samples):
         if best >= -tolerance:
             break
-        orientation = yawed(down, float(rng.uniform(-np.pi, np.pi)))
+        orientation = yawed_xyzw(down, float(rng.uniform(-np.pi, np.pi)))
         sim.place_at(goal, posture=rng.uniform(lower, upper), orientation=orientation)
         placement = sim.arm.forward(sim.ik.q_ref)
-        wanted = sim.ik.rotation_from_xyzw(orientation)
+        wanted = rotation_from_xyzw(orientation)
         if np.linalg.norm(sim.arm.ee_position(sim.ik.q_ref) - goal) > 0.002 \
-                or np.linalg.norm(pin.log3(wanted @ placement.rotation.T)) > 0.01:
+                or rotation_error(wanted, placement.rotation) > 0.01:
             continue
         best = max(best, arm_clearance_over_window(sim, scene))
     return ArmAtGoal(own, best)
@@ -136,7 +137,7 @@ def wrist_reach(sim) -> "WristReach":
     angle alone: ``sqrt(a^2 + b^2 + 2 a b cos q4)``."""
     arm = sim.arm
     q = sim.ik.q_ref.copy()
-    pin.forwardKinematics(arm.model, arm.data, q)
+    arm.forward(q)
     shoulder, elbow, wrist = (arm.data.oMi[j].translation.copy() for j in (2, 4, 6))
     a, b = float(np.linalg.norm(elbow - shoulder)), float(np.linalg.norm(wrist - elbow))
     bend = max(abs(float(arm.lower[3])), abs(float(arm.upper[3])))

@@ -8,7 +8,7 @@ import pybullet as pb
 import pybullet_data
 
 from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Obstacle, Sphere
-from dmp_obstacle_avoidance.sim.robot_model import END_EFFECTOR, iiwa_urdf_path
+from dmp_obstacle_avoidance.arm.kinematics import END_EFFECTOR, iiwa_urdf_path
 
 
 class PyBulletArm:

@@ -10,15 +10,14 @@ from dataclasses import dataclass, field
 from typing import Dict, Hashable, Optional
 
 import numpy as np
-import pinocchio as pin
-
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 from dmp_obstacle_avoidance.sim.computed_torque import ComputedTorqueController
-from dmp_obstacle_avoidance.sim.defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFFSET  # noqa: F401 (re-exported)
-from dmp_obstacle_avoidance.sim.ik import DifferentialIK, IKGains
-from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig, LinkRepulsion
+from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFFSET
+from dmp_obstacle_avoidance.arm.ik import IKGains
+from dmp_obstacle_avoidance.arm.link_avoidance import LinkAvoidanceConfig
+from dmp_obstacle_avoidance.arm.tracker import KinematicArm
 from dmp_obstacle_avoidance.sim.physics import PyBulletArm
-from dmp_obstacle_avoidance.sim.robot_model import ArmModel
+from dmp_obstacle_avoidance.arm.kinematics import ArmModel, quaternion_xyzw
 
 
 
@@ -59,9 +58,12 @@ class ArmSimulator:
         if self.world.joint_names != self.arm.joint_names:
             raise RuntimeError(f"joint order differs: PyBullet {self.world.joint_names} "
                                f"vs pinocchio {self.arm.joint_names}")
-        self.ik = DifferentialIK(self.arm, c.q_init, orientation=c.orientation, gains=c.ik)
+        # the IK layer (arm.tracker), in front of the computed-torque control
+        self.kinematic = KinematicArm(self.arm, c.q_init, orientation=c.orientation, gains=c.ik,
+                                      link_avoidance=c.link_avoidance)
+        self.ik, self.link_repulsion = self.kinematic.ik, self.kinematic.link_repulsion
+        self.ik.link_repulsion = None  # settling the orientation below ignores obstacles
         self.control = ComputedTorqueController(self.arm, c.kp, c.kd)
-        self.link_repulsion = LinkRepulsion(self.arm.model, self.arm.data, c.link_avoidance)
         self.t = 0.0
         self._command = None  # (position, velocity, stamp)
         self.limits = ()
@@ -82,7 +84,7 @@ class ArmSimulator:
         self.world.reset(q0, qd0)
         self.world.step(tau)
         _, qd1 = self.world.joint_state()
-        qdd = pin.aba(self.arm.model, self.arm.data, q0, qd0, tau)
+        qdd = self.arm.forward_dynamics(q0, qd0, tau)
         error = float(np.max(np.abs(qd1 - (qd0 + self.config.time_step * qdd))))
         self.world.reset(q0)
         if error > tolerance:
@@ -107,30 +109,11 @@ class ArmSimulator:
         another of the arm's redundant postures at the same target.
         ``orientation`` (x, y, z, w) is the tool's orientation for this placement
         instead of the configured one. Both are restored afterwards."""
-        target = np.asarray(position, float)
-        start = np.array(self.config.q_init if posture is None else posture, float)
-        rest, held = self.ik.q_rest, self.ik.rotation_target
-        if posture is not None:
-            self.ik.q_rest = start.copy()
-        if orientation is not None:
-            self.ik.rotation_target = self.ik.rotation_from_xyzw(orientation)
-        # from the configured start posture, so the redundant posture at a target never depends on the past
-        self.ik.reset(start)
-        self.link_repulsion.reset()
-        repulsion, self.ik.link_repulsion = self.ik.link_repulsion, None
-        for i in range(steps):
-            self.ik.step(target, np.zeros(3), self.config.time_step)
-            if i % 100 == 99 and float(np.abs(self.ik.qd_ref).max()) < 0.05 \
-                    and float(np.linalg.norm(self.arm.ee_position(self.ik.q_ref) - target)) < 2e-4:
-                break  # there: what still moves is the slow null-space posture pull
-        self.ik.link_repulsion = repulsion
-        self.ik.q_rest, self.ik.rotation_target = rest, held
-        self.ik.qd_ref[:] = 0.0
-        self.ik.qdd_ref[:] = 0.0
+        error = self.kinematic.place_at(position, self.config.time_step, steps, posture, orientation)
         self.world.reset(self.ik.q_ref)
         self._command = None
         self.holding = True
-        return float(np.linalg.norm(self.arm.ee_position(self.ik.q_ref) - target))
+        return error
 
     def close(self):
         self.world.close()
@@ -193,7 +176,7 @@ class ArmSimulator:
         placement, J = self.arm.placement_and_jacobian(q)  # one kinematics pass for pose and velocity
         position = placement.translation.copy()
         velocity = J[:3] @ qd
-        orientation = pin.Quaternion(placement.rotation).coeffs().copy()  # (x, y, z, w)
+        orientation = quaternion_xyzw(placement.rotation)
         return ArmState(self.t, q, qd, position, velocity, orientation, self.holding, tuple(self.limits))
 
     def clearance(self, max_distance: float = 2.0):

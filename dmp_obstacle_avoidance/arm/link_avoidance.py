@@ -11,8 +11,8 @@ obstacle's normal, as a speed along the end-effector task's null space
 (below); ``ik.damped_least_squares_step`` adds it there, so the end-effector
 path is unchanged.
 
-The links are capsules between joint origins (upper arm: shoulder to elbow;
-forearm: elbow to wrist) sampled at a few points; distances are the exact
+The links are the capsules fitted to the URDF's collision geometry
+(``arm.capsules``), sampled at a few points along their axes; distances are the exact
 analytic signed distances to the four obstacle shapes (``geometry.shapes``),
 so no PyBullet query sits in the 1 kHz IK. The push grows smoothly from zero
 at ``influence`` to ``max_speed`` at contact (Flacco et al.'s repulsive
@@ -36,31 +36,17 @@ below and beside the forearm it kept 0.3 mm where this keeps 39 mm.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Dict, Hashable, List, Sequence, Tuple
+from dataclasses import dataclass
+from typing import Dict, Hashable, List, Optional, Sequence, Tuple
 
 import numpy as np
 import pinocchio as pin
 
+from dmp_obstacle_avoidance.arm.capsules import LinkCapsule, link_capsules
 from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES, OB_WIDTH
 from dmp_obstacle_avoidance.compiled.packing import obstacle_row
 from dmp_obstacle_avoidance.compiled.segments import segment_clearances
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle, Sphere
-
-
-@dataclass
-class LinkCapsule:
-    """A capsule along the segment between two joint origins (pinocchio joint
-    ids), moving with ``body`` (the joint whose motion carries the segment)."""
-    name: str
-    start_joint: int
-    end_joint: int
-    body: int
-    radius: float
-
-
-#: Measured on the iiwa URDF's collision meshes (the links are 7-8 cm in radius, the elbow housing ~10 cm).
-IIWA_CAPSULES = (LinkCapsule("upper_arm", 2, 4, 3, 0.08), LinkCapsule("forearm", 4, 6, 5, 0.08))
 
 
 @dataclass
@@ -71,23 +57,25 @@ class LinkAvoidanceConfig:
     damping: float = 1e-3        # added to sum (n . J_p e)^2 of the null-space speed's least squares (m^2)
     samples: int = 7             # points per capsule
     every: int = 4               # IK steps per update (250 Hz at 1 kHz): a slow secondary task, held between
-    capsules: Sequence[LinkCapsule] = field(default_factory=lambda: list(IIWA_CAPSULES))
+    capsules: Optional[Sequence[LinkCapsule]] = None  # None: the URDF's, fitted (arm.capsules.link_capsules)
 
 
 class LinkRepulsion:
     """Joint velocities that move the links away from the obstacles (to be
     projected into the end-effector task's null space)."""
 
-    def __init__(self, model, data, config: LinkAvoidanceConfig = None):
-        self.model, self.data = model, data
+    def __init__(self, arm, config: LinkAvoidanceConfig = None):
+        self.arm = arm
+        self.model, self.data = arm.model, arm.data
         self.config = config or LinkAvoidanceConfig()
-        n = len(self.config.capsules)
+        self.capsules = list(self.config.capsules) if self.config.capsules is not None else link_capsules(arm)
+        n = len(self.capsules)
         self._starts, self._ends = np.zeros((n, 3)), np.zeros((n, 3))
-        self._radii = np.array([c.radius for c in self.config.capsules], float)
+        self._radii = np.array([c.radius for c in self.capsules], float)
         self.set_obstacles({})
         self.closest = np.inf         # the last computed link clearance (m), for status
         self.active = False
-        self._held = np.zeros(model.nq)
+        self._held = np.zeros(arm.nq)
         self._countdown = 0
         self._warm_up()
 
@@ -136,9 +124,8 @@ class LinkRepulsion:
         out[:] = 0.0
         self.active = False
         data = self.data
-        for k, capsule in enumerate(c.capsules):
-            self._starts[k] = data.oMi[capsule.start_joint].translation
-            self._ends[k] = data.oMi[capsule.end_joint].translation
+        for k, capsule in enumerate(self.capsules):
+            self._starts[k], self._ends[k] = capsule.world_segment(data.oMi[capsule.joint])
         self.closest = segment_clearances(self._starts, self._ends, self._radii, c.samples, self._kinds, self._rows,
                                           self._n, c.influence, self._points, self._normals, self._clearances)
         if self.closest >= c.influence:
@@ -149,15 +136,15 @@ class LinkRepulsion:
         # lacks (a forearm swept towards an obstacle by the reach is held back)
         null = np.linalg.svd(task_jacobian)[2][-1]
         gain, weight = 0.0, 0.0
-        for k, capsule in enumerate(c.capsules):
+        for k, capsule in enumerate(self.capsules):
             J = None
             for i in range(self._n):
                 d = self._clearances[k, i]
                 if d >= c.influence:
                     continue
                 if J is None:
-                    J = pin.getJointJacobian(self.model, data, capsule.body, pin.LOCAL_WORLD_ALIGNED)
-                    origin = data.oMi[capsule.body].translation
+                    J = pin.getJointJacobian(self.model, data, capsule.joint, pin.LOCAL_WORLD_ALIGNED)
+                    origin = data.oMi[capsule.joint].translation
                 u = min(1.0, 1.0 - d / c.influence)
                 n = self._normals[k, i]
                 Jp = J[:3] - _skew(self._points[k, i] - origin) @ J[3:]
@@ -177,9 +164,7 @@ def _skew(v) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def capsule_segments(model, data, q, capsules: Sequence[LinkCapsule] = IIWA_CAPSULES) -> List[Tuple[str, np.ndarray,
-                                                                                                   np.ndarray]]:
+def capsule_segments(arm, q, capsules: Sequence[LinkCapsule]) -> List[Tuple[str, np.ndarray, np.ndarray]]:
     """``(name, start, end)`` of each capsule's axis at ``q`` (for tests and plots)."""
-    pin.forwardKinematics(model, data, q)
-    return [(c.name, data.oMi[c.start_joint].translation.copy(), data.oMi[c.end_joint].translation.copy())
-            for c in capsules]
+    pin.forwardKinematics(arm.model, arm.data, q)
+    return [(c.name, *c.world_segment(arm.data.oMi[c.joint])) for c in capsules]

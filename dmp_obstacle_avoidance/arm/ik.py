@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from dmp_obstacle_avoidance.sim.robot_model import ArmModel
+from dmp_obstacle_avoidance.arm.kinematics import ArmModel, rotation_from_xyzw
 
 
 @dataclass
@@ -40,18 +40,13 @@ class DifferentialIK:
         self.q_rest = self.q_ref.copy() if q_rest is None else np.array(q_rest, float)
         placement = arm.forward(self.q_ref)
         self.rotation_target = placement.rotation.copy() if orientation is None \
-            else self.rotation_from_xyzw(orientation)
+            else rotation_from_xyzw(orientation)
         self._twist = np.zeros(6)
         self._secondary = np.zeros(arm.nq)
         self.link_repulsion = None      # link_avoidance.LinkRepulsion: the links' null-space obstacle avoidance
         self._inverse_vmax = 1.0 / (self.gains.velocity_scale * arm.velocity_limit)
         self._lower = arm.lower + self.gains.limit_margin
         self._upper = arm.upper - self.gains.limit_margin
-
-    @staticmethod
-    def rotation_from_xyzw(quat):
-        x, y, z, w = np.asarray(quat, float) / np.linalg.norm(quat)
-        return pin.Quaternion(w, x, y, z).toRotationMatrix()
 
     def reset(self, q):
         self.q_ref = np.array(q, float)

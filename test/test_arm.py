@@ -1,0 +1,193 @@
+"""The arm layer without the simulator: the URDF's collision geometry as capsules (bounded
+against the meshes with coal), the measured arm's maps and link rows, the IK on its own, and
+an arm other than the iiwa (a 6-joint chain generated here)."""
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from dmp_obstacle_avoidance.arm.capsules import capsules_over_reach, link_capsules, link_points, points_outside
+from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q, FLANGE_TOOL_OFFSET
+from dmp_obstacle_avoidance.arm.kinematics import ArmModel
+from dmp_obstacle_avoidance.arm.measured_arm import MAP_DAMPING, MeasuredArm, measured_arm
+from dmp_obstacle_avoidance.arm.tracker import KinematicArm
+from dmp_obstacle_avoidance.common.barrier_constants import LINK_REACH, LR_CAPSULE, LR_MAP, LR_POINT
+from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES
+from dmp_obstacle_avoidance.compiled.packing import obstacle_row
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.controller import ReactiveController
+from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere
+
+
+@pytest.fixture(scope="module")
+def iiwa():
+    return ArmModel(tool_offset=FLANGE_TOOL_OFFSET)
+
+
+def six_joint_urdf() -> str:
+    """A 6-joint arm (yaw, pitch, pitch, roll, pitch, roll) with cylinder and box links."""
+    links, joints = [], []
+    axes = ("0 0 1", "0 1 0", "0 1 0", "0 0 1", "0 1 0", "0 0 1")
+    lengths = (0.15, 0.35, 0.30, 0.10, 0.10, 0.06)
+    for i in range(7):
+        geometry = '<box size="0.12 0.12 0.1"/>' if i == 0 else \
+            f'<cylinder radius="0.04" length="{lengths[i - 1]}"/>'
+        offset = 0.05 if i == 0 else lengths[i - 1] / 2
+        links.append(f'<link name="l{i}"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" '
+                     f'ixy="0" ixz="0" iyz="0"/></inertial><collision><origin xyz="0 0 {offset}"/>'
+                     f'<geometry>{geometry}</geometry></collision></link>')
+    for i in range(6):
+        z = 0.1 if i == 0 else lengths[i - 1]
+        joints.append(f'<joint name="j{i + 1}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+                      f'<origin xyz="0 0 {z}"/><axis xyz="{axes[i]}"/>'
+                      f'<limit lower="-2.9" upper="2.9" effort="100" velocity="2"/></joint>')
+    return f'<robot name="six">{"".join(links)}{"".join(joints)}</robot>'
+
+
+def test_the_capsules_hold_every_vertex_of_the_iiwa_meshes_and_over_reach_by_at_most_5_cm(iiwa):
+    capsules = link_capsules(iiwa)
+    assert sorted({c.joint for c in capsules}) == list(range(1, 8))  # every moving link, not the base
+    for joint in range(1, 8):
+        mine = [c for c in capsules if c.joint == joint]
+        points = link_points(iiwa, joint)
+        assert points_outside(mine, points) < 1e-9, joint
+        assert capsules_over_reach(mine, points) < 0.05, joint  # measured 2.6-4.5 cm
+
+
+def test_capsule_distances_bound_coal_mesh_distances(iiwa):
+    """Spheres round each link, distances to the link's collision mesh by coal (on the mesh's BVH)
+    against the capsules' analytic distance: never larger (a clear capsule proves a clear link).
+    How much smaller, per link (measured: median 0.9-2.1 cm, p90 1.8-4.0 cm; the worst, 11 cm,
+    in the hollows of the shoulder and elbow housings, which a capsule fills): median <= 2.5 cm,
+    p90 <= 4.5 cm, and for the wrist and flange (links 6, 7), which pass closest to obstacles
+    the tool avoids, at most 3.5 cm anywhere."""
+    geometry = pin.buildGeomFromUrdfString(iiwa.model, iiwa.urdf_xml, pin.COLLISION, package_dirs=iiwa.package_dirs)
+    capsules = link_capsules(iiwa)
+    rng = np.random.default_rng(2)
+    request = coal.DistanceRequest()
+    compared = 0
+    for ob in geometry.geometryObjects:
+        if ob.parentJoint == 0:
+            continue
+        mine = [c for c in capsules if c.joint == ob.parentJoint]
+        mesh_pose = coal.Transform3s(ob.placement.rotation, ob.placement.translation)
+        errors = []
+        for _ in range(200):
+            radius = float(rng.uniform(0.02, 0.08))
+            center = rng.normal(0.0, 0.2, 3) + np.array([0.0, 0.0, 0.1])
+            result = coal.DistanceResult()
+            mesh = float(coal.distance(ob.geometry, mesh_pose, coal.Sphere(radius), coal.Transform3s(np.eye(3), center),
+                                       request, result))
+            if mesh <= 0.0 or mesh > 0.2:
+                continue  # coal's mesh distance is a lower bound on contact only; far spheres say little
+            capsule = min(_capsule_distance(c, center) - radius for c in mine)
+            assert capsule <= mesh + 1e-6, (ob.name, center, capsule, mesh)
+            errors.append(mesh - capsule)
+        compared += len(errors)
+        assert np.median(errors) <= 0.025 and np.percentile(errors, 90) <= 0.045, ob.name
+        if ob.parentJoint >= 6:
+            assert max(errors) <= 0.035, ob.name
+    assert compared > 500
+
+
+def _capsule_distance(capsule, point) -> float:
+    a, b = np.asarray(capsule.start), np.asarray(capsule.end)
+    axis = b - a
+    s = np.clip((point - a) @ axis / max(axis @ axis, 1e-18), 0.0, 1.0)
+    return float(np.linalg.norm(point - a - s * axis)) - capsule.radius
+
+
+def test_the_maps_predict_each_links_motion_for_a_commanded_translation(iiwa):
+    """``M`` at each capsule's ends against the motion of the ends when the joints move by the
+    IK's pseudo-inverse of a small end-effector translation (orientation held)."""
+    arm = MeasuredArm(iiwa)
+    q = np.array(DEFAULT_Q) + 0.1
+    arm.update(q)
+    starts, ends, maps_start, maps_end = arm.starts.copy(), arm.ends.copy(), arm.maps_start.copy(), \
+        arm.maps_end.copy()
+    _, J = iiwa.placement_and_jacobian(q)
+    v = np.array([0.01, -0.02, 0.015])
+    qd = J.T @ np.linalg.solve(J @ J.T + MAP_DAMPING * np.eye(6), np.concatenate([v, np.zeros(3)]))
+    eps = 1e-4
+    arm.update(q + eps * qd)
+    np.testing.assert_allclose((arm.starts - starts) / eps, np.einsum("kij,j->ki", maps_start, v), atol=1e-4)
+    np.testing.assert_allclose((arm.ends - ends) / eps, np.einsum("kij,j->ki", maps_end, v), atol=1e-4)
+    # the flange's link moves with the end effector: its map is nearly the identity
+    np.testing.assert_allclose(maps_end[-1], np.eye(3), atol=0.05)
+
+
+def test_joint_states_are_refused_when_they_are_not_this_arms(iiwa):
+    arm = MeasuredArm(iiwa)
+    names = list(iiwa.joint_names)
+    q = list(DEFAULT_Q)
+    assert arm.joint_positions(names, q)[1] is None
+    shuffled = arm.joint_positions(names[::-1], q[::-1])  # by name, in any order
+    np.testing.assert_array_equal(shuffled[0], q)
+    for bad_names, bad_q, words in ((names[:-1], q[:-1], "missing"), (["x"] + names[1:], q, "missing"),
+                                    (names, q[:-1], "positions"), (names + names[:1], q + q[:1], "twice"),
+                                    (names, [np.nan] + q[1:], "finite"), (names, [5.0] + q[1:], "limits")):
+        result, reason = arm.joint_positions(bad_names, bad_q)
+        assert result is None and words in reason, (bad_names, reason)
+
+
+def test_the_ik_runs_on_its_own_and_keeps_the_links_clear_in_its_null_space(iiwa):
+    """``KinematicArm`` without any simulator: it tracks a setpoint, and with a sphere beside the
+    elbow its null space swivels the elbow away while the end effector holds."""
+    kinematic = KinematicArm(iiwa)
+    target = np.array([0.55, 0.0, 0.45])
+    assert kinematic.place_at(target) < 1e-3
+    iiwa.forward(kinematic.q)
+    elbow = iiwa.data.oMi[4].translation.copy()
+    sphere = Sphere(elbow + np.array([0.0, 0.1, 0.0]), 0.05)
+    before = float(sphere.signed_distance(elbow))
+    kinematic.set_obstacles({"s": sphere})
+    for _ in range(1500):
+        kinematic.step(target, np.zeros(3), 0.001)
+    iiwa.forward(kinematic.q)
+    assert float(sphere.signed_distance(iiwa.data.oMi[4].translation)) > before + 0.02
+    assert np.linalg.norm(iiwa.ee_position(kinematic.q) - target) < 2e-3
+
+
+def test_a_six_joint_arm_from_a_generated_urdf_gets_its_kinematics_and_link_rows():
+    """Any serial chain pinocchio loads: its links become capsules (cylinders exactly), its maps
+    are the identity at the end effector (a 6-joint arm has no null space), and an obstacle by its
+    second link gives that link rows in the controller's tick."""
+    xml = six_joint_urdf()
+    arm = measured_arm(robot_description=xml, end_effector="l6", tool_offset=(0.0, 0.0, 0.06))
+    assert arm.joint_names == [f"j{i}" for i in range(1, 7)]
+    assert len(arm.capsules) == 6 and all(c.radius == pytest.approx(0.04) for c in arm.capsules)
+    q = np.array([0.3, 0.6, 0.9, 0.2, 0.7, 0.1])
+    arm.update(q)
+    _, J = arm.arm.placement_and_jacobian(q)
+    assert np.linalg.matrix_rank(J) == 6
+    # the tool point is on the last capsule's axis end: there the map is the identity
+    np.testing.assert_allclose(arm.maps_end[-1], np.eye(3), atol=2e-2)
+    middle = 0.5 * (arm.starts[1] + arm.ends[1])
+    box = Box(middle + np.array([0.0, 0.12, 0.0]), [0.06, 0.06, 0.06])
+    rows = arm.witness_rows(np.array([KIND_CODES["box"]]), np.array([obstacle_row(box)]), 1, LINK_REACH)
+    assert 1 in rows[:, LR_CAPSULE].astype(int)
+    second = rows[rows[:, LR_CAPSULE] == 1][0]
+    along = [arm.starts[1] + u * (arm.ends[1] - arm.starts[1]) for u in np.linspace(0.0, 1.0, 2001)]
+    nearest = min(float(box.signed_distance(p)) for p in along)  # the witness is the axis point nearest the box
+    assert float(box.signed_distance(second[LR_POINT:LR_POINT + 3])) == pytest.approx(nearest, abs=1e-5)
+    assert np.any(second[LR_MAP:LR_MAP + 9] != 0.0)
+    controller = ReactiveController(config=ControllerConfig(robot_description=xml, end_effector_frame="l6",
+                                                            tool_offset=[0.0, 0.0, 0.06]))
+    ee = arm.ee_position
+    assert controller.update_joint_state(arm.joint_names, q, 0.0) is None
+    controller.update_measurement(ee, np.zeros(3), 0.0)
+    controller.upsert_obstacle("box", box, 0.0)
+    controller.set_goal(ee + np.array([0.0, 0.05, 0.0]))
+    for i in range(1, 50):
+        sp = controller.tick(i * 1e-3, 1e-3)
+        controller.update_measurement(sp.position, sp.velocity, i * 1e-3)
+        controller.update_joint_state(arm.joint_names, q, i * 1e-3)
+    assert controller.arm_status == "measured" and len(controller.current_link_rows()) >= 1
+    assert np.all(np.isfinite(sp.position))
+
+
+def test_a_urdf_that_does_not_load_is_a_config_error():
+    with pytest.raises(ValueError, match="robot_description"):
+        ReactiveController(config=ControllerConfig(robot_description="<robot name='broken'><link"))
+    with pytest.raises(ValueError, match="no frame"):
+        ReactiveController(config=ControllerConfig(end_effector_frame="nowhere"))
