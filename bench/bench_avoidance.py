@@ -87,7 +87,7 @@ from _common import emit
 
 from dmp_obstacle_avoidance.closed_loop.bounds import PointBounds, arm_model_clearance_at_goal, point_bounds
 
-from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+from dmp_obstacle_avoidance.control.config import POINT_ONLY
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import SHAPES, TUNING_SEED, clearance_along, random_scenes
@@ -130,7 +130,7 @@ def configurations():
     off = ControllerConfig(barrier=False)
     return choice.dmp, {
         "shipped default controller": (choice.coupling, ControllerConfig()),
-        "shipped, controlled point only": (choice.coupling, ControllerConfig(**ARM_POINTS_OFF)),
+        "shipped, controlled point only": (choice.coupling, ControllerConfig(**POINT_ONLY)),
         "learnt alone": (learnt, off),
         "hand-tuned alone": (CouplingParameters().hand_tuned(), off),
         "barrier alone": (CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)), ControllerConfig()),
@@ -185,7 +185,7 @@ def _init_sim():
     choice = build_coupling()
     on = defaults(IIWA_SIM)
     off = dict(on, link_avoidance=False)
-    point = ControllerConfig(**ARM_POINTS_OFF)
+    point = ControllerConfig(**POINT_ONLY)
     _STATE["dmp"], _STATE["coupling"] = choice.dmp, choice.coupling
     _STATE["sim"] = {SIM_CONFIGS[0]: (ClosedLoop(sim_config(on)), ControllerConfig()),
                      SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point),

@@ -35,15 +35,15 @@ def closed_loop(scenarios=("sphere_mid_motion", "box", "cylinder_around", "movin
     """``dmp-oa simulate``'s loop (controller + simulator cores, simulated time), one scene at a
     time: simulated seconds per wall second, with whole-arm avoidance on and off."""
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
-    from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+    from dmp_obstacle_avoidance.control.config import POINT_ONLY
     from dmp_obstacle_avoidance.control.config import ControllerConfig
     from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
     from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
-    from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig
+    from dmp_obstacle_avoidance.arm.link_avoidance import LinkAvoidanceConfig
     from dmp_obstacle_avoidance.sim.simulator import SimConfig
     choice = build_coupling()
     scenes = [load_scene(scenario_path(name)) for name in scenarios]
-    point_only = ControllerConfig(**ARM_POINTS_OFF)
+    point_only = ControllerConfig(**POINT_ONLY)
     for label, sim_config, config in (("whole arm", SimConfig(), ControllerConfig()),
                                       ("point only", SimConfig(link_avoidance=LinkAvoidanceConfig(enabled=False)),
                                        point_only)):

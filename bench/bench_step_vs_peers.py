@@ -5,6 +5,9 @@
   setpoint limits -- what the 1 kHz node does per tick: the compiled kernel
   (the default backend), and the numpy reference for comparison; also with the
   hand-tuned eq. 5.1b term.
+* ours, ``controller_tick_learnt_arm_rows``: the same with the measured iiwa (joint states at
+  250 Hz, their update included in the ticks they fall on) and the spheres beside its forearm,
+  so that every tick has the links' barrier rows.
 * ours, ``dmp_step_pastor``: DMP.step with the Pastor steering term (eq. 4.1f),
   the same work as the peers do.
 * movement_primitives 0.9.1: ``DMP.step`` with ``CouplingTermObstacleAvoidance3D``
@@ -51,6 +54,38 @@ def ours_controller(n, coupling="learnt", backend="compiled"):
         c.upsert_obstacle(i, Sphere(centre, 0.04), 0.0)
     c.set_goal(GOAL)
     return ticker(c, DT)
+
+
+def ours_controller_arm(n, joint_state_every=4):
+    """The shipped controller with the measured iiwa: joint states at the default posture every
+    ``joint_state_every`` ticks (250 Hz at 1 kHz, as the simulator publishes them), ``n`` spheres
+    beside the forearm and the wrist, so that the links' rows are in every tick. The joint-state
+    update (one pinocchio pass, the maps, the witness points) is part of the ticks it falls on."""
+    from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q
+    dmp, model = build_coupling()[:2]
+    c = ReactiveController(dmp=dmp, coupling=model, config=ControllerConfig(movement_duration=1000.0))
+    assert c.warm_up() == "compiled"
+    arm = c.measured_arm
+    names, q = arm.joint_names, list(DEFAULT_Q)
+    c.update_joint_state(names, q, 0.0)
+    ee = arm.ee_position.copy()
+    c.update_measurement(ee, None, 0.0)
+    forearm = 0.5 * (arm.starts[8] + arm.ends[8])
+    for i in range(n):
+        c.upsert_obstacle(i, Sphere(forearm + np.array([0.0, 0.13 + 0.02 * i, 0.0]), 0.04), 0.0)
+    c.set_goal(ee + np.array([0.0, -0.3, 0.0]))
+    clock = {"t": 0.0, "i": 0}
+
+    def tick():
+        clock["t"] += DT
+        clock["i"] += 1
+        if clock["i"] % joint_state_every == 0:
+            c.update_joint_state(names, q, clock["t"])
+        sp = c.tick(clock["t"], DT)
+        c.update_measurement(sp.position, sp.velocity, clock["t"])
+    tick()
+    assert len(c.current_link_rows()) >= n, "no link rows: the bench would not measure them"
+    return tick
 
 
 def ours_pastor(n):
@@ -128,6 +163,7 @@ def main():
     for n in (1, 10):
         results = {"ours_controller_tick_learnt": stats(time_call(ours_controller(n), REPEATS)),
                    "ours_controller_tick_hand_tuned": stats(time_call(ours_controller(n, "hand_tuned"), REPEATS)),
+                   "ours_controller_tick_learnt_arm_rows": stats(time_call(ours_controller_arm(n), REPEATS)),
                    "ours_controller_tick_learnt_numpy_reference":
                        stats(time_call(ours_controller(n, backend="numpy"), REPEATS)),
                    "ours_dmp_step_pastor": stats(time_call(ours_pastor(n), REPEATS))}
@@ -150,7 +186,7 @@ def main():
                      peer_over_ours=round(p["median_us"] / s["median_us"], 2))
     # the headline figures (ours against the cython peer), from the medians of this run
     cython = medians.get(("movement_primitives_euler_cython", 1))
-    for kind in ("learnt", "hand_tuned"):
+    for kind in ("learnt", "hand_tuned", "learnt_arm_rows"):
         one, ten = medians[(f"ours_controller_tick_{kind}", 1)], medians[(f"ours_controller_tick_{kind}", 10)]
         emit("step_acceptance", coupling=kind, ours_1_obstacle_us=one, ours_10_obstacles_us=ten,
              ten_over_one=round(ten / one, 2), ten_over_one_target=3.0,

@@ -36,20 +36,18 @@ dmp_controller:
     obstacle_timeout: 0.0                   # s, [0, 3600], live
     retarget_radius: 0.1                    # m, [0, 10], live
     obstacle_inflation: 0.04                # m, [0, 0.5], live
-    tool_point_offsets: [0.02, 0.04, 0.06, 0.08, 0.1]# m, [-1, 1], live
-    tool_point_radii: [0.045, 0.055, 0.063, 0.065, 0.07]# m, [0, 0.5], live
+    arm_rows: true                          # live
+    urdf_path: ""                           # restart-only
+    robot_description: ""                   # restart-only
+    end_effector_frame: lbr_iiwa_link_7     # restart-only
+    tool_offset: [0.0, 0.0, 0.05]           # m, [-2, 2], restart-only
+    joint_state_timeout: 0.1                # s, [0.001, 10], live
+    require_joint_states: false             # live
+    tool_point_offsets: []                  # m, [-1, 1], live
+    tool_point_radii: []                    # m, [0, 0.5], live
     tool_axis: [0.0, 0.0, -1.0]             # [-1, 1], live
     tool_orientation: [0.0, 1.0, 0.0, 0.0]  # [-1, 1], live
     tool_points_coupling: false             # live
-    forearm_point_offsets: [0.0, 0.16]      # m, [0, 1], live
-    forearm_point_radii: [0.07, 0.07]       # m, [0, 0.5], live
-    housing_point_offsets: [-0.02, 0.03, 0.08]# m, [-1, 1], live
-    housing_point_radii: [0.055, 0.055, 0.055]# m, [0, 0.5], live
-    housing_sideways: 0.045                 # m, [-1, 1], live
-    wrist_offset: 0.13                      # m, [0, 1], live
-    shoulder: [0.0, 0.0, 0.36]              # m, [-5, 5], live
-    upper_arm_length: 0.42                  # m, [0, 2], live
-    forearm_length: 0.4                     # m, [0, 2], live
     influence_radius: 0.4                   # m, [0, 10], live
     influence_band: 0.1                     # m, [0.001, 10], live
     obstacle_budget: 16                     # [1, 1000], live

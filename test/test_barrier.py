@@ -8,7 +8,7 @@ import pytest
 
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.control.barrier import curvature_term
-from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+from dmp_obstacle_avoidance.control.config import POINT_ONLY
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
@@ -124,7 +124,7 @@ def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
     free = rollout_scene(Scene(start, goal, 1.5, []), ZERO, config=ControllerConfig(backend=backend))
     deviation = {}
     for exact in (True, False):
-        config = ControllerConfig(backend=backend, tool_points_coupling=not exact, **ARM_POINTS_OFF)
+        config = ControllerConfig(backend=backend, tool_points_coupling=not exact, **POINT_ONLY)
         run = rollout_scene(scene, ZERO, config=config)
         # how far the path strays from the free one, whatever the timing (barrier_slowdown changes it)
         deviation[exact] = float(np.linalg.norm(run.y[:, None] - free.y[None, ::5], axis=2).min(axis=1).max())
@@ -177,7 +177,7 @@ def test_with_the_curvature_term_the_point_follows_a_sphere_round(backend):
     start, goal = np.array([0.5, -0.3, 0.45]), np.array([0.5, 0.3, 0.45])
     sphere = Sphere([0.5, 0.0, 0.45], 0.06)
     scene = Scene(start, goal, 1.5, [TimedObstacle(sphere, 0.0)])
-    config = ControllerConfig(backend=backend, barrier_slowdown=1.0, **ARM_POINTS_OFF)
+    config = ControllerConfig(backend=backend, barrier_slowdown=1.0, **POINT_ONLY)
     kept, far = sphere.radius + config.obstacle_inflation + config.barrier_margin, 0.3
     shortest = 2.0 * np.sqrt(far ** 2 - kept ** 2) + kept * (np.pi - 2.0 * np.arccos(kept / far))
     overhead, closest = {}, {}
@@ -190,12 +190,11 @@ def test_with_the_curvature_term_the_point_follows_a_sphere_round(backend):
     assert overhead[False] > 0.08 and closest[False] > 0.07, (overhead, closest)
 
 
-def test_the_curvature_term_is_kept_for_the_points_that_move_with_the_controlled_point():
+def test_the_curvature_term_is_kept_for_the_controlled_point_and_the_tool_points():
     """The curvature term takes the point's velocity to be the controlled point's. That holds for
-    the controlled point and the tool points (fixed offsets along the held tool axis), whose
-    barrier copies come first and get the term, not for the forearm and housing points, whose
-    offsets turn with the arm."""
-    config = ControllerConfig()
+    the controlled point and the tool points (fixed offsets along the held tool axis): their
+    barrier copies all get the term."""
+    config = ControllerConfig(tool_point_offsets=[0.02, 0.06], tool_point_radii=[0.045, 0.06])
     c = ReactiveController(config=config)
     c.update_measurement([0.5, -0.3, 0.5], None, 0.0)
     c.tick(0.001, 0.001)
@@ -203,12 +202,9 @@ def test_the_curvature_term_is_kept_for_the_points_that_move_with_the_controlled
         c.upsert_obstacle(("a", k), Sphere([x, 0.0, 0.5], 0.05), 0.0)
     layout = c.obstacle_layout()
     barrier = c.obstacles()[layout.barrier_first:]
-    tool, arm = len(config.tool_point_offsets), len(config.forearm_point_offsets + config.housing_point_offsets)
-    assert layout.curvature_rows == 2 * (1 + tool) and len(barrier) == 2 * (1 + tool + arm)
+    assert layout.curvature_rows == 2 * 3 and len(barrier) == 2 * 3
     tool_radii = sorted(r - config.barrier_margin for r in config.tool_point_radii) * 2
-    assert sorted(ob.rounding for ob in barrier[2:layout.curvature_rows]) == sorted(tool_radii)
-    arm_radii = sorted(r - config.barrier_margin for r in config.forearm_point_radii + config.housing_point_radii) * 2
-    assert sorted(ob.rounding for ob in barrier[layout.curvature_rows:]) == sorted(arm_radii)
+    assert sorted(ob.rounding for ob in barrier[2:]) == sorted(tool_radii)
 
 
 @pytest.mark.parametrize("backend", ["numpy", "compiled"])
@@ -222,7 +218,7 @@ def test_the_barrier_slows_the_dmp_down_and_the_release_is_gentle(backend):
     barrier's correction: in between."""
     start, goal = np.array([0.5, -0.3, 0.45]), np.array([0.5, 0.3, 0.45])
     scene = Scene(start, goal, 1.5, [TimedObstacle(Sphere([0.5, 0.0, 0.45], 0.06), 0.0)])
-    config = ControllerConfig(backend=backend, **ARM_POINTS_OFF)
+    config = ControllerConfig(backend=backend, **POINT_ONLY)
     assert config.barrier_slowdown == 1.0 and config.barrier_slowdown_correction == 0.0
     runs = {slowdown: rollout_scene(scene, ZERO, config=dataclasses.replace(config, barrier_slowdown=slowdown))
             for slowdown in (1.0, 2.0)}

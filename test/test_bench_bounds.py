@@ -9,7 +9,7 @@ import pytest
 from dmp_obstacle_avoidance.closed_loop.bounds import (acceleration_lower_bound, arm_model_clearance_at_goal,
                                                        ball_detour, inscribed_radius, overhead_bound_from_appearance,
                                                        shortest_path_bound)
-from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+from dmp_obstacle_avoidance.control.config import POINT_ONLY
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.random_scenes import RandomScene
 from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle
@@ -107,14 +107,15 @@ def test_the_acceleration_bound_is_the_braking_deceleration_head_on():
 
 def test_a_goal_is_blocked_for_the_arm_model_when_a_tool_point_there_would_be_inside_the_obstacle():
     """A 3 cm sphere 10 cm above a flange-down goal: the inflated tool (4.5 cm) is clear of it at the
-    goal, the tool points up its axis are not, so the shipped controller's barrier stops short of
-    that goal; with the controlled point alone, or the sphere 12 cm beside the goal, it is free."""
+    goal, the flange and wrist above it (links 7 and 6, the arm the IK puts there) are not, so the
+    shipped controller's barrier stops short of that goal; with the controlled point alone, or the
+    sphere 12 cm beside the goal, it is free."""
     goal = np.array([0.55, 0.0, 0.45])
     times = np.linspace(0.0, 3.0, 4)
     above = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.0, 0.0, 0.10], 0.03), 0.0)])
     beside = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.12, 0.0, 0.0], 0.03), 0.0)])
     assert arm_model_clearance_at_goal(above, times) < -0.02
-    assert arm_model_clearance_at_goal(above, times, ControllerConfig(**ARM_POINTS_OFF)) == \
+    assert arm_model_clearance_at_goal(above, times, ControllerConfig(**POINT_ONLY)) == \
         pytest.approx(0.10 - 0.03 - 0.04 - 0.005, abs=1e-3)
     assert arm_model_clearance_at_goal(beside, times) > 0.02
     moving = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.12, 0.0, 0.10], 0.03,

@@ -1,13 +1,14 @@
 """Whole-arm avoidance through the closed loop (controller and arm simulator
-cores, PyBullet physics, no ROS): the tool points, the links' null-space
-avoidance, joint limits, and ``dmp-oa simulate``."""
+cores, PyBullet physics, no ROS): the controller's link rows from the measured
+arm, the tool points, the links' null-space avoidance, joint limits, and
+``dmp-oa simulate``."""
 import csv
 
 import numpy as np
 import pytest
 
 from dmp_obstacle_avoidance.closed_loop.simulation import CSV_COLUMNS, ClosedLoop
-from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+from dmp_obstacle_avoidance.control.config import POINT_ONLY
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.random_scenes import clearance_along, random_scenes
@@ -15,12 +16,18 @@ from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel
 from dmp_obstacle_avoidance.geometry.scenes import Scene, TimedObstacle, load_scene, scenario_path
 from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Sphere
-from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig, capsule_segments
+from dmp_obstacle_avoidance.arm.link_avoidance import LinkAvoidanceConfig
 from dmp_obstacle_avoidance.sim.simulator import SimConfig
 
-#: no coupling: what avoids is the barrier (on the tool points) and the IK's link avoidance
+#: no coupling: what avoids is the barrier (the controlled point's and the links' rows) and the IK's link avoidance
 NO_COUPLING = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
 START, GOAL = np.array([0.55, -0.25, 0.45]), np.array([0.55, 0.25, 0.45])
+
+
+def elbow_and_wrist(arm, q):
+    """The elbow (joint 4) and the wrist (joint 6) of the iiwa at ``q``."""
+    arm.forward(q)
+    return arm.data.oMi[4].translation.copy(), arm.data.oMi[6].translation.copy()
 
 
 @pytest.fixture(scope="module")
@@ -32,13 +39,13 @@ def loop():
 def test_tall_cylinder_beside_the_wrist_path_is_avoided(loop):
     """A vertical cylinder 4 cm beside the end-effector path (the point with its 4 cm inflation
     just passes) towers over the wrist: the controlled point alone lets link 6 touch it; the
-    tool points keep the whole arm clear and still reach the goal."""
+    links' rows keep the whole arm clear and still reach the goal."""
     tall = Cylinder([0.62, 0.0, 0.6], 0.03, 0.3)
     scene = Scene(START, GOAL, 2.0, [TimedObstacle(tall, 0.0)], name="tall_cylinder")
     free = loop.run(Scene(START, GOAL, 2.0, [], name="free"), NO_COUPLING)
     assert clearance_along(scene.obstacles[0], free.t, free.y).min() > 0.035  # the point's own path is clear
-    point_only = loop.run(scene, NO_COUPLING, config=ControllerConfig(**ARM_POINTS_OFF))
-    assert point_only.contact, "without the tool points the wrist should touch the cylinder"
+    point_only = loop.run(scene, NO_COUPLING, config=ControllerConfig(**POINT_ONLY))
+    assert point_only.contact, "without the links' rows the wrist should touch the cylinder"
     assert point_only.closest_link in ("lbr_iiwa_link_6", "lbr_iiwa_link_7")
     whole = loop.run(scene, NO_COUPLING)
     assert whole.success, (whole.min_clearance, whole.closest_link, whole.goal_error)
@@ -53,14 +60,14 @@ def test_the_null_space_moves_the_elbow_away_with_the_end_effector_still():
     scene_free = Scene(start, start + [0.0, 0.0005, 0.0], 1.0, [], name="hold")
     with ClosedLoop() as closed:
         held = closed.run(scene_free, NO_COUPLING, settle=1.0)
-        _, elbow, wrist = capsule_segments(closed.simulator.arm.model, closed.simulator.arm.data, held.q[-1])[1]
+        elbow, wrist = elbow_and_wrist(closed.simulator.arm, held.q[-1])
     near_elbow = wrist + 0.8 * (elbow - wrist)
     box = Box(near_elbow + np.array([0.0, 0.05, -0.12]), [0.06, 0.06, 0.06])
     scene = Scene(start, start + [0.0, 0.0005, 0.0], 1.0, [TimedObstacle(box, 0.3)], name="box_by_the_elbow")
     runs = {}
-    for enabled in (True, False):
+    for enabled in (True, False):  # the controller's link rows off: only the IK's null space can move the elbow
         with ClosedLoop(SimConfig(link_avoidance=LinkAvoidanceConfig(enabled=enabled))) as closed:
-            runs[enabled] = closed.run(scene, NO_COUPLING, settle=3.0)
+            runs[enabled] = closed.run(scene, NO_COUPLING, config=ControllerConfig(**POINT_ONLY), settle=3.0)
     on, off = runs[True], runs[False]
     appeared = int(np.searchsorted(on.t, 0.31))
     assert 0.0 < off.clearance[appeared] < 0.012  # the box is within reach of the forearm
@@ -71,30 +78,46 @@ def test_the_null_space_moves_the_elbow_away_with_the_end_effector_still():
     assert on.closest_link in ("lbr_iiwa_link_3", "lbr_iiwa_link_4", "lbr_iiwa_link_5")
 
 
-def test_a_box_under_the_forearms_path_is_avoided_by_the_null_space_with_the_end_effector_path_unchanged():
-    """A box below and beside the forearm, on the side the reach sweeps it to, clear of the
-    end effector and its tool: without link avoidance the forearm hits it; with it the elbow
-    swivels away (null space only) and the end-effector path stays within 1 cm of the free one.
-    The controller's forearm points are off so that only the IK can avoid."""
-    config = ControllerConfig(forearm_point_offsets=[], forearm_point_radii=[], housing_point_offsets=[],
-                              housing_point_radii=[])
+def test_a_forearm_pushed_into_a_box_it_passes_below_is_kept_clear_by_either_layer():
+    """A box below and beside the forearm, on the side the reach sweeps it to, far from the end
+    effector's path: with neither the controller's link rows nor the IK's null space the forearm
+    hits it. The link rows alone keep it clear (the end effector gives way, or brakes); the null
+    space alone does too (the elbow swivels, the end-effector path stays within 1 cm)."""
     with ClosedLoop() as closed:
-        free = closed.run(Scene(START, GOAL, 2.0, [], name="free"), NO_COUPLING, config=config)
-        _, elbow, wrist = capsule_segments(closed.simulator.arm.model, closed.simulator.arm.data,
-                                           free.q[len(free.q) // 2])[1]
+        free = closed.run(Scene(START, GOAL, 2.0, [], name="free"), NO_COUPLING, config=ControllerConfig(**POINT_ONLY))
+        elbow, wrist = elbow_and_wrist(closed.simulator.arm, free.q[len(free.q) // 2])
     box = Box(elbow + 0.35 * (wrist - elbow) + np.array([0.0, 0.05, -0.10]), [0.06, 0.06, 0.06])
     timed = TimedObstacle(box, 0.0)
     assert clearance_along(timed, free.t, free.y).min() > 0.1  # far from the end-effector path
     scene = Scene(START, GOAL, 2.0, [timed], name="box_under_the_forearm")
     runs = {}
-    for enabled in (True, False):
-        with ClosedLoop(SimConfig(link_avoidance=LinkAvoidanceConfig(enabled=enabled))) as closed:
-            runs[enabled] = closed.run(scene, NO_COUPLING, config=config)
-    on, off = runs[True], runs[False]
-    assert off.contact and off.closest_link in ("lbr_iiwa_link_4", "lbr_iiwa_link_5")
-    assert on.success and on.min_clearance > 0.01, (on.min_clearance, on.closest_link)
-    n = min(len(on.y), len(free.y))
-    assert np.linalg.norm(on.y[:n] - free.y[:n], axis=1).max() < 0.01
+    for rows, null_space in ((False, False), (True, False), (False, True)):
+        config = ControllerConfig() if rows else ControllerConfig(**POINT_ONLY)
+        with ClosedLoop(SimConfig(link_avoidance=LinkAvoidanceConfig(enabled=null_space))) as closed:
+            runs[rows, null_space] = closed.run(scene, NO_COUPLING, config=config)
+    neither, rows_only, null_only = runs[False, False], runs[True, False], runs[False, True]
+    assert neither.contact and neither.closest_link in ("lbr_iiwa_link_4", "lbr_iiwa_link_5")
+    assert not rows_only.contact and rows_only.min_clearance > 0.0, (rows_only.min_clearance,
+                                                                      rows_only.closest_link)
+    assert null_only.success and null_only.min_clearance > 0.01, (null_only.min_clearance, null_only.closest_link)
+    n = min(len(null_only.y), len(free.y))
+    assert np.linalg.norm(null_only.y[:n] - free.y[:n], axis=1).max() < 0.01
+
+
+def test_a_goal_under_a_sphere_is_stopped_short_of_without_contact(loop):
+    """The goal lies 4.5 cm below a sphere's surface: the controlled point with its inflation fits
+    there, the wrist above it cannot (no posture of the arm holds the tool down at that goal with
+    its links clear). The controller stops short and no link touches."""
+    from dmp_obstacle_avoidance.sim.goal_feasibility import arm_clearance_at_goal_any_posture
+    goal = np.array([0.55, 0.1, 0.35])
+    sphere = Sphere(goal + np.array([0.0, 0.0, 0.045 + 0.07]), 0.07)
+    scene = Scene(START, goal, 2.0, [TimedObstacle(sphere, 0.0)], name="goal_under_a_sphere")
+    assert float(sphere.signed_distance(goal)) > 0.04  # the point alone would fit
+    assert arm_clearance_at_goal_any_posture(loop.simulator, scene, samples=10).best < -0.01  # the arm cannot
+    run = loop.run(scene, NO_COUPLING)
+    assert not run.contact and run.min_clearance > 0.0, (run.min_clearance, run.closest_link)
+    assert run.goal_error > 0.02  # stopped short
+    assert np.all(np.isfinite(run.y))
 
 
 def test_joint_limits_are_never_exceeded(loop):
@@ -114,40 +137,23 @@ def test_joint_limits_are_never_exceeded(loop):
 
 
 def test_tool_points_touch_exactly_when_their_shifted_copies_do():
-    """The controller's tool points: an obstacle copy grown by the point's radius (less the
-    barrier's margin) and shifted by minus its offset is touched by the controlled point exactly
-    when the point touches the obstacle grown by that much (flange down: the points are straight
-    above)."""
-    controller = ReactiveController(config=ControllerConfig())
+    """The controller's tool points (a tool the URDF does not carry): an obstacle copy grown by the
+    point's radius (less the barrier's margin) and shifted by minus its offset is touched by the
+    controlled point exactly when the point touches the obstacle grown by that much (flange
+    down: the points are straight above)."""
+    config = ControllerConfig(tool_point_offsets=[0.03, 0.08], tool_point_radii=[0.05, 0.06])
+    controller = ReactiveController(config=config)
     controller.update_measurement([0.5, 0.0, 0.4], [0.0, 0.0, 0.0], 0.0, orientation=[0.0, 1.0, 0.0, 0.0])
     sphere = Sphere([0.5, 0.1, 0.5], 0.05)
     controller.upsert_obstacle("s", sphere, 0.0)
     obstacles = controller.obstacles()
-    config = controller.config
-    n_tool, n_forearm = len(config.tool_point_offsets), len(config.forearm_point_offsets)
-    n_housing = len(config.housing_point_offsets)
-    # the coupling's grown obstacle, the barrier's exact one (the same for a sphere), then a copy per arm point
-    assert n_tool and n_forearm and n_housing and len(obstacles) == 2 + n_tool + n_forearm + n_housing
+    # the coupling's grown obstacle, the barrier's exact one (the same for a sphere), then a copy per tool point
+    assert len(obstacles) == 2 + 2
     assert controller.obstacle_layout().coupling_rows == 1 and controller.obstacle_layout().barrier_first == 1
     points = controller.tool_points
     offsets = points[1:, :3] - points[0, :3]
-    np.testing.assert_allclose(offsets[:n_tool], np.outer(config.tool_point_offsets, [0.0, 0.0, 1.0]), atol=1e-12)
-    # the forearm points: from the wrist above the flange towards the shoulder's axis (x = y = 0), rising
-    wrist = np.array([0.0, 0.0, config.wrist_offset])
-    towards_elbow = offsets[n_tool + 1:n_tool + n_forearm] - wrist
-    assert np.all(towards_elbow[:, 0] < -0.05) and np.all(towards_elbow[:, 2] > 0.0)
-    np.testing.assert_allclose(np.linalg.norm(towards_elbow, axis=1), config.forearm_point_offsets[1:], atol=1e-9)
-    # the housing points: as far along the forearm as configured, then sideways, square to the tool axis and
-    # to the forearm (the reach is in the x-z plane here: sideways is along y)
-    direction = towards_elbow[0] / np.linalg.norm(towards_elbow[0])
-    housing = offsets[n_tool + n_forearm:] - wrist
-    np.testing.assert_allclose(housing @ direction, config.housing_point_offsets, atol=1e-9)
-    sideways = housing - np.outer(housing @ direction, direction)
-    np.testing.assert_allclose(np.abs(sideways[:, 1]), config.housing_sideways, atol=1e-9)
-    np.testing.assert_allclose(sideways[:, [0, 2]], 0.0, atol=1e-9)
-    # the radius is the clearance a point keeps: the barrier keeps its margin from the copy grown by the rest
-    radii = np.array(list(config.tool_point_radii) + list(config.forearm_point_radii)
-                     + list(config.housing_point_radii)) - config.barrier_margin
+    np.testing.assert_allclose(offsets, np.outer(config.tool_point_offsets, [0.0, 0.0, 1.0]), atol=1e-12)
+    radii = np.array(config.tool_point_radii) - config.barrier_margin
     rng = np.random.default_rng(3)
     for y in rng.uniform([0.4, -0.1, 0.3], [0.6, 0.2, 0.6], (200, 3)):
         assert obstacles[1].signed_distance(y) == pytest.approx(
@@ -157,63 +163,42 @@ def test_tool_points_touch_exactly_when_their_shifted_copies_do():
                                                             abs=1e-9)
 
 
-def test_the_forearm_model_matches_the_iiwa(loop):
-    """The controller's planar elbow-up model against pinocchio on the simulated arm: the
-    estimated wrist is the real one and the elbow within 3 cm of the real one (the IK's rest
-    posture keeps the swivel near, not at, the vertical plane)."""
-    from dmp_obstacle_avoidance.control.arm_points import elbow_position
+def test_the_controllers_capsules_of_the_measured_arm_enclose_pybullets_links(loop):
+    """The controller knows the arm from its joint states: at several postures of the simulated
+    iiwa, spheres near the arm are never nearer PyBullet's link shapes than the controller's
+    capsules say, beyond the margin PyBullet keeps round its convex hulls (measured: within 1.2 mm
+    the other way in 265 of 266 samples, 7.9 mm once, at link 2)."""
     sim = loop.simulator
-    config = ControllerConfig()
-    for target in ([0.55, -0.3, 0.45], [0.4, 0.3, 0.3], [0.6, 0.1, 0.6], [0.35, -0.35, 0.5]):
+    controller = ReactiveController(config=ControllerConfig())
+    arm = controller.measured_arm
+    rng = np.random.default_rng(8)
+    compared = near = 0
+    for n, target in enumerate(([0.55, -0.3, 0.45], [0.4, 0.3, 0.3], [0.6, 0.1, 0.6], [0.35, -0.35, 0.5])):
         sim.place_at(target)
         q = sim.world.joint_state()[0]
-        _, elbow, wrist = capsule_segments(sim.arm.model, sim.arm.data, q)[1]
-        ee = sim.arm.ee_position(q)
-        assert np.linalg.norm(ee + [0.0, 0.0, config.wrist_offset] - wrist) < 0.005
-        estimate = elbow_position(wrist, config.shoulder, config.upper_arm_length, config.forearm_length)
-        assert np.linalg.norm(estimate - elbow) < 0.03, (target, estimate, elbow)
-
-
-def _stl_vertices(path) -> np.ndarray:
-    """The vertices of a binary STL (the iiwa's collision meshes)."""
-    data = path.read_bytes()
-    count = int.from_bytes(data[80:84], "little")
-    facets = np.frombuffer(data[84:84 + 50 * count], dtype=np.dtype([("normal", "<3f4"), ("vertices", "<9f4"),
-                                                                       ("attribute", "<u2")]))
-    return facets["vertices"].reshape(-1, 3).astype(float)
-
-
-def test_the_housing_points_cover_link_5_beside_the_wrist(loop):
-    """Link 5 carries joint 6 in a housing on one side of the forearm: every vertex of its
-    collision mesh by the wrist (link frame z > 6 cm) lies within 1.5 cm of the controller's
-    spheres (measured 10-12 mm; the spheres over-reach elsewhere); without the housing points
-    some lie over 3 cm out (measured 34-37 mm)."""
-    import pybullet as pb
-    import pybullet_data
-    from pathlib import Path
-    mesh = _stl_vertices(Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "meshes" / "link_5.stl")
-    mesh = mesh[mesh[:, 2] > 0.06]
-    sim, world = loop.simulator, loop.simulator.world
-    link_5 = world.link_names.index("lbr_iiwa_link_5")
-
-    def worst_gap(config, q):
-        controller = ReactiveController(config=config)
-        _, orientation = world.ee_pose()
-        controller.update_measurement(sim.arm.ee_position(q), np.zeros(3), 0.0, orientation=orientation)
-        spheres = controller.tool_points
-        state = pb.getLinkState(world.robot, link_5, computeForwardKinematics=True, physicsClientId=world.client)
-        vertices = mesh @ np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3).T + np.array(state[4])
-        gaps = np.linalg.norm(vertices[:, None, :] - spheres[None, :, :3], axis=2) - spheres[None, :, 3]
-        return float(gaps.min(axis=1).max())
-    for target in ([0.55, -0.3, 0.45], [0.4, 0.3, 0.3], [0.6, 0.1, 0.6], [0.35, -0.35, 0.5], [0.5, 0.0, 0.25]):
-        sim.place_at(target)
-        q = sim.world.joint_state()[0]
-        assert worst_gap(ControllerConfig(), q) < 0.015, target
-        assert worst_gap(ControllerConfig(housing_point_offsets=[], housing_point_radii=[]), q) > 0.03, target
+        assert controller.update_joint_state(arm.joint_names, q, float(n)) is None
+        for _ in range(25):
+            k = int(rng.integers(len(arm.capsules)))
+            center = arm.starts[k] + rng.uniform() * (arm.ends[k] - arm.starts[k]) + rng.normal(0.0, 0.12, 3)
+            sim.set_obstacles({"s": Sphere(center, 0.03)})
+            measured, _, link = sim.world.closest_link(0.5)
+            if link == "base":
+                continue  # the base is fixed: no capsule (no command moves it)
+            axis = arm.ends - arm.starts
+            s = np.clip(np.einsum("kj,kj->k", center - arm.starts, axis) / np.maximum(
+                np.einsum("kj,kj->k", axis, axis), 1e-18), 0.0, 1.0)
+            capsules = float((np.linalg.norm(center - arm.starts - s[:, None] * axis, axis=1) - arm.radii).min()) \
+                - 0.03
+            if 0.0 < float(measured) < 0.5:  # (inside, PyBullet's penetration depth is another measure)
+                assert capsules <= measured + 0.01, (target, center, capsules, measured)
+                near += capsules > measured + 0.002
+                compared += 1
+    sim.set_obstacles({})
+    assert compared > 50 and near <= 0.05 * compared
 
 
 def test_a_bad_orientation_is_refused_and_keeps_the_last():
-    controller = ReactiveController(config=ControllerConfig())
+    controller = ReactiveController(config=ControllerConfig(tool_point_offsets=[0.1], tool_point_radii=[0.05]))
     assert controller.update_measurement([0.5, 0.0, 0.4], None, 0.0, orientation=[0.0, 1.0, 0.0, 0.0]) is None
     before = controller.tool_points.copy()
     for bad in ([np.nan, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [0.0, 3.0, 0.0, 0.0], [1.0, 0.0]):
@@ -275,7 +260,7 @@ def test_a_placement_keeps_nothing_of_the_links_repulsion_in_the_scene_before():
     ``dmp-oa simulate --jobs`` run scenes in other orders and must give the same CSVs)."""
     with ClosedLoop(judge_process=False) as loop:
         free = loop.run(Scene(START, GOAL, 1.5, [], name="free"), NO_COUPLING)
-        elbow = capsule_segments(loop.simulator.arm.model, loop.simulator.arm.data, free.q[-1])[1][1]
+        elbow = elbow_and_wrist(loop.simulator.arm, free.q[-1])[0]
         beside = Scene(START, GOAL, 1.5, [TimedObstacle(Sphere(elbow + np.array([0.0, 0.0, 0.15]), 0.05), 0.0)],
                        name="beside_the_elbow")
         loop.run(beside, NO_COUPLING)

@@ -282,6 +282,12 @@ def test_every_constant_a_kernel_shares_with_its_reference_comes_from_the_refere
     assert seen >= 16  # the ten flags, the barrier's constants, the shared tolerances
 
 
+def _no_links():
+    """``barrier_filter``'s link arguments for no link rows."""
+    return (np.zeros((1, 3)), np.zeros(1), 0, np.full(1, -1, np.int64), np.zeros((1, 3)), np.zeros((1, 20)),
+            np.zeros(1, np.int64))
+
+
 def test_barrier_filters_agree():
     """control.barrier (numpy) and compiled.barrier on random states near every shape, with one to
     four obstacles, moving or not: the same filtered acceleration and flags."""
@@ -300,17 +306,70 @@ def test_barrier_filters_agree():
         yd = rng.normal(0, 0.5, 3) + 0.5 * (target.center - y) / np.linalg.norm(target.center - y)
         a_nominal = rng.normal(0, 4, 3)
         goal = rng.uniform([0.3, -0.3, 0.3], [0.7, 0.3, 0.7]) if trial % 4 else target.center + (target.center - y)
-        ref, ref_flags = filter_acceleration(a_nominal, y, yd, obstacles, config, 10.0, goal=goal)
+        ref, ref_flags, _ = filter_acceleration(a_nominal, y, yd, obstacles, config, 10.0, goal=goal)
         pob = PackedObstacles(obstacles, pack_coupling(_models()["routed"]))
         acc = a_nominal.copy()
         flags = barrier_filter(acc, y, yd, goal, pob.obstacle_codes, pob.obstacle_rows, pob.n, config.margin, config.k0,
                                config.k1,
-                               config.slide, pob.n if config.curvature else 0, ACTIVATION, 10.0)
+                               config.slide, pob.n if config.curvature else 0, ACTIVATION, 10.0, *_no_links())
         np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-9, err_msg=f"trial {trial}")
         assert flags == int(ref_flags), trial
         acted += bool(flags)
         braked += bool(flags & 256)
     assert acted > 100 and braked > 5  # both branches compared
+
+
+def test_link_rows_agree_and_brake_for_the_link():
+    """control.barrier.link_conditions + filter_acceleration (numpy) and compiled.links +
+    compiled.barrier on random link rows (witness points near random obstacles, maps near and far
+    from the identity, one that cannot move the link): the same command, flags and braked link."""
+    from dmp_obstacle_avoidance.common.barrier_constants import (LR_CAPSULE, LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT,
+                                                                  LR_RADIUS, LR_WIDTH)
+    from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
+    from dmp_obstacle_avoidance.compiled.links import link_conditions as compiled_links
+    from dmp_obstacle_avoidance.control.barrier import ACTIVATION, BarrierConfig, filter_acceleration, link_conditions
+    rng = np.random.default_rng(5)
+    config = BarrierConfig(margin=0.005, k0=100.0, k1=20.0)
+    acted = braked_for_link = 0
+    for trial in range(300):
+        obstacles = [random_obstacle(rng, kind, center=rng.uniform([0.4, -0.1, 0.4], [0.6, 0.1, 0.6]))
+                     for kind in rng.choice(["sphere", "ellipsoid", "cylinder", "box"], rng.integers(1, 3))]
+        obstacles = [ob.moved(velocity=rng.normal(0, 0.1, 3)) if rng.random() < 0.3 else ob for ob in obstacles]
+        y = rng.uniform([0.3, -0.3, 0.6], [0.7, 0.3, 0.8])
+        yd = rng.normal(0, 0.5, 3)
+        rows = np.zeros((rng.integers(1, 5), LR_WIDTH))
+        for r in rows:
+            i = int(rng.integers(len(obstacles)))
+            ob = obstacles[i]
+            r[LR_OBSTACLE], r[LR_CAPSULE], r[LR_RADIUS] = i, rng.integers(12), rng.uniform(0.03, 0.1)
+            r[LR_POINT:LR_POINT + 3] = ob.closest_point(ob.center + rng.normal(0, 1, 3)) + rng.normal(0, 0.08, 3)
+            M = np.eye(3) + rng.normal(0, 0.5, (3, 3)) if rng.random() < 0.8 else np.zeros((3, 3))
+            r[LR_MAP:LR_MAP + 9] = M.reshape(-1)
+            r[LR_EE:LR_EE + 3] = y + rng.normal(0, 0.01, 3)
+        a_nominal = rng.normal(0, 4, 3)
+        goal = rng.uniform([0.3, -0.3, 0.3], [0.7, 0.3, 0.7])
+        links = link_conditions(rows, obstacles, y, yd, config)
+        ref, ref_flags, ref_braked = filter_acceleration(a_nominal, y, yd, [], config, 10.0, goal=goal, links=links)
+        pob = PackedObstacles(obstacles, pack_coupling(_models()["routed"]))
+        kinds = pob.obstacle_codes[:, 0].copy()
+        n = len(rows)
+        normals, bounds, capsules = np.zeros((n, 3)), np.zeros(n), np.zeros(n, np.int64)
+        points, of_row, braked = np.zeros((n, 3)), np.zeros(n, np.int64), np.full(1, -1, np.int64)
+        m = compiled_links(rows, n, kinds, pob.obstacle_rows, y, yd, config.margin, config.k0, config.k1,
+                           ACTIVATION, normals, bounds, capsules, points, of_row, 0)
+        assert m == len(links[1]), trial
+        np.testing.assert_allclose(normals[:m], links[0], rtol=0, atol=1e-9)  # inside: finite differences
+        np.testing.assert_allclose(bounds[:m], links[1], rtol=0, atol=1e-9)
+        acc = a_nominal.copy()
+        flags = barrier_filter(acc, y, yd, goal, pob.obstacle_codes, pob.obstacle_rows, 0, config.margin, config.k0,
+                               config.k1, config.slide, 0, ACTIVATION, 10.0, normals, bounds, m, braked, points,
+                               pob.obstacle_rows, of_row)
+        np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-9, err_msg=f"trial {trial}")
+        assert flags == int(ref_flags), trial
+        assert (capsules[braked[0]] if braked[0] >= 0 else -1) == ref_braked, trial
+        acted += bool(flags)
+        braked_for_link += ref_braked >= 0
+    assert acted > 50 and braked_for_link > 5  # both branches compared
 
 
 @pytest.mark.system

@@ -4,6 +4,7 @@ import pytest
 
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.controller import ReactiveController
+from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.geometry.shapes import Box, Sphere, min_signed_distance
 
 START = np.array([0.5, -0.3, 0.5])
@@ -276,3 +277,71 @@ def test_an_obstacle_wider_than_max_obstacle_size_is_refused_and_the_one_before_
     (kept,) = c.registry.obstacles()
     assert kept.kind == "box"
     assert c.upsert_obstacle("wall", Box([1.0, 0.0, 0.5], [0.05, 2.5, 1.5]), 0.2) is None  # 2.9 m across
+
+
+def _arm_controller(**overrides):
+    """A controller with the iiwa measured at its default posture, the end effector where it is."""
+    from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q
+    c = ReactiveController(config=ControllerConfig(**overrides))
+    names = c.measured_arm.joint_names
+    assert c.update_joint_state(names, DEFAULT_Q, 0.0) is None
+    c.update_measurement(c.measured_arm.ee_position, np.zeros(3), 0.0)
+    return c, names, list(DEFAULT_Q)
+
+
+def test_malformed_joint_states_are_refused_and_the_last_ones_kept():
+    c, names, q = _arm_controller()
+    version = c.measured_arm.version
+    bad = [(names[:-1], q[:-1], "missing"), (names, [np.nan] + q[1:], "finite"), (names, q[:3], "positions"),
+           (["wrong"] * 7, q, "twice"), ([n + "_x" for n in names], q, "missing"), (names, [9.0] + q[1:], "limits")]
+    for bad_names, bad_q, words in bad:
+        reason = c.update_joint_state(bad_names, bad_q, 0.01)
+        assert reason and words in reason, reason
+    assert "out of order" in c.update_joint_state(names, q, -1.0)
+    assert c.measured_arm.version == version  # nothing refused was taken
+    np.testing.assert_array_equal(c.measured_arm.q, q)
+    c.set_goal(c.measured_arm.ee_position + [0.0, 0.1, 0.0])
+    for i in range(1, 200):
+        sp = c.tick(i * 1e-3, 1e-3)
+        c.update_measurement(sp.position, sp.velocity, i * 1e-3)
+        c.update_joint_state(names, [np.inf] * 7, i * 1e-3)  # refused every time: the arm goes stale
+        assert np.all(np.isfinite(sp.position)) and np.all(np.isfinite(sp.acceleration))
+    assert c.mode is Mode.PAUSED and c.reason is Reason.JOINT_STATES_STALE and c.arm_status == "stale"
+
+
+def test_joint_states_lost_mid_movement_pause_it_and_their_return_resumes_it():
+    c, names, q = _arm_controller()
+    goal = c.measured_arm.ee_position + np.array([0.0, 0.2, 0.0])
+    c.set_goal(goal)
+    now = 0.0
+    for i in range(1, 3000):
+        now = i * 1e-3
+        sp = c.tick(now, 1e-3)
+        c.update_measurement(sp.position, sp.velocity, now)
+        lost = 300 <= i < 700
+        if not lost:
+            c.update_joint_state(names, q, now)
+        if i == 650:
+            assert c.mode is Mode.PAUSED and c.reason is Reason.JOINT_STATES_STALE
+            assert c.at_rest  # braked to rest within the 350 ms since the timeout
+        if c.reason is Reason.GOAL_REACHED:
+            break
+    assert c.pauses == 1 and c.reason is Reason.GOAL_REACHED and np.linalg.norm(c.position - goal) < 0.01
+
+
+def test_without_joint_states_it_runs_with_the_tool_alone_unless_they_are_required():
+    free = ReactiveController(config=ControllerConfig())
+    free.update_measurement([0.5, 0.0, 0.4], np.zeros(3), 0.0)
+    free.set_goal([0.5, 0.1, 0.4])
+    free.tick(0.001, 0.001)
+    assert free.mode is Mode.MOVING and free.arm_status.startswith("tool alone")
+    held = ReactiveController(config=ControllerConfig(require_joint_states=True))
+    held.update_measurement([0.5, 0.0, 0.4], np.zeros(3), 0.0)
+    held.set_goal([0.5, 0.1, 0.4])
+    for i in range(1, 20):
+        held.tick(i * 1e-3, 1e-3)
+        held.update_measurement([0.5, 0.0, 0.4], np.zeros(3), i * 1e-3)
+    assert held.mode is Mode.PAUSED and held.reason is Reason.NO_JOINT_STATES and held.at_rest
+    off = ReactiveController(config=ControllerConfig(arm_rows=False))
+    assert off.measured_arm is None and off.arm_status == "off"
+    assert off.update_joint_state(["anything"], [np.nan], 0.0) is None  # no arm: ignored

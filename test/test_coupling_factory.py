@@ -83,10 +83,9 @@ def test_obstacle_verbs_and_the_planned_path():
     assert np.linalg.norm(path[-1] - [0.5, 0.3, 0.5]) < 0.01 and c.state.t == 0.0  # the state itself is untouched
     version = c.obstacles_version
     c.upsert_obstacle(("a", 1), Sphere([0.5, 0.0, 0.5], 0.05), 0.0)
-    # the controlled point's obstacle (the coupling's), its exact growth, then its copies for the tool, forearm
-    # and housing points (the barrier's)
-    points = len(c.config.tool_point_offsets) + len(c.config.forearm_point_offsets) \
-        + len(c.config.housing_point_offsets)
+    # the controlled point's obstacle (the coupling's), its exact growth, then its copies for the tool
+    # points (the barrier's; none by default: the arm's links have their own rows)
+    points = len(c.config.tool_point_offsets)
     assert c.obstacles_version != version and len(c.obstacles()) == 2 + points and c.obstacle_layout().coupling_rows == 1
     assert c.obstacle_layout().barrier_first == 1
     assert not c.refresh_obstacle(("a", 1), ("another",), 0.01)  # a different signature: not a mere refresh

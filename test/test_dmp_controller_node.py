@@ -282,7 +282,9 @@ def test_bad_configuration_exits_with_reason(tmp_path):
              (["--ros-args", "-p", "rate_hz:=5000.0"], "rate_hz"),
              (["--ros-args", "-p", "rate_hz:=500"], "rate_hz"),  # an integer for a double
              (["--ros-args", "-p", "executor:=threads"], "executor"),
-             (["--ros-args", "-p", "model_file:=/nonexistent.npz"], "no such model file")]
+             (["--ros-args", "-p", "model_file:=/nonexistent.npz"], "no such model file"),
+             (["--ros-args", "-p", "end_effector_frame:=nowhere"], "no frame 'nowhere'"),
+             (["--ros-args", "-p", "robot_description:=<robot name='x'><link"], "robot_description")]
     for args, reason in cases:
         result = subprocess.run([exe, *args], env=ros_env(unique_domain()), capture_output=True, text=True, timeout=60)
         assert result.returncode == 2, (args, result.stderr)
@@ -343,3 +345,54 @@ def test_an_absurd_marker_is_refused_and_a_crowd_neither_slows_the_loop_nor_is_i
         assert proc.poll() is None
     log = (tmp_path / "c.log").read_text()
     assert "scene/1" in log and "max_obstacle_size" in log and "Traceback" not in log
+
+
+def test_joint_states_measure_the_arm_and_malformed_ones_are_refused(client, tmp_path):
+    """The node measures the arm from ``joint_states`` (sensor-data QoS): status says so. Wrong
+    names, missing joints, NaN and out-of-order stamps are refused with a throttled message,
+    the setpoints stay finite, and joint states that stop mid-movement pause it."""
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+    from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q
+    names = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
+    pub = client.node.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
+    feed = {"good": True, "bad": None}
+
+    def publish():
+        msg = JointState()
+        msg.header.stamp = client.node.get_clock().now().to_msg()
+        if feed["bad"] is not None:
+            msg.name, msg.position = feed["bad"]
+            if feed["bad"][0] == "old":
+                msg.name, msg.position, msg.header.stamp.sec = names, list(DEFAULT_Q), 1
+            pub.publish(msg)
+        elif feed["good"]:
+            msg.name, msg.position = names, list(DEFAULT_Q)
+            pub.publish(msg)
+    client.node.create_timer(0.01, publish)
+    with node_process(["dmp_controller", "--ros-args", "--params-file", CONFIG], client.domain,
+                      tmp_path / "c.log") as proc:
+        assert client.wait(lambda: len(client.setpoints) > 20 and pub.get_subscription_count() > 0)
+        assert client.wait(lambda: client.statuses and client.status_value("arm") == "measured", 10.0)
+        for bad in ((names[:-1], list(DEFAULT_Q)[:-1]), (["x"] * 7, list(DEFAULT_Q)),
+                    (names, [float("nan")] * 7), ("old", None)):
+            feed["bad"] = bad
+            client.spin(0.3)
+        feed["bad"] = None
+        client.spin(0.3)
+        assert client.status_value("arm") == "measured"
+        refused = client.status_value("refused")
+        assert "joint_states" in refused, refused
+        client.goal(GOAL)
+        assert client.wait(lambda: client.status_value("mode") == "moving", 5.0)
+        feed["good"] = False  # the arm's joint states stop mid-movement
+        assert client.wait(lambda: client.status_value("reason") == Reason.JOINT_STATES_STALE, 5.0)
+        assert client.status_value("mode") == "paused" and client.statuses[-1].level == DiagnosticStatus.WARN
+        feed["good"] = True
+        assert client.wait(lambda: client.status_value("mode") in ("moving", "holding"), 5.0)
+        assert proc.poll() is None
+        for _, m in client.setpoints:
+            assert np.all(np.isfinite(position(m))) and np.all(np.isfinite(acceleration(m)))
+    log = (tmp_path / "c.log").read_text()
+    assert "joint_states" in log and "missing" in log and "not finite" in log and "out of order" in log
+    assert "Traceback" not in log

@@ -9,7 +9,7 @@ from dmp_obstacle_avoidance.common.parameters import defaults
 from dmp_obstacle_avoidance.control.config import CONTROLLER, ControllerConfig
 from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, TABLES
 from dmp_obstacle_avoidance.tools.cli import main as cli_main
-from dmp_obstacle_avoidance.sim.ik import IKGains
+from dmp_obstacle_avoidance.arm.ik import IKGains
 
 ROOT = Path(__file__).resolve().parent.parent
 YAML = {"dmp_controller": "controller.yaml", "iiwa_sim": "iiwa_sim.yaml", "obstacle_scenario": "obstacle_scenario.yaml"}

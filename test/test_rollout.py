@@ -33,13 +33,20 @@ def scene_files(folder):
 
 def tick_by_tick(scene):
     """The node's loop written out: the default coupling and config, obstacles as the scenario sends them
-    (once when they appear, moving ones again at 50 Hz), a perfect tracker at 1 kHz."""
+    (once when they appear, moving ones again at 50 Hz), a perfect tracker at 1 kHz whose arm is the IK
+    layer on its own (``arm.tracker.KinematicArm``, as a robot bridge would run it), its joint
+    positions the joint states every tick."""
+    from dmp_obstacle_avoidance.arm.tracker import KinematicArm
     choice = build_coupling()
     c = ReactiveController(dmp=choice.dmp, coupling=choice.coupling,
                            config=ControllerConfig(movement_duration=scene.duration))
+    arm = KinematicArm(c.measured_arm.arm)
+    arm.place_at(scene.start)
+    names = c.measured_arm.joint_names
     c.update_measurement(scene.start, np.zeros(3), 0.0)
+    c.update_joint_state(names, arm.q, 0.0)
     c.set_goal(scene.goal, force=True)
-    positions, sent = [scene.start], set()
+    positions, sent = [scene.start], {}
     cap = int(round((scene.duration + 1.0 + 0.5 * scene.duration) * 1000))  # rollout_scene's settle default
     for i in range(1, cap + 1):
         now = i * 0.001
@@ -47,9 +54,12 @@ def tick_by_tick(scene):
             ob = timed.at(now)
             if ob is not None and (k not in sent or (np.any(ob.velocity) and i % 20 == 0)):
                 c.upsert_obstacle(("scene", k), ob, now)
-                sent.add(k)
+                sent[k] = ob
+                arm.set_obstacles(dict(sent))
         sp = c.tick(now, 0.001)
         c.update_measurement(sp.position, sp.velocity, now)
+        arm.step(sp.position, sp.velocity, 0.001)
+        c.update_joint_state(names, arm.q, now)
         positions.append(sp.position)
         if c.mode == "holding" and c.reason == "goal reached":
             break

@@ -18,8 +18,10 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
+from dmp_obstacle_avoidance.common.barrier_constants import LR_POINT, LR_RADIUS
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.controller import ReactiveController
+from dmp_obstacle_avoidance.control.rollout import modelled_arm
 from dmp_obstacle_avoidance.control.random_scenes import clearance_along
 from dmp_obstacle_avoidance.coupling import CouplingModel
 
@@ -129,15 +131,22 @@ def point_bounds(rs, inflation: float, margin: float) -> PointBounds:
 
 
 def arm_model_clearance_at_goal(scene, times, config=None, dmp=None) -> float:
-    """The barrier's least ``h = d - margin`` with the setpoint at the goal, over all its rows
-    (the controlled point and the shipped tool, forearm and housing points, placed for the goal)
-    and over ``times``: below 0 the shipped controller's own model of the arm cannot be at that
-    goal, so its barrier stops short of it (a goal miss by design, as for ``goal_free``)."""
+    """The barrier's least ``h`` with the setpoint at the goal, over all its rows and over
+    ``times``: the controlled point's (``d - margin``) and, with ``arm_rows``, every link's of the
+    arm the IK puts there (``control.rollout.modelled_arm``: ``d - radius - margin`` at each witness
+    point). Below 0 the shipped controller's own model of the arm cannot be at that goal, so its
+    barrier stops short of it (a goal miss by design, as for ``goal_free``)."""
     config = config or ControllerConfig()
     controller = ReactiveController(dmp=dmp, coupling=CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)), config=config)
     goal, timed = np.asarray(scene.goal, float), scene.obstacles[0]
     controller.update_measurement(goal, np.zeros(3), 0.0)
-    controller.tick(0.001, 0.001)  # the arm points placed for the setpoint at the goal
+    arm = controller.measured_arm
+    if arm is not None:
+        kinematic = modelled_arm(arm)
+        kinematic.set_obstacles({})
+        kinematic.place_at(goal)
+        controller.update_joint_state(arm.joint_names, kinematic.q, 0.0)
+    controller.tick(0.001, 0.001)  # the points placed for the setpoint at the goal
     least = np.inf
     for t in (times if np.any(timed.obstacle.velocity) else times[:1]):
         ob = timed.at(float(t))
@@ -148,4 +157,7 @@ def arm_model_clearance_at_goal(scene, times, config=None, dmp=None) -> float:
         # no row: the selection left the obstacle out, beyond the barrier's reach of every point
         least = min(least, min((float(row.signed_distance(goal)) for row in rows), default=np.inf)
                     - config.barrier_margin)
+        for row in controller.current_link_rows():
+            point = row[LR_POINT:LR_POINT + 3]
+            least = min(least, float(ob.signed_distance(point)) - float(row[LR_RADIUS]) - config.barrier_margin)
     return least

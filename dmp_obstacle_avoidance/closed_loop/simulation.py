@@ -3,8 +3,9 @@
 
 Each 1 ms physics step the simulator tracks the last setpoint (differential
 IK, computed torque, PyBullet); the controller ticks at its own rate on the
-end-effector state the simulator would publish (position, velocity and
-orientation, at ``state_rate_hz``, as the node receives ``ee_state``); the
+end-effector and joint states the simulator would publish (position,
+velocity and orientation, and the joint positions, at ``state_rate_hz``, as
+the node receives ``ee_state`` and ``joint_states``); the
 controller learns of obstacles at ``obstacle_rate_hz`` (the scenario node's
 marker rate) while the physics world holds their exact pose every step. The
 run is judged on the arm, not a point: every millisecond the clearance of any
@@ -127,10 +128,13 @@ class ClosedLoop:
         state_every = max(1, int(round(1.0 / (state_rate_hz * dt))))
         resend = max(1, int(round(1.0 / (obstacle_rate_hz * dt))))
 
+        joint_names = sim.arm.joint_names
+
         def feed(now):
             state = sim.state()
             controller.update_measurement(state.ee_position, state.ee_velocity, now,
                                           orientation=state.ee_orientation)
+            controller.update_joint_state(joint_names, state.q, now)
 
         feed(0.0)
         controller.set_goal(scene.goal, force=True)

@@ -19,3 +19,13 @@ CURVATURE_STEP = 1e-3
 ESCAPE_MIN = 0.02
 #: The escape direction's fallbacks, in order: world z (over the obstacle), then world x.
 FALLBACK_AXES = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0))
+#: A condition whose normal is shorter than this squared (a link the end-effector command barely moves:
+#: ``M^T n`` ~ 0) is not projected on: only the brake can meet it.
+NORMAL_MIN = 1e-10
+#: The links' witness points are found for capsules within this clearance of an obstacle (m): the
+#: barrier's activation plus what the arm may move between two joint-state measurements.
+LINK_REACH = ACTIVATION + 0.05
+#: A link row (``compiled.links``): the obstacle's index, the capsule's, the witness point (3), the map
+#: ``M`` (9, row-major), the end effector's position when measured (3), the capsule's radius.
+LR_OBSTACLE, LR_CAPSULE, LR_POINT, LR_MAP, LR_EE, LR_RADIUS = 0, 1, 2, 5, 14, 17
+LR_WIDTH = 18

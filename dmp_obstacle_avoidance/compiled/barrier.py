@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit
 
 from dmp_obstacle_avoidance.common.barrier_constants import (CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
-                                                              GRADIENT_STEP, SWEEPS)
+                                                              GRADIENT_STEP, NORMAL_MIN, SWEEPS)
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, closest_point, signed_distance
 
@@ -116,6 +116,8 @@ def _project(acc, normals, bounds, m):
         for i in range(m):
             na = normals[i, 0] * acc[0] + normals[i, 1] * acc[1] + normals[i, 2] * acc[2]
             nn = normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2
+            if nn < NORMAL_MIN:  # a link the command cannot move: left to the brake
+                continue
             new = max(0.0, multipliers[i] + (bounds[i] - na) / nn)
             for j in range(3):
                 acc[j] += (new - multipliers[i]) * normals[i, j]
@@ -124,16 +126,24 @@ def _project(acc, normals, bounds, m):
 
 @njit(cache=True)
 def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margin, k0, k1, slide, curvature_rows,
-activation, max_acc):
+                   activation, max_acc, link_normals, link_bounds, n_links, braked, link_points, link_obstacles,
+                   link_capsules_obstacle):
     """Filter ``acc`` in place; returns the barrier flags. The first ``curvature_rows`` obstacles get
-    the curvature term (``control.barrier.barrier_conditions``)."""
-    normals = np.empty((max(n_obs, 1), 3))
-    bounds = np.empty(max(n_obs, 1))
-    centers = np.empty((max(n_obs, 1), 3))
+    the curvature term (``control.barrier.barrier_conditions``). The links' conditions
+    (``compiled.links.link_conditions``) join the projection, without sliding; when no command
+    within the limit meets them, the command brakes the setpoint to a stop and ``braked[0]`` is the
+    link row's index (else -1). A link row slides as the controlled point's do, from its point
+    ``link_points[r]`` round the centre of obstacle ``link_capsules_obstacle[r]`` (a row of
+    ``link_obstacles``), towards the goal as the controlled point sees it."""
+    braked[0] = -1
+    size = max(n_obs + n_links, 1)
+    normals = np.empty((size, 3))
+    bounds = np.empty(size)
+    centers = np.empty((size, 3))
     # per row, the obstacle whose curvature term is still owed (-1: none) and its distance: the term only
     # lowers a bound, so a row the nominal command meets without it needs it only if some row binds
-    owed = np.empty(max(n_obs, 1), np.int64)
-    distances = np.empty(max(n_obs, 1))
+    owed = np.empty(size, np.int64)
+    distances = np.empty(size)
     m = 0
     violated = False
     n = np.empty(3)
@@ -168,6 +178,20 @@ activation, max_acc):
             centers[m, j] = obstacle_rows[i, OB_CENTER + j]
         bounds[m] = b
         m += 1
+    m_obstacles = m
+    origins = np.empty((size, 3))  # where a link row's slide starts: its point
+    for r in range(n_links):
+        na = link_normals[r, 0] * acc[0] + link_normals[r, 1] * acc[1] + link_normals[r, 2] * acc[2]
+        if na < link_bounds[r]:
+            violated = True
+        i = link_capsules_obstacle[r]
+        for j in range(3):
+            normals[m, j] = link_normals[r, j]
+            centers[m, j] = link_obstacles[i, OB_CENTER + j]
+            origins[m, j] = link_points[r, j]
+        bounds[m] = link_bounds[r]
+        owed[m] = -1
+        m += 1
     if not violated:
         return 0
     for r in range(m):
@@ -179,12 +203,24 @@ activation, max_acc):
     nominal = acc.copy()
     if slide > 0.0:
         tangent = np.empty(3)
+        unit = np.empty(3)
+        towards = np.empty(3)
         for i in range(m):
             push = bounds[i] - (normals[i, 0] * nominal[0] + normals[i, 1] * nominal[1] + normals[i, 2] * nominal[2])
-            if push > 0.0:
+            if push > 0.0 and i < m_obstacles:
                 escape_tangent(normals[i], y, centers[i], goal, tangent)
+            elif push > 0.0:  # a link's row: round the obstacle from the link's point, towards the goal
+                size = math.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
+                if size * size < NORMAL_MIN:
+                    continue
                 for j in range(3):
-                    acc[j] += slide * push * tangent[j]
+                    unit[j] = normals[i, j] / size
+                    towards[j] = goal[j] + (origins[i, j] - y[j])
+                escape_tangent(unit, origins[i], centers[i], towards, tangent)
+            else:
+                continue
+            for j in range(3):
+                acc[j] += slide * push * tangent[j]
     _project(acc, normals, bounds, m)
     if slide > 0.0 and acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2] > max_acc * max_acc:
         for j in range(3):
@@ -205,6 +241,12 @@ activation, max_acc):
         for j in range(3):
             acc[j] *= scale
         return F_BARRIER
+    if worst >= m_obstacles:  # a link: stop the end effector, which stops the link
+        braked[0] = worst - m_obstacles
+        speed = math.sqrt(yd[0] * yd[0] + yd[1] * yd[1] + yd[2] * yd[2])
+        for j in range(3):
+            acc[j] = -max_acc * yd[j] / speed if speed > 1e-12 else 0.0
+        return F_BARRIER | F_BARRIER_BRAKE
     for j in range(3):
         acc[j] = max_acc * normals[worst, j]
     return F_BARRIER | F_BARRIER_BRAKE

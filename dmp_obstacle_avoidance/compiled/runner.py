@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dmp_obstacle_avoidance.common.barrier_constants import ACTIVATION
+from dmp_obstacle_avoidance.common.barrier_constants import ACTIVATION, LR_MAP, LR_POINT, LR_RADIUS, LR_WIDTH
 from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
 from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_CURVATURE,
                    CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_BARRIER_SLOWDOWN,
@@ -45,6 +45,11 @@ class CompiledTick:
         self._cfg_key = None
         self._layout = None
         self.obstacles = PackedObstacles([], coupling)
+        self._no_links = np.zeros((0, LR_WIDTH))
+        self._link_normals, self._link_bounds = np.zeros((1, 3)), np.zeros(1)
+        self._link_capsules, self._link_obstacles = np.zeros(1, np.int64), np.zeros(1, np.int64)
+        self._link_points = np.zeros((1, 3))
+        self.braked = np.full(1, -1, np.int64)
 
     @classmethod
     def build(cls, controller):
@@ -124,10 +129,21 @@ class CompiledTick:
             self.measured[3:6] = controller.measured_velocity
         self.cfg[CF_DT] = dt
         d, c, o = self.dmp, self.coupling, self.obstacles
+        link_rows = controller.current_link_rows()
+        n_links = len(link_rows)
+        if n_links > len(self._link_bounds):
+            self._link_normals, self._link_bounds = np.zeros((n_links, 3)), np.zeros(n_links)
+            self._link_capsules, self._link_obstacles = np.zeros(n_links, np.int64), np.zeros(n_links, np.int64)
+            self._link_points = np.zeros((n_links, 3))
+        packed = controller.link_rows
         flags = moving_tick(d.weights, d.centers, d.widths, d.params, st, self.setpoint, self.measured, self.cfg,
                             c.model_options, c.model_scalars, c.distance_decays, c.angle_decays, c.phi3_decays,
                             c.model_weights, o.obstacle_codes, o.obstacle_rows, o.surface_points, o.n,
-                            self.out, c.phi, self.scratch, d.psi)
+                            self.out, c.phi, self.scratch, d.psi,
+                            link_rows if n_links else self._no_links, n_links, packed.kinds, packed.obstacle_rows,
+                            self._link_normals, self._link_bounds, self._link_capsules, self._link_points,
+                            self._link_obstacles, self.braked)
+        controller.record_brake(int(self.braked[0]))
         state.x, state.t, state.time_scale = float(st[ST_X]), float(st[ST_T]), float(st[ST_TIME_SCALE])
         controller.last_coupling = self.out.copy()
         return flags
@@ -152,4 +168,13 @@ class CompiledTick:
         moving_tick(d.weights, d.centers, d.widths, d.params, state, setpoint, measured, cfg,
                     c.model_options, c.model_scalars, c.distance_decays, c.angle_decays, c.phi3_decays, c.model_weights,
                     packed.obstacle_codes, packed.obstacle_rows, packed.surface_points, packed.n,
-                    np.zeros(3), c.phi, np.zeros(16), d.psi)
+                    np.zeros(3), c.phi, np.zeros(16), d.psi, *self._warm_up_links(packed))
+
+    def _warm_up_links(self, packed):
+        """One link row on the first obstacle (a capsule point 10 cm from it, moving with the tool)."""
+        rows = np.zeros((1, LR_WIDTH))
+        rows[0, LR_POINT:LR_POINT + 3] = packed.obstacle_rows[0, :3] + (0.0, 0.0, 0.15)
+        rows[0, LR_MAP:LR_MAP + 9] = np.eye(3).reshape(-1)
+        rows[0, LR_RADIUS] = 0.05
+        return (rows, 1, packed.obstacle_codes[:, 0].copy(), packed.obstacle_rows, np.zeros((1, 3)), np.zeros(1),
+                np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64))

@@ -10,7 +10,11 @@ tick, the reference; the two are held equal by ``test/test_compiled.py``. Arrays
 * ``cfg`` (``CF_*``): dt and the controller limits;
 * ``dmp_w`` (D, N), ``dmp_c`` (N), ``dmp_h`` (N), ``dmp_p`` (``DP_*``);
 * the packed coupling models and obstacles of ``compiled.coupling``; the
-  collision barrier of ``compiled.barrier`` (``control.barrier``) on the obstacles.
+  collision barrier of ``compiled.barrier`` (``control.barrier``) on the obstacles;
+* the links' rows (``compiled.links``: ``link_rows`` (L, ``LR_WIDTH``), the
+  obstacles they refer to, ``link_kinds`` / ``link_obstacles``) and their scratch
+  (``link_normals`` (L, 3), ``link_bounds`` (L), ``link_capsules`` (L) int);
+  ``braked[0]`` is set to the capsule the tick braked for (-1: none).
 
 Returns the limit flags (``limits.LimitFlag`` bits).
 """
@@ -23,6 +27,7 @@ from numba import njit
 from dmp_obstacle_avoidance.common.limits import SPEED_LIMIT_GAIN, LimitFlag
 from dmp_obstacle_avoidance.compiled.barrier import F_BARRIER, barrier_filter
 from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
+from dmp_obstacle_avoidance.compiled.links import link_conditions
 from dmp_obstacle_avoidance.dmp.temporal_coupling import slowed_time_scale
 
 ST_Y, ST_YD, ST_YDD, ST_GOAL, ST_GOAL_TARGET, ST_Y0 = 0, 3, 6, 9, 12, 15
@@ -125,7 +130,9 @@ def safety_filter(c, yd, max_norm, project):
 @njit(cache=True)
 def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
                 model_options, model_scalars, distance_decays, angle_decays, phi3_decays, model_weights, obstacle_codes,
-                obstacle_rows, surface_points, n_obs, coupling, phi, scratch, psi):
+                obstacle_rows, surface_points, n_obs, coupling, phi, scratch, psi,
+                link_rows, n_links, link_kinds, link_obstacles, link_normals, link_bounds, link_capsules, link_points,
+                link_of_row, braked):
     dt = cfg[CF_DT]
     flags = 0
     if cfg[CF_MEASURED_FEATURES] != 0.0:
@@ -169,14 +176,22 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
         flags |= F_ACCELERATION
     first = min(n_obs, int(cfg[CF_BARRIER_FIRST]))
     correction = 0.0
-    if cfg[CF_BARRIER] != 0.0 and n_obs > first:
+    braked[0] = -1
+    if cfg[CF_BARRIER] != 0.0 and (n_obs > first or n_links > 0):
         nominal = scratch[6:9]
         nominal[:] = acc
+        m_links = link_conditions(link_rows, n_links, link_kinds, link_obstacles, setpoint[0:3], setpoint[3:6],
+                                  cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_K0], cfg[CF_BARRIER_K1],
+                                  cfg[CF_BARRIER_ACTIVATION], link_normals, link_bounds, link_capsules, link_points,
+                                  link_of_row, 0)
         barrier_flags = barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3],
                                 obstacle_codes[first:], obstacle_rows[first:], n_obs - first, cfg[CF_BARRIER_MARGIN],
                                 cfg[CF_BARRIER_K0],
                                 cfg[CF_BARRIER_K1], cfg[CF_BARRIER_SLIDE], int(cfg[CF_BARRIER_CURVATURE]),
-                                cfg[CF_BARRIER_ACTIVATION], max_acc)
+                                cfg[CF_BARRIER_ACTIVATION], max_acc, link_normals, link_bounds, m_links, braked,
+                                link_points, link_obstacles, link_of_row)
+        if braked[0] >= 0:
+            braked[0] = link_capsules[braked[0]]
         flags |= barrier_flags
         if barrier_flags & F_BARRIER:
             correction = math.sqrt((acc[0] - nominal[0]) ** 2 + (acc[1] - nominal[1]) ** 2

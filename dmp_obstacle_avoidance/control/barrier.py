@@ -49,7 +49,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from dmp_obstacle_avoidance.common.barrier_constants import (ACTIVATION, CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
-                                                              GRADIENT_STEP, SWEEPS)
+                                                              GRADIENT_STEP, LR_CAPSULE, LR_EE, LR_MAP, LR_OBSTACLE,
+                                                              LR_POINT, LR_RADIUS, LR_WIDTH, NORMAL_MIN, SWEEPS)
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 
@@ -144,7 +145,10 @@ def project_onto_conditions(a_nominal, normals, bounds, sweeps: int = SWEEPS) ->
     for _ in range(sweeps if m > 1 else 1):
         for i in range(m):
             n = normals[i]
-            step = (bounds[i] - n @ a) / (n @ n)
+            nn = float(n @ n)
+            if nn < NORMAL_MIN:  # a link the command cannot move: left to the brake
+                continue
+            step = (bounds[i] - n @ a) / nn
             new = max(0.0, multipliers[i] + step)
             a = a + (new - multipliers[i]) * n
             multipliers[i] = new
@@ -177,39 +181,88 @@ def escape_tangent(n, y, center, goal) -> np.ndarray:
     return np.zeros(3)  # unreachable: n cannot be parallel to both axes
 
 
+def link_conditions(link_rows, obstacles: Sequence[Obstacle], y, yd, config: BarrierConfig):
+    """``(normals (m, 3), bounds (m,), capsules (m,), points (m, 3), centers (m, 3))``: the links'
+    conditions ``(M^T n) . a >= b`` (``compiled.links``) for the rows ``link_rows`` (``LR_*``) on
+    ``obstacles`` (their ``LR_OBSTACLE`` indices), with each row's witness point carried with the
+    setpoint ``y`` (``points``) and its obstacle's centre (where the row's slide goes round)."""
+    normals, bounds, capsules, points, centers = [], [], [], [], []
+    for row in np.asarray(link_rows, float).reshape(-1, LR_WIDTH):
+        ob = obstacles[int(row[LR_OBSTACLE])]
+        M = row[LR_MAP:LR_MAP + 9].reshape(3, 3)
+        p = row[LR_POINT:LR_POINT + 3] + M @ (y - row[LR_EE:LR_EE + 3])
+        radius = float(row[LR_RADIUS])
+        if float(np.sqrt((p - ob.center) @ (p - ob.center))) - ob.bounding_radius - radius - config.margin \
+                > ACTIVATION:
+            continue
+        d, n = distance_and_normal(ob, p)
+        h = d - radius - config.margin
+        if h > ACTIVATION:
+            continue
+        normals.append(M.T @ n)
+        bounds.append(-config.k1 * float(n @ (M @ yd - ob.velocity)) - config.k0 * h)
+        capsules.append(int(row[LR_CAPSULE]))
+        points.append(p)
+        centers.append(ob.center)
+    return (np.array(normals).reshape(-1, 3), np.array(bounds), np.array(capsules, int),
+            np.array(points).reshape(-1, 3), np.array(centers).reshape(-1, 3))
+
+
 def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config: BarrierConfig,
-                        max_acceleration: float, goal=None, curvature_rows: Optional[int] = None):
-    """``(acceleration, LimitFlag)``: the barrier-filtered command.
+                        max_acceleration: float, goal=None, curvature_rows: Optional[int] = None, links=None):
+    """``(acceleration, LimitFlag, braked)``: the barrier-filtered command.
 
     Where a condition binds, the push it blocks (``b_i - n_i . a_nominal``)
     is turned, times ``slide``, into acceleration along ``escape_tangent``:
     a point pressed against an obstacle by the DMP's spring slides around it
     instead of resting where the spring and the barrier cancel (the
     deadlock of a goal straight behind an obstacle). The projection then
-    meets every condition as before."""
+    meets every condition as before.
+
+    ``links`` (``link_conditions``' output) join the projection without sliding; when the
+    command within the limit cannot meet them, it brakes the setpoint to a stop (against its
+    velocity) and ``braked`` is the capsule index of that link (else -1)."""
     a_nominal = np.asarray(a_nominal, float)
-    if not config.enabled or not obstacles:
-        return a_nominal, LimitFlag.NONE
+    link_normals, link_bounds, link_capsules, link_points, link_centers = links if links is not None else \
+        (np.zeros((0, 3)), np.zeros(0), (), np.zeros((0, 3)), np.zeros((0, 3)))
+    if not config.enabled or (not obstacles and not len(link_bounds)):
+        return a_nominal, LimitFlag.NONE, -1
     y, yd = np.asarray(y, float), np.asarray(yd, float)
     centers = []
     normals, bounds = barrier_conditions(obstacles, y, yd, config, centers, curvature_rows)
+    m_obstacles = len(bounds)
+    normals, bounds = np.vstack([normals, link_normals]), np.concatenate([bounds, link_bounds])
     if len(bounds) == 0 or np.all(normals @ a_nominal >= bounds):
-        return a_nominal, LimitFlag.NONE
+        return a_nominal, LimitFlag.NONE, -1
     start = a_nominal
     if config.slide > 0.0 and goal is not None:
         start = a_nominal.copy()
-        for n, b, center in zip(normals, bounds, centers):
+        goal = np.asarray(goal, float)
+        for i, (n, b) in enumerate(zip(normals, bounds)):
             push = b - float(n @ a_nominal)
-            if push > 0.0:
-                start = start + (config.slide * push) * escape_tangent(n, y, center, np.asarray(goal, float))
+            if push <= 0.0:
+                continue
+            if i < m_obstacles:
+                tangent = escape_tangent(n, y, centers[i], goal)
+            else:  # a link's row: round the obstacle from the link's point, towards the goal
+                size = float(np.sqrt(n @ n))
+                if size * size < NORMAL_MIN:
+                    continue
+                r = i - m_obstacles
+                tangent = escape_tangent(n / size, link_points[r], link_centers[r], goal + (link_points[r] - y))
+            start = start + (config.slide * push) * tangent
     a = project_onto_conditions(start, normals, bounds)
     if start is not a_nominal and float(a @ a) > max_acceleration ** 2:
         a = project_onto_conditions(a_nominal, normals, bounds)  # no room to slide: the plain projection
     norm = float(np.sqrt(a @ a))
     if norm <= max_acceleration:
-        return a, LimitFlag.BARRIER
+        return a, LimitFlag.BARRIER, -1
     shortened = a * (max_acceleration / norm)
     if np.all(normals @ shortened >= bounds - 1e-9):
-        return shortened, LimitFlag.BARRIER
+        return shortened, LimitFlag.BARRIER, -1
     worst = int(np.argmax(bounds - normals @ shortened))
-    return max_acceleration * normals[worst], LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE
+    if worst >= m_obstacles:  # a link: stop the end effector, which stops the link
+        speed = float(np.sqrt(yd @ yd))
+        stop = -max_acceleration * yd / speed if speed > 1e-12 else np.zeros(3)
+        return stop, LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, int(link_capsules[worst - m_obstacles])
+    return max_acceleration * normals[worst], LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, -1

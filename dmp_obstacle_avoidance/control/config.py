@@ -15,10 +15,6 @@ import numpy as np
 
 from dmp_obstacle_avoidance.common.parameters import CPU_NICE, FRAME_ID, Parameter, check_fields, config_dataclass, \
     parameter_table
-from dmp_obstacle_avoidance.control.arm_points import (FOREARM_LENGTH, FOREARM_POINT_OFFSETS, FOREARM_POINT_RADII,
-                                                       HOUSING_POINT_OFFSETS, HOUSING_POINT_RADII, HOUSING_SIDEWAYS,
-                                                       SHOULDER, TOOL_POINT_OFFSETS, TOOL_POINT_RADII,
-                                                       UPPER_ARM_LENGTH, WRIST_OFFSET)
 
 P = Parameter
 
@@ -79,11 +75,24 @@ CONTROLLER = parameter_table(
       "m", (0.0, 10.0), live=True, group="controller"),
     P("obstacle_inflation", 0.04, "grow obstacles by the tool's radius: the coupling avoids a point "
       "(the iiwa flange reaches ~4 cm beyond the controlled point)", "m", (0.0, 0.5), live=True, group="controller"),
-    P("tool_point_offsets", list(TOOL_POINT_OFFSETS), "the tool and wrist as spheres along the tool axis: their "
-      "centres' distances from the controlled point towards the wrist (the coupling and the barrier keep "
-      "each clear through the controlled point; defaults: the iiwa flange and wrist)", "m", (-1.0, 1.0),
+    P("arm_rows", True, "a barrier row for every link of the measured arm (joint_states, the URDF's collision "
+      "geometry as capsules) besides the controlled point; false = the tool alone", live=True, group="controller"),
+    P("urdf_path", "", "the arm's URDF file when robot_description is empty; both empty = pybullet_data's "
+      "kuka_iiwa/model.urdf", group="controller"),
+    P("robot_description", "", "the arm's URDF text (the ROS convention); wins over urdf_path", group="controller"),
+    P("end_effector_frame", "lbr_iiwa_link_7", "the URDF frame that carries the controlled point",
+      group="controller"),
+    P("tool_offset", [0.0, 0.0, 0.05], "the controlled point in end_effector_frame (the iiwa's flange face)",
+      "m", (-2.0, 2.0), length=3, group="controller"),
+    P("joint_state_timeout", 0.1, "joint_states older than this while moving pause the movement (the links' "
+      "rows would be stale); before the first joint_states the controller runs with the tool alone, unless "
+      "require_joint_states", "s", (0.001, 10.0), live=True, group="controller"),
+    P("require_joint_states", False, "hold until the first joint_states arrives (no tool-alone running)",
       live=True, group="controller"),
-    P("tool_point_radii", list(TOOL_POINT_RADII), "radius of each tool point (as many as tool_point_offsets)",
+    P("tool_point_offsets", [], "a tool the URDF does not carry, as spheres along the tool axis: their "
+      "centres' distances from the controlled point towards the wrist (the coupling and the barrier keep "
+      "each clear through the controlled point)", "m", (-1.0, 1.0), live=True, group="controller"),
+    P("tool_point_radii", [], "radius of each tool point (as many as tool_point_offsets)",
       "m", (0.0, 0.5), live=True, group="controller"),
     P("tool_axis", [0.0, 0.0, -1.0], "tool axis in the end-effector frame, from the controlled point towards "
       "the wrist", "", (-1.0, 1.0), length=3, live=True, group="controller"),
@@ -91,23 +100,6 @@ CONTROLLER = parameter_table(
       "brings one", "", (-1.0, 1.0), length=4, live=True, group="controller"),
     P("tool_points_coupling", False, "the coupling term acts on the tool points too (the barrier always does)",
       live=True, group="controller"),
-    P("forearm_point_offsets", list(FOREARM_POINT_OFFSETS), "the forearm as spheres from the wrist towards the elbow "
-      "(placed by a planar elbow-up model: shoulder, upper_arm_length, forearm_length; defaults: the iiwa)",
-      "m", (0.0, 1.0), live=True, group="controller"),
-    P("forearm_point_radii", list(FOREARM_POINT_RADII), "radius of each forearm point", "m", (0.0, 0.5), live=True, group="controller"),
-    P("housing_point_offsets", list(HOUSING_POINT_OFFSETS), "the wrist joint's housing beside the forearm (the iiwa's "
-      "link 5 carries joint 6 on one side) as spheres: placed as the forearm points at these distances from "
-      "the wrist towards the elbow, then housing_sideways along the wrist joint's axis", "m", (-1.0, 1.0),
-      live=True, group="controller"),
-    P("housing_point_radii", list(HOUSING_POINT_RADII), "radius of each housing point", "m", (0.0, 0.5), live=True, group="controller"),
-    P("housing_sideways", HOUSING_SIDEWAYS, "the housing points' distance along the wrist joint's axis (tool axis x "
-      "towards the elbow)", "m", (-1.0, 1.0), live=True, group="controller"),
-    P("wrist_offset", WRIST_OFFSET, "the wrist centre's distance up the tool axis from the controlled point", "m",
-      (0.0, 1.0), live=True, group="controller"),
-    P("shoulder", list(SHOULDER), "the shoulder (the arm's second joint) in the world", "m", (-5.0, 5.0),
-      length=3, live=True, group="controller"),
-    P("upper_arm_length", UPPER_ARM_LENGTH, "shoulder to elbow", "m", (0.0, 2.0), live=True, group="controller"),
-    P("forearm_length", FOREARM_LENGTH, "elbow to wrist", "m", (0.0, 2.0), live=True, group="controller"),
     P("influence_radius", 0.4, "obstacles whose bounding sphere is farther from the controlled point are "
       "culled; 0 = never", "m", (0.0, 10.0), live=True, group="controller"),
     P("influence_band", 0.1, "culled obstacles fade out smoothly over this band inside influence_radius", "m",
@@ -147,11 +139,15 @@ class ControllerConfig:
             raise ValueError("influence_band must not exceed influence_radius")
         if not np.all(np.asarray(self.workspace_min) < np.asarray(self.workspace_max)):
             raise ValueError("workspace_min must be below workspace_max on every axis")
-        for points in ("tool_point", "forearm_point", "housing_point"):
-            if len(getattr(self, f"{points}_offsets")) != len(getattr(self, f"{points}_radii")):
-                raise ValueError(f"{points}_offsets and {points}_radii must have one length")
+        if len(self.tool_point_offsets) != len(self.tool_point_radii):
+            raise ValueError("tool_point_offsets and tool_point_radii must have one length")
         if float(np.linalg.norm(self.tool_axis)) < 1e-6:
             raise ValueError("tool_axis must not be zero")
         if float(np.linalg.norm(self.tool_orientation)) < 0.5:
             raise ValueError("tool_orientation must be a unit quaternion (x, y, z, w)")
         return self
+
+
+#: The controlled point alone avoids: no link rows, no tool points (the whole arm's avoidance off
+#: in the controller).
+POINT_ONLY = {"arm_rows": False, "tool_point_offsets": [], "tool_point_radii": []}

@@ -13,7 +13,14 @@ phase stopping does for a lagging arm -- and the setpoint brakes to rest at
 ``max_acceleration``, within 50 ms from 0.5 m/s; fresh states resume the
 *same* movement from the held setpoint with its phase and goal).
 
-The obstacles and the arm points are an ``ObstacleSet``; the moving tick has
+The arm is measured (``update_joint_state``): its links' capsules, from the
+URDF, each get barrier rows (``control.link_rows``) while ``arm_rows`` is on.
+Before the first joint states the controller runs with the tool alone (or,
+with ``require_joint_states``, holds); joint states that go stale during a
+movement pause it (``Reason.JOINT_STATES_STALE``) as a stale end-effector
+state does, since the links' rows would describe an arm that has moved.
+
+The obstacles and the tool points are an ``ObstacleSet``; the moving tick has
 two implementations behind ``control.moving_step.MOVING_STEP``.
 """
 from __future__ import annotations
@@ -23,10 +30,12 @@ from typing import Hashable, Optional
 
 import numpy as np
 
+from dmp_obstacle_avoidance.arm.measured_arm import measured_arm
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.common.vectors import is_finite_vector3
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters
+from dmp_obstacle_avoidance.control.link_rows import LinkRows
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.control.moving_step import MOVING_STEP
 from dmp_obstacle_avoidance.control.obstacle_layout import ObstacleLayout
@@ -47,7 +56,13 @@ class ReactiveController:
         self._config = (config or ControllerConfig()).validate()
         self.dmp = dmp if dmp is not None else DMP.minimum_jerk(1.0)
         self.coupling = coupling if coupling is not None else CouplingParameters().hand_tuned()
-        self.obstacle_set = ObstacleSet(self._config, self._locate)
+        c = self._config
+        self.measured_arm = measured_arm(c.robot_description, c.urdf_path, c.end_effector_frame, c.tool_offset) \
+            if c.arm_rows else None
+        self.obstacle_set = ObstacleSet(self._config, self._locate, self.measured_arm)
+        self.link_rows = LinkRows()
+        self.joint_time = -math.inf     # stamp of the last joint states accepted
+        self.braking_link = ""          # the link the barrier last braked for ("" none)
         self.registry = self.obstacle_set.registry
         self.mode = Mode.WAITING
         self.reason = Reason.NO_STATE
@@ -74,7 +89,12 @@ class ReactiveController:
 
     @config.setter
     def config(self, config: ControllerConfig):
-        self._config = config.validate()
+        config = config.validate()
+        if config.arm_rows and self.measured_arm is None:
+            self.measured_arm = measured_arm(config.robot_description, config.urdf_path, config.end_effector_frame,
+                                             config.tool_offset)
+            self.obstacle_set.measured_arm = self.measured_arm
+        self._config = config
         self.obstacle_set.set_config(self._config)
 
     def set_coupling_safety(self, safety):
@@ -125,6 +145,44 @@ class ReactiveController:
         if orientation is not None:
             self.obstacle_set.set_tool_orientation(orientation / size)
         return None
+
+    def update_joint_state(self, names, positions, stamp: float) -> Optional[str]:
+        """The arm's measured joint positions by name (a ``sensor_msgs/JointState``'s); refused
+        (the reason) when a joint of the model is missing or named twice, a position is not
+        finite or past its limits, or the stamp is older than the last one accepted. Without
+        ``arm_rows`` they are ignored."""
+        arm = self.measured_arm
+        if arm is None or not self._config.arm_rows:
+            return None
+        if not math.isfinite(stamp):
+            return "joint_states stamp is not finite"
+        if stamp < self.joint_time:
+            return "joint_states are older than the last ones (out of order)"
+        q, reason = arm.joint_positions(names, positions)
+        if reason:
+            return reason
+        arm.update(q)
+        self.joint_time = float(stamp)
+        return None
+
+    @property
+    def arm_status(self) -> str:
+        """How the arm is known: ``off`` (no arm rows), ``tool alone`` (no joint states yet),
+        ``measured`` or ``stale``."""
+        if self.measured_arm is None or not self._config.arm_rows:
+            return "off"
+        if self.joint_time == -math.inf:
+            return "tool alone: no joint_states yet"
+        return "measured" if self.reason is not Reason.JOINT_STATES_STALE else "stale"
+
+    def _joint_states_missing(self, now: float) -> Optional["Reason"]:
+        """The reason the movement must not run for lack of joint states, or ``None``."""
+        c = self._config
+        if self.measured_arm is None or not c.arm_rows:
+            return None
+        if self.joint_time == -math.inf:
+            return Reason.NO_JOINT_STATES if c.require_joint_states else None
+        return Reason.JOINT_STATES_STALE if now - self.joint_time > c.joint_state_timeout else None
 
     def set_goal(self, goal, force: bool = False) -> Optional[str]:
         """Move to ``goal``. A goal equal to the current one is ignored (a
@@ -215,6 +273,7 @@ class ReactiveController:
         self.state = self.dmp.start(start, goal, self._config.movement_duration, yd0=self.velocity)
         self.movement_index += 1
         self.pauses = 0
+        self.braking_link = ""
         if self.mode != Mode.PAUSED:  # a paused controller starts the new movement when states return
             self.mode, self.reason = Mode.MOVING, Reason.MOVING
 
@@ -226,10 +285,25 @@ class ReactiveController:
         """Every row of ``obstacle_layout()`` as an obstacle object, in row order (the numpy tick's input)."""
         return self.obstacle_set.objects()
 
+    def current_link_rows(self):
+        """The measured arm's link rows (``compiled.links``) for the considered obstacles: none
+        without ``arm_rows`` or joint states."""
+        arm = self.measured_arm
+        if arm is None or not self._config.arm_rows or arm.q is None or not self._config.barrier:
+            return self.link_rows.rows[:0]
+        return self.link_rows.current(self.obstacle_layout(), arm)
+
+    def record_brake(self, capsule: int):
+        """The barrier braked for capsule ``capsule`` (-1: it did not brake for a link)."""
+        if capsule >= 0:
+            self.braking_link = self.measured_arm.names[capsule]
+            key = f"link_brake:{self.braking_link}"
+            self.limit_counts[key] = self.limit_counts.get(key, 0) + 1
+
     @property
     def tool_points(self) -> np.ndarray:
         """``(m, 4)``: the arm points' world positions (at the last setpoint) and radii: the
-        controlled point, the tool points, the forearm and housing points."""
+        controlled point and the tool points."""
         return self.obstacle_set.arm_points()
 
     @property
@@ -261,18 +335,18 @@ class ReactiveController:
         self._previous_tick = now
         if self.mode in (Mode.MOVING, Mode.PAUSED):
             self.obstacle_set.select_if_stale(self.position)
-        if self.mode == Mode.MOVING and ((stale and not late) or self.over_budget):
-            self._pause(Reason.STALE if stale else Reason.OBSTACLE_BUDGET)
+        joints = self._joint_states_missing(now) if not late else None
+        if self.mode == Mode.MOVING and ((stale and not late) or self.over_budget or joints):
+            self._pause(Reason.STALE if stale else (joints or Reason.OBSTACLE_BUDGET))
         elif self.mode == Mode.PAUSED:
-            if not stale and not self.over_budget:
+            if not stale and not self.over_budget and not joints:
                 self._resume()
             else:
-                self.reason = Reason.STALE if stale else Reason.OBSTACLE_BUDGET
+                self.reason = Reason.STALE if stale else (joints or Reason.OBSTACLE_BUDGET)
 
         flags = 0
         coupling = None
         if self.mode == Mode.MOVING and dt > 0:
-            self.obstacle_set.follow(self.position)
             flags = MOVING_STEP[self.backend](self, dt)
             coupling = self.last_coupling
             if flags & _NONFINITE:

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from dmp_obstacle_avoidance.common.limits import SPEED_LIMIT_GAIN, LimitFlag
-from dmp_obstacle_avoidance.control.barrier import BarrierConfig, filter_acceleration
+from dmp_obstacle_avoidance.control.barrier import BarrierConfig, filter_acceleration, link_conditions
 from dmp_obstacle_avoidance.dmp.temporal_coupling import slowed_time_scale
 
 _NONFINITE = int(LimitFlag.NONFINITE)
@@ -90,12 +90,16 @@ def moving_step(controller, dt: float) -> int:
         flags |= LimitFlag.ACCELERATION
     correction = 0.0
     barrier_objects = controller.obstacle_set.barrier_objects
-    if c.barrier and barrier_objects:
+    link_rows = controller.current_link_rows()
+    if c.barrier and (barrier_objects or len(link_rows)):
         nominal = acceleration
-        acceleration, barrier_flags = filter_acceleration(acceleration, controller.position, previous_velocity,
-                                                          barrier_objects, barrier_config(c),
-                                                          c.max_acceleration, goal=state.goal_target,
-                                                          curvature_rows=layout.curvature_rows)
+        config = barrier_config(c)
+        links = link_conditions(link_rows, layout.considered, controller.position, previous_velocity, config)
+        acceleration, barrier_flags, braked = filter_acceleration(acceleration, controller.position,
+                                                                  previous_velocity, barrier_objects, config,
+                                                                  c.max_acceleration, goal=state.goal_target,
+                                                                  curvature_rows=layout.curvature_rows, links=links)
+        controller.record_brake(braked)
         flags |= barrier_flags
         if barrier_flags & LimitFlag.BARRIER:
             change = acceleration - nominal

@@ -1,13 +1,13 @@
 """``ObstacleSet``: the obstacles a controller keeps, and the rows its tick sees.
 
 It owns the obstacle registry (the marker verbs go through it), places the
-arm points -- the tool points by the measured orientation, the forearm and
-housing points by the setpoint (``control.arm_points``) --, selects the
-obstacles the tick considers (``obstacle_budget``, nearest first) and lays
-out their rows (``control.obstacle_layout``): each grown for the coupling, its
-exact growth for the barrier, and one shifted copy per arm point. Every
+tool points by the measured orientation (``control.arm_points``), selects the
+obstacles the tick considers (``obstacle_budget``, nearest first: near the
+controlled point, a tool point or a link of the measured arm) and lays out
+their rows (``control.obstacle_layout``): each grown for the coupling, its
+exact growth for the barrier, and one shifted copy per tool point. Every
 product is cached per version, so a tick whose obstacles and points did not
-move re-uses them.
+move re-uses them. The links' own rows are ``control.link_rows``'.
 """
 from __future__ import annotations
 
@@ -16,17 +16,19 @@ from typing import Callable, Hashable, Optional, Tuple
 import numpy as np
 
 from dmp_obstacle_avoidance.common.barrier_constants import ACTIVATION
-from dmp_obstacle_avoidance.control.arm_points import forearm_offsets, tool_axis_world
+from dmp_obstacle_avoidance.control.arm_points import tool_axis_world
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.obstacle_layout import ObstacleLayout
 from dmp_obstacle_avoidance.geometry.registry import ObstacleRegistry
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 
-#: The forearm points are re-placed when the setpoint moved this far (m): they turn slowly with the reach,
-#: and each re-placement re-packs the copies.
-FOREARM_TOLERANCE = 0.005
+#: What a link may move, beyond the barrier's activation, before the next selection (m): the arm
+#: moves with the setpoint, up to the gain of its maps (``arm.measured_arm``).
+LINK_SELECTION_SLACK = 0.05
 #: The obstacles the tick considers are re-selected when the setpoint moved this far (m).
 NEAR_TOLERANCE = 0.01
+#: ... and every this many joint-state updates of the measured arm (its links select obstacles too).
+ARM_SELECTION_EVERY = 10
 #: The tool points are re-placed (and the obstacles re-packed) when one moves farther than this (m).
 TOOL_POINT_TOLERANCE = 0.002
 
@@ -36,9 +38,11 @@ class ObstacleSet:
     the controlled point is (the setpoint, else the measured position, else ``None``) and the
     measured position (or ``None``)."""
 
-    def __init__(self, config: ControllerConfig, locate: Callable[[], Tuple[Optional[np.ndarray], Optional[np.ndarray]]]):
+    def __init__(self, config: ControllerConfig, locate: Callable[[], Tuple[Optional[np.ndarray], Optional[np.ndarray]]],
+                 measured_arm=None):
         self.config = config
         self._locate = locate
+        self.measured_arm = measured_arm  # arm.measured_arm.MeasuredArm: its links select obstacles too
         self.registry = ObstacleRegistry(timeout=config.obstacle_timeout, estimate_velocity=True)
         self._layout = None             # ObstacleLayout of the considered obstacles (layout())
         self._layout_key = None
@@ -53,7 +57,6 @@ class ObstacleSet:
         self._quaternion = None
         self._geometry = None
         self._config_version = None
-        self._forearm_placed_at = None
         self._considered = ()           # the registry obstacles the tick sees (_select)
         self.over_budget = 0            # obstacles within reach beyond obstacle_budget (> 0: braking)
         self._considered_at = None      # setpoint position of the last selection
@@ -90,45 +93,25 @@ class ObstacleSet:
             return  # a rotation of at most ~0.1 degree: no point moves by the tolerance
         self._place(quaternion=quaternion)
 
-    def _place(self, quaternion=None, position=None):
-        """Place the tool points for the measured orientation (x, y, z, w) and the
-        forearm points for the setpoint (``control.arm_points``); the obstacles
-        are re-built only when a point moved past ``TOOL_POINT_TOLERANCE``."""
+    def _place(self, quaternion=None):
+        """Place the tool points for the measured orientation (x, y, z, w)
+        (``control.arm_points``); the obstacles are re-built only when a point moved
+        past ``TOOL_POINT_TOLERANCE``."""
         c = self.config
         if quaternion is not None:
             self._quaternion = quaternion
         axis = tool_axis_world(self._quaternion if self._quaternion is not None else c.tool_orientation,
                                c.tool_axis)
-        offsets = np.outer(np.asarray(c.tool_point_offsets, float), axis)
-        if c.forearm_point_offsets or c.housing_point_offsets:
-            if position is None:
-                position = self._locate()[0]
-            position = np.zeros(3) if position is None else position
-            self._forearm_placed_at = np.array(position, float)
-            sideways = [0.0] * len(c.forearm_point_offsets) + [c.housing_sideways] * len(c.housing_point_offsets)
-            offsets = np.vstack([offsets, forearm_offsets(position, axis, c.wrist_offset, c.shoulder,
-                                                          c.upper_arm_length, c.forearm_length,
-                                                          c.forearm_point_offsets + c.housing_point_offsets,
-                                                          sideways)])
+        offsets = np.outer(np.asarray(c.tool_point_offsets, float), axis).reshape(-1, 3)
         if self._offsets is None or offsets.shape != self._offsets.shape or \
                 (len(offsets) and float(np.abs(offsets - self._offsets).max()) > TOOL_POINT_TOLERANCE):
             self._offsets = offsets
             self.points_version += 1
 
-    def follow(self, position):
-        """Once the setpoint has moved past the tolerance, re-place the forearm points (the
-        obstacles are then re-selected by ``layout``, which the moving step asks for)."""
-        p = position
-        placed = self._forearm_placed_at
-        reach_placed = self.config.forearm_point_offsets or self.config.housing_point_offsets
-        if reach_placed and (placed is None or (p[0] - placed[0]) ** 2 + (p[1] - placed[1]) ** 2
-                             + (p[2] - placed[2]) ** 2 > FOREARM_TOLERANCE ** 2):
-            self._place(position=p)
-
     def select_if_stale(self, position):
         at = self._considered_at
         if self._considered_key != (self.registry.version, self.points_version, id(self.config),
-                                    self.config._version) or at is None \
+                                    self.config._version, self._arm_version()) or at is None \
                 or position is None or (position[0] - at[0]) ** 2 + (position[1] - at[1]) ** 2 \
                 + (position[2] - at[2]) ** 2 > NEAR_TOLERANCE ** 2:
             self._select(position)
@@ -145,7 +128,7 @@ class ObstacleSet:
         c = self.config
         self.offsets()  # placed first: placing them may bump the version compared here
         self._considered_at = None if position is None else np.array(position, float)
-        self._considered_key = (self.registry.version, self.points_version, id(c), c._version)
+        self._considered_key = (self.registry.version, self.points_version, id(c), c._version, self._arm_version())
         obstacles = self.registry.obstacles()
         if position is None or not obstacles:
             within, gaps = np.arange(len(obstacles)), np.arange(len(obstacles), dtype=float)
@@ -180,15 +163,24 @@ class ObstacleSet:
         if c.feature_source == "measured" and measured is not None:
             reach[0] += float(np.linalg.norm(measured - position))  # features at the arm
         distance = np.linalg.norm(centers[:, None, :] - points[None, :, :], axis=2)
-        return (distance - bounds[:, None] - radii[None, :] - reach[None, :]).min(axis=1)
+        gaps = (distance - bounds[:, None] - radii[None, :] - reach[None, :]).min(axis=1)
+        if self.measured_arm is not None and c.arm_rows:
+            links = self.measured_arm.segment_gaps(centers, bounds) - ACTIVATION - c.barrier_margin \
+                - LINK_SELECTION_SLACK
+            gaps = np.minimum(gaps, links)
+        return gaps
+
+    def _arm_version(self) -> int:
+        """The measured arm's posture, in steps of a re-selection: every ``ARM_SELECTION_EVERY`` updates."""
+        arm = self.measured_arm
+        return -1 if arm is None or not self.config.arm_rows else arm.version // ARM_SELECTION_EVERY
 
     def _radii(self) -> tuple:
-        c = self.config
-        return tuple(c.tool_point_radii) + tuple(c.forearm_point_radii) + tuple(c.housing_point_radii)
+        return tuple(self.config.tool_point_radii)
 
     def arm_points(self) -> np.ndarray:
         """``(m, 4)``: the arm points' world positions (at the last setpoint) and radii: the
-        controlled point, the tool points, the forearm points."""
+        controlled point and the tool points."""
         c = self.config
         origin = self._locate()[0]
         origin = np.zeros(3) if origin is None else origin
@@ -203,9 +195,7 @@ class ObstacleSet:
         if self._offsets is not None and version == self._config_version:
             return self._offsets
         self._config_version = version
-        geometry = (tuple(c.tool_point_offsets), tuple(c.tool_axis), tuple(c.forearm_point_offsets),
-                    tuple(c.housing_point_offsets), c.housing_sideways, c.wrist_offset, tuple(c.shoulder),
-                    c.upper_arm_length, c.forearm_length)
+        geometry = (tuple(c.tool_point_offsets), tuple(c.tool_axis))
         if self._offsets is None or geometry != self._geometry:
             self._geometry, self._offsets = geometry, None
             self._place()

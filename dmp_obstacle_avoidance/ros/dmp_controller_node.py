@@ -1,7 +1,8 @@
 """``dmp_controller``: the reactive DMP controller as a ROS 2 node (DESIGN.md section 4).
 
 In: ``obstacles`` (MarkerArray, reliable), ``ee_state`` (Odometry, best effort,
-depth 1), ``goal`` (PoseStamped). Out: ``setpoint`` (MultiDOFJointTrajectory,
+depth 1), ``joint_states`` (JointState, sensor-data QoS: the measured arm, whose
+links get barrier rows), ``goal`` (PoseStamped). Out: ``setpoint`` (MultiDOFJointTrajectory,
 one point), ``status`` (DiagnosticStatus, ~10 Hz), ``~/markers`` (planned path
 and coupling vector). Services ``~/start``, ``~/stop``, ``~/reset``.
 """
@@ -15,7 +16,8 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, Transform, Twist
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
@@ -26,7 +28,7 @@ from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, 
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, frame_matches
 from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, controller_config
-from dmp_obstacle_avoidance.ros.params import declare_all
+from dmp_obstacle_avoidance.ros.params import ConfigError, declare_all
 from dmp_obstacle_avoidance.ros.refusals import Refusals
 from dmp_obstacle_avoidance.ros.runtime import Publications, run_node
 
@@ -88,7 +90,11 @@ class DmpControllerNode(Node):
         for warning in choice.warnings:
             self.get_logger().warning(warning)
         source = choice.description
-        self.controller = ReactiveController(dmp=choice.dmp, coupling=choice.coupling, config=controller_config(v))
+        try:
+            self.controller = ReactiveController(dmp=choice.dmp, coupling=choice.coupling,
+                                                 config=controller_config(v))
+        except ValueError as exc:  # e.g. a robot_description that does not load
+            raise ConfigError(str(exc)) from None
         started = time.monotonic()
         backend = self.controller.warm_up()  # compile (or load the cached kernel) before the timer starts
         self.warm_up_s = time.monotonic() - started
@@ -97,6 +103,7 @@ class DmpControllerNode(Node):
         best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
         self.create_subscription(MarkerArray, "obstacles", self._on_obstacles, reliable)
         self.create_subscription(Odometry, "ee_state", self._on_ee_state, best_effort)
+        self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data)
         self.create_subscription(PoseStamped, "goal", self._on_goal, reliable)
         self.pub_setpoint = self.create_publisher(MultiDOFJointTrajectory, "setpoint", reliable)
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", 10)
@@ -122,6 +129,7 @@ class DmpControllerNode(Node):
         self.refusals = Refusals(self.get_logger())
         self.publications = Publications(self)
         self._last_stamp = None  # header stamp of the last accepted ee_state
+        self._last_joint_stamp = None  # ... and joint_states
         self._last_tick = None
         self._window_start = time.monotonic()
         self._window_ticks = 0
@@ -168,6 +176,15 @@ class DmpControllerNode(Node):
         if reason:
             return self.refusals.refuse("ee_state", reason)
         self._last_stamp = stamp
+
+    def _on_joint_states(self, msg: JointState):
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if self._last_joint_stamp is not None and stamp < self._last_joint_stamp:
+            return self.refusals.refuse("joint_states", "stamp older than the previous one (out of order)")
+        reason = self.controller.update_joint_state(msg.name, msg.position, self._now())
+        if reason:
+            return self.refusals.refuse("joint_states", reason)
+        self._last_joint_stamp = stamp
 
     def _on_goal(self, msg: PoseStamped):
         if not self._frame_ok(msg.header, "goal"):
@@ -220,7 +237,7 @@ class DmpControllerNode(Node):
             self.loop.reset(start)
         elif c.mode in (Mode.MOVING, Mode.PAUSED):
             self.loop.add(start, dt, self._now() - start > self.period)
-        key = (c.mode, c.reason, c.obstacles_version, c.at_rest)
+        key = (c.mode, c.reason, c.obstacles_version, c.at_rest, c.braking_link)
         if start >= self._next_status or key != self._status_key:  # a pause, a stop, a new obstacle: at once
             self._status_key = key
             self._next_status = start + 1.0 / self.values["status_rate_hz"]
@@ -259,6 +276,10 @@ class DmpControllerNode(Node):
             "arm_point_obstacles": str(layout.rows - layout.barrier_first),
             "considered_obstacles": str(len(layout.considered)),
             "obstacles_over_budget": str(c.over_budget),
+            # the measured arm: off | tool alone: no joint_states yet | measured | stale
+            "arm": c.arm_status,
+            "link_rows": str(len(c.current_link_rows())),
+            "braking_link": c.braking_link,
             "coupling_norm": f"{float(np.linalg.norm(c.last_coupling)):.6g}",
             "coupling": ",".join(f"{float(v):.6g}" for v in c.last_coupling),
             "limits_hit": ",".join(f"{k}={v}" for k, v in sorted(c.limit_counts.items())),

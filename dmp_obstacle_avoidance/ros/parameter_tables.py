@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dmp_obstacle_avoidance.common.parameters import CPU_NICE, FRAME_ID, Parameter, defaults, parameter_table
 from dmp_obstacle_avoidance.control.config import CONTROLLER
-from dmp_obstacle_avoidance.sim.defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFFSET
+from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFFSET
 
 P = Parameter
 
@@ -43,7 +43,7 @@ IIWA_SIM = parameter_table(
       "ends 4.8 cm past its frame)", "m", (-0.5, 0.5), length=3),
     P("reach", 0.95, "setpoints farther from the shoulder are refused", "m", (0.1, 1.3), live=True),
     P("link_avoidance", True, "whole-arm avoidance: the IK pushes the upper arm and forearm away from obstacles "
-      "in the null space of the end-effector task (sim/link_avoidance.py)", live=True),
+      "in the null space of the end-effector task (arm/link_avoidance.py)", live=True),
     P("link_avoidance_influence", 0.12, "link clearance below which the push starts", "m", (0.001, 1.0),
       live=True),
     P("link_avoidance_max_speed", 0.5, "push speed of a link point at contact", "m/s", (0.0, 5.0), live=True),
@@ -112,8 +112,8 @@ def controller_config(values: dict):
 
 def sim_config(values: dict):
     """The ``SimConfig`` of an ``iiwa_sim`` parameter set."""
-    from dmp_obstacle_avoidance.sim.ik import IKGains
-    from dmp_obstacle_avoidance.sim.link_avoidance import LinkAvoidanceConfig
+    from dmp_obstacle_avoidance.arm.ik import IKGains
+    from dmp_obstacle_avoidance.arm.link_avoidance import LinkAvoidanceConfig
     from dmp_obstacle_avoidance.sim.simulator import SimConfig
     return SimConfig(q_init=list(values["q_init"]), orientation=list(values["orientation"]),
                      tool_offset=list(values["tool_offset"]), time_step=1.0 / values["physics_rate_hz"],

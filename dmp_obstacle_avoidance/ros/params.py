@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Callable, Dict, Optional
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.parameter import Parameter as RclpyParameter
 
 from dmp_obstacle_avoidance.common.parameters import Parameter
 
@@ -39,8 +40,17 @@ def _descriptor(p: Parameter) -> ParameterDescriptor:
 
 
 def _plain(p: Parameter, value):
-    """rclpy gives double arrays as array.array; compare and store them as lists."""
-    return [float(v) for v in value] if isinstance(p.default, list) else value
+    """rclpy gives double arrays as array.array; compare and store them as lists. An empty list
+    reads as unset (``None``: rclpy's YAML parser has no empty arrays)."""
+    if isinstance(p.default, list):
+        return [] if value is None else [float(v) for v in value]
+    return value
+
+
+def _declared_default(p: Parameter):
+    """What ``declare_parameter`` gets: the default, or for an empty list its type alone (rclpy
+    would take ``[]`` for a byte array)."""
+    return RclpyParameter.Type.DOUBLE_ARRAY if isinstance(p.default, list) and not p.default else p.default
 
 
 def declare_all(node, table: Dict[str, Parameter], extra_check: Callable[[dict], Optional[str]] = None,
@@ -58,8 +68,9 @@ def declare_all(node, table: Dict[str, Parameter], extra_check: Callable[[dict],
             p = table.get(prm.name)
             if p is None:
                 continue
-            reason = p.check(prm.value)
-            value = _plain(p, prm.value) if reason is None else None
+            given = [] if isinstance(p.default, list) and prm.value is None else prm.value
+            reason = p.check(given)
+            value = _plain(p, given) if reason is None else None
             if reason is None and started:
                 if p.read_only:
                     reason = f"{p.name} is read-only"
@@ -83,7 +94,7 @@ def declare_all(node, table: Dict[str, Parameter], extra_check: Callable[[dict],
     node.add_on_set_parameters_callback(on_set)  # before declaring: YAML values are checked too
     for name, p in table.items():
         try:
-            values[name] = _plain(p, node.declare_parameter(name, p.default, _descriptor(p)).value)
+            values[name] = _plain(p, node.declare_parameter(name, _declared_default(p), _descriptor(p)).value)
         except Exception as exc:  # rclpy raises several exception types here
             raise ConfigError(f"parameter {name!r}: {exc}") from None
     overrides = getattr(node, "_parameter_overrides", {}) or {}

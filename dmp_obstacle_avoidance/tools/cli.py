@@ -316,9 +316,8 @@ def cmd_simulate(args) -> int:
         raise CliError(str(exc)) from None
     choice, config = _controller_from(values, args.model)
     arm = "only the controlled point avoids" if args.no_arm_avoidance else (
-        f"{len(config.tool_point_offsets)} tool, {len(config.forearm_point_offsets)} forearm and "
-        f"{len(config.housing_point_offsets)} housing points, link avoidance "
-        f"{'on' if sim_values['link_avoidance'] else 'off'}")
+        f"link rows {'on' if config.arm_rows else 'off'}, {len(config.tool_point_offsets)} tool points, "
+        f"null-space link avoidance {'on' if sim_values['link_avoidance'] else 'off'}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"Coupling: {choice.description}; controller {values['rate_hz']:g} Hz, physics "
@@ -501,7 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--params", help="controller parameter YAML (default: the shipped defaults)")
     simulate.add_argument("--sim-params", help="iiwa_sim parameter YAML (default: the shipped defaults)")
     simulate.add_argument("--no-arm-avoidance", action="store_true",
-                          help="no tool or forearm points and no link avoidance: only the controlled point "
+                          help="no link rows, no tool points and no null-space link avoidance: only the controlled point "
                                "avoids")
     simulate.add_argument("--out", required=True, help="output directory")
     _scale_out_arguments(simulate)

@@ -52,13 +52,13 @@ def simulate_worker(values: dict, sim_values: dict, model: Optional[str], arm_po
     import atexit
 
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
-    from dmp_obstacle_avoidance.control.arm_points import ARM_POINTS_OFF
+    from dmp_obstacle_avoidance.control.config import POINT_ONLY
     from dmp_obstacle_avoidance.ros.parameter_tables import sim_config
     choice, config = _setup(values, model)
     sim_values = dict(sim_values)
     if arm_points_off:
-        for name, value in ARM_POINTS_OFF.items():
-            setattr(config, name, list(value))
+        for name, value in POINT_ONLY.items():
+            setattr(config, name, list(value) if isinstance(value, list) else value)
         sim_values["link_avoidance"] = False
     loop = ClosedLoop(sim_config(sim_values))
     atexit.register(loop.close)
