@@ -12,7 +12,7 @@ Every run is ``control.rollout.rollout_scene`` -- ``ReactiveController.tick`` at
 1 kHz with a perfect tracker, the shipped ``ControllerConfig`` (limits,
 inflation, coupling safety, barrier) -- so the figures are the node's.
 Configurations: the shipped default controller (learnt model, barrier on,
-tool and forearm points); the same with the controlled point only; the learnt model alone and the hand-tuned eq. 5.1b
+the links' rows of the arm the IK puts along the path); the same with the controlled point only; the learnt model alone and the hand-tuned eq. 5.1b
 alone (barrier off); the barrier alone (no coupling); the Pastor steering term
 at gamma 1,000 and 10,000 (barrier off).
 
@@ -23,9 +23,9 @@ median / p90 peak acceleration, NaN runs; ``avoidance_goal_free`` repeats the
 figures over the fair scenes whose goal the inflated tool can reach (the
 obstacle never within inflation + margin of it), ``avoidance_arm_goal_free``
 over those whose goal the shipped controller's whole model of the arm can
-reach (``arm_model_clearance_at_goal``: with the setpoint at the goal every
-tool, forearm and housing point is clear of the obstacle, else the barrier
-stops short by design). ``overhead_lower_bound`` is, per
+reach (``arm_model_clearance_at_goal``: with the setpoint at the goal and the
+arm the IK puts there, every link's capsule is clear of the obstacle, else the
+barrier stops short by design). ``overhead_lower_bound`` is, per
 scene, the shortest path around the obstacle's inscribed sphere grown by the
 tool's inflation and the barrier margin (static, at its appearance pose):
 no avoidance that keeps the inflated tool clear can do better.
@@ -60,12 +60,14 @@ Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--jo
 ``closed_loop.simulation`` (the ``ReactiveController`` and the ``ArmSimulator``
 cores closed at 1 kHz, PyBullet physics, the shipped YAMLs' defaults), and
 success is no contact of any link with the obstacle and the end effector within
-1 cm of the goal. Configurations: the shipped defaults (tool points in the
-controller, link avoidance in the IK), whole-arm avoidance off (the
-controlled point alone avoids) and the IK's link avoidance alone off (the
-controller's tool and forearm points still on), to tell what each part buys.
-Figures as offline plus the minimum arm clearance, the link that came
-closest (per failure) and the speed (simulated over wall time). ``arm_fair`` repeats them over the scenes where the arm itself
+1 cm of the goal. Configurations: the shipped defaults (the links' rows in the
+controller from the measured joint states, link avoidance in the IK's null
+space), whole-arm avoidance off (the controlled point alone avoids) and the
+IK's link avoidance alone off (the controller's link rows still on), to tell
+what each part buys. Figures as offline plus the minimum arm clearance, the
+link that came closest (per failure), the contacts per link, the peak
+acceleration of the measured end effector (``SimulatedRun.peak_measured_acceleration``)
+beside the setpoint's, and the speed (simulated over wall time). ``arm_fair`` repeats them over the scenes where the arm itself
 was at least 3 cm from the obstacle when it appeared (an obstacle that appears
 on the forearm leaves nothing to avoid); ``arm_goal_free`` over those whose
 goal the arm can hold clear (its clearance at rest at the goal, flange down,
@@ -75,7 +77,10 @@ configuration moves alike until then, so the contact is nobody's doing), when th
 the end-effector pose fixes, penetrates it by more than the goal tolerance at the goal throughout the
 settling window, or when the goal is out of the flange-down arm's reach (``wrist_reach``: the wrist
 nearer the shoulder than the elbow's limit allows); ``avoidance_sim_feasible`` repeats the figures
-over the others.
+over the others. ``avoidance_sim_arm_feasible`` repeats them over the *arm-feasible* scenes: the
+obstacle does not appear on the arm, the goal is in reach, and some posture of the real arm holds
+the goal with the tool down and no link more than the goal tolerance inside the obstacle
+(``arm_clearance_at_goal_any_posture``, as ``avoidance_arm_ceiling`` offline).
 """
 import argparse
 import multiprocessing
@@ -175,7 +180,7 @@ def run_scene(item):
     return SceneResult(rs_index, rs.shape, rs.fair, bounds, rows)
 
 
-SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "link avoidance off (tool points on)")
+SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "null-space link avoidance off (link rows on)")
 
 
 def _init_sim():
@@ -220,11 +225,15 @@ def run_scene_sim(item):
         rows[name] = {"success": run.success, "contact": run.contact, "miss": run.goal_error >= 0.01,
                       "clearance": run.min_clearance, "nan": not finite, "overhead": length / nominal_length - 1.0,
                       "peak_acc": float(np.linalg.norm(run.setpoint_acceleration, axis=1).max()),
-                      "closest_link": run.closest_link, "limits_kept": run.joint_limits_kept,
+                      "peak_measured_acc": run.peak_measured_acceleration,
+                      "closest_link": run.closest_link, "contact_link": run.contact_link,
+                      "limits_kept": run.joint_limits_kept,
                       "arm_clearance_at_appearance": float(run.clearance[appear]),
                       "speed": float(run.t[-1] / wall)}
     shipped = _STATE["sim"][SIM_CONFIGS[0]][0].simulator
     goal_clearance = arm_clearance_at_goal(shipped, rs.scene)
+    # the arm can stand at the goal, tool down, with no link inside the obstacle (any yaw, any swivel)
+    arm_feasible = arm_clearance_at_goal_any_posture(shipped, rs.scene, seed=rs_index).best >= -0.01
     flange_blocked = flange_blocked_at_goal(shipped, rs.scene)
     out_of_reach = goal_out_of_reach(rs.scene, _STATE["reach"])
     # before the obstacle appears every configuration moves alike: touching then is nobody's doing
@@ -235,6 +244,7 @@ def run_scene_sim(item):
         row["contact_at_appearance"], row["flange_blocked_at_goal"] = contact_at_appearance, flange_blocked
         row["goal_out_of_reach"] = out_of_reach
         row["feasible"] = not (contact_at_appearance or flange_blocked or out_of_reach)
+        row["arm_feasible"] = arm_feasible and not (contact_at_appearance or out_of_reach)
     return SceneResult(rs_index, rs.shape, rs.fair, None, rows)
 
 
@@ -242,11 +252,17 @@ def summary_sim(rows):
     out = summary(rows)
     if not rows:
         return out
-    failures = {}
+    failures, contacts = {}, {}
     for r in rows:
         if not r["success"]:
             failures[r["closest_link"] or "none"] = failures.get(r["closest_link"] or "none", 0) + 1
+        if r["contact_link"]:
+            contacts[r["contact_link"]] = contacts.get(r["contact_link"], 0) + 1
+    measured = np.array([r["peak_measured_acc"] for r in rows])
     out.update(min_arm_clearance_mm=out.pop("min_clearance_mm"), closest_link_of_failures=failures,
+               contacts_by_link=contacts,
+               peak_measured_acc_median=round(float(np.median(measured)), 2),
+               peak_measured_acc_p90=round(float(np.percentile(measured, 90)), 2),
                joint_limits_exceeded=sum(not r["limits_kept"] for r in rows),
                joint_limits_exceeded_without_contact=sum(not r["limits_kept"] and not r["contact"] for r in rows),
                speed_x_real_time_median=round(float(np.median([r["speed"] for r in rows])), 1))
@@ -264,6 +280,7 @@ def main_sim(args, scenes, started):
          infeasible_flange_blocked_at_goal=sum(r.rows[SIM_CONFIGS[0]]["flange_blocked_at_goal"] for r in fair),
          infeasible_goal_out_of_reach=sum(r.rows[SIM_CONFIGS[0]]["goal_out_of_reach"] for r in fair),
          infeasible=sum(not r.rows[SIM_CONFIGS[0]]["feasible"] for r in fair),
+         arm_feasible=sum(r.rows[SIM_CONFIGS[0]]["arm_feasible"] for r in fair),
          success_upper_bound=round(sum(r.rows[SIM_CONFIGS[0]]["feasible"] for r in fair) / max(len(fair), 1), 4),
          moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
          seconds=round(time.monotonic() - started, 1))
@@ -273,6 +290,8 @@ def main_sim(args, scenes, started):
              **summary_sim([r.rows[name] for r in fair if r.rows[name]["arm_fair"]]))
         emit("avoidance_sim_feasible", configuration=name, seed=args.seed,
              **summary_sim([r.rows[name] for r in fair if r.rows[name]["feasible"]]))
+        emit("avoidance_sim_arm_feasible", configuration=name, seed=args.seed,
+             **summary_sim([r.rows[name] for r in fair if r.rows[name]["arm_feasible"]]))
         emit("avoidance_sim_arm_goal_free", configuration=name, seed=args.seed,
              **summary_sim([r.rows[name] for r in fair if r.rows[name]["arm_fair"] and r.rows[name]["arm_goal_free"]]))
         for kind in SHAPES:

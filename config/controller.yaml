@@ -36,6 +36,7 @@ dmp_controller:
     obstacle_timeout: 0.0                   # s, [0, 3600], live
     retarget_radius: 0.1                    # m, [0, 10], live
     obstacle_inflation: 0.04                # m, [0, 0.5], live
+    point_clearance: 0.01                   # m, [0, 0.5], live
     arm_rows: true                          # live
     urdf_path: ""                           # restart-only
     robot_description: ""                   # restart-only

@@ -11,7 +11,7 @@ from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q, FLANGE_TOOL_OFFSET
 from dmp_obstacle_avoidance.arm.kinematics import ArmModel
 from dmp_obstacle_avoidance.arm.measured_arm import MAP_DAMPING, MeasuredArm, measured_arm
 from dmp_obstacle_avoidance.arm.tracker import KinematicArm
-from dmp_obstacle_avoidance.common.barrier_constants import LINK_REACH, LR_CAPSULE, LR_MAP, LR_POINT
+from dmp_obstacle_avoidance.common.barrier_constants import LINK_REACH, LR_CAPSULE, LR_MAP, LR_POINT, LR_RADIUS
 from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES
 from dmp_obstacle_avoidance.compiled.packing import obstacle_row
 from dmp_obstacle_avoidance.control.config import ControllerConfig
@@ -156,6 +156,7 @@ def test_a_six_joint_arm_from_a_generated_urdf_gets_its_kinematics_and_link_rows
     arm = measured_arm(robot_description=xml, end_effector="l6", tool_offset=(0.0, 0.0, 0.06))
     assert arm.joint_names == [f"j{i}" for i in range(1, 7)]
     assert len(arm.capsules) == 6 and all(c.radius == pytest.approx(0.04) for c in arm.capsules)
+    assert arm.names == [f"l{i}" for i in range(1, 7)]  # the rows name the links
     q = np.array([0.3, 0.6, 0.9, 0.2, 0.7, 0.1])
     arm.update(q)
     _, J = arm.arm.placement_and_jacobian(q)
@@ -164,12 +165,14 @@ def test_a_six_joint_arm_from_a_generated_urdf_gets_its_kinematics_and_link_rows
     np.testing.assert_allclose(arm.maps_end[-1], np.eye(3), atol=2e-2)
     middle = 0.5 * (arm.starts[1] + arm.ends[1])
     box = Box(middle + np.array([0.0, 0.12, 0.0]), [0.06, 0.06, 0.06])
-    rows = arm.witness_rows(np.array([KIND_CODES["box"]]), np.array([obstacle_row(box)]), 1, LINK_REACH)
-    assert 1 in rows[:, LR_CAPSULE].astype(int)
+    rows = arm.witness_rows([box], np.array([KIND_CODES["box"]]), np.array([obstacle_row(box)]), LINK_REACH)
+    assert 1 in rows[:, LR_CAPSULE].astype(int)  # the second link (l2) has a row
     second = rows[rows[:, LR_CAPSULE] == 1][0]
     along = [arm.starts[1] + u * (arm.ends[1] - arm.starts[1]) for u in np.linspace(0.0, 1.0, 2001)]
-    nearest = min(float(box.signed_distance(p)) for p in along)  # the witness is the axis point nearest the box
-    assert float(box.signed_distance(second[LR_POINT:LR_POINT + 3])) == pytest.approx(nearest, abs=1e-5)
+    nearest = min(float(box.signed_distance(p)) for p in along)
+    # coal's witness is on the cylinder's surface: its radius nearer the box than the axis
+    assert float(box.signed_distance(second[LR_POINT:LR_POINT + 3])) == pytest.approx(nearest - 0.04, abs=1e-4)
+    assert second[LR_RADIUS] == 0.0
     assert np.any(second[LR_MAP:LR_MAP + 9] != 0.0)
     controller = ReactiveController(config=ControllerConfig(robot_description=xml, end_effector_frame="l6",
                                                             tool_offset=[0.0, 0.0, 0.06]))

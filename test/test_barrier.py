@@ -136,10 +136,11 @@ def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
 @pytest.mark.parametrize("backend", ["numpy", "compiled"])
 def test_a_moving_obstacle_is_avoided_by_its_relative_velocity(backend):
     """A slow movement along +y and a sphere coming the other way at 0.1 m/s: the barrier acts on
-    the closing speed (relative velocity) and the inflated tool stays clear."""
+    the closing speed (relative velocity) and the inflated tool stays clear (the controlled point
+    alone: its rows keep obstacle_inflation)."""
     scene = Scene(np.array([0.5, -0.2, 0.5]), np.array([0.5, 0.2, 0.5]), 4.0,
                   [TimedObstacle(Sphere([0.5, 0.25, 0.5], 0.05, velocity=[0.0, -0.1, 0.0]), 0.0, 6.0)])
-    run = rollout_scene(scene, ZERO, config=ControllerConfig(backend=backend), settle=3.0)
+    run = rollout_scene(scene, ZERO, config=ControllerConfig(backend=backend, **POINT_ONLY), settle=3.0)
     clearance = clearance_along(scene.obstacles[0], run.t, run.y)
     assert clearance.min() > 0.04 and run.limit_counts.get("barrier", 0) > 100
     assert np.linalg.norm(run.y[-1] - scene.goal) < 0.01

@@ -106,17 +106,17 @@ def test_the_acceleration_bound_is_the_braking_deceleration_head_on():
 
 
 def test_a_goal_is_blocked_for_the_arm_model_when_a_tool_point_there_would_be_inside_the_obstacle():
-    """A 3 cm sphere 10 cm above a flange-down goal: the inflated tool (4.5 cm) is clear of it at the
-    goal, the flange and wrist above it (links 7 and 6, the arm the IK puts there) are not, so the
+    """A 3 cm sphere 8 cm above a flange-down goal: the inflated tool (4.5 cm) is clear of it at the
+    goal, the flange above it (link 7 of the arm the IK puts there, 5.5 cm tall) is not, so the
     shipped controller's barrier stops short of that goal; with the controlled point alone, or the
     sphere 12 cm beside the goal, it is free."""
     goal = np.array([0.55, 0.0, 0.45])
     times = np.linspace(0.0, 3.0, 4)
-    above = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.0, 0.0, 0.10], 0.03), 0.0)])
+    above = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.0, 0.0, 0.08], 0.03), 0.0)])
     beside = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.12, 0.0, 0.0], 0.03), 0.0)])
-    assert arm_model_clearance_at_goal(above, times) < -0.02
+    assert arm_model_clearance_at_goal(above, times) < -0.01
     assert arm_model_clearance_at_goal(above, times, ControllerConfig(**POINT_ONLY)) == \
-        pytest.approx(0.10 - 0.03 - 0.04 - 0.005, abs=1e-3)
+        pytest.approx(0.08 - 0.03 - 0.04 - 0.005, abs=1e-3)
     assert arm_model_clearance_at_goal(beside, times) > 0.02
     moving = Scene(START, goal, 1.5, [TimedObstacle(Sphere(goal + [0.12, 0.0, 0.10], 0.03,
                                                            velocity=[-0.04, 0.0, 0.0]), 0.0)])

@@ -157,7 +157,7 @@ def test_tool_points_touch_exactly_when_their_shifted_copies_do():
     rng = np.random.default_rng(3)
     for y in rng.uniform([0.4, -0.1, 0.3], [0.6, 0.2, 0.6], (200, 3)):
         assert obstacles[1].signed_distance(y) == pytest.approx(
-            float(sphere.signed_distance(y)) - config.obstacle_inflation, abs=1e-12)
+            float(sphere.signed_distance(y)) - controller.obstacle_set.point_clearance(), abs=1e-12)
         for copy, offset, radius in zip(obstacles[2:], offsets, radii):
             assert copy.signed_distance(y) == pytest.approx(float(sphere.signed_distance(y + offset)) - radius,
                                                             abs=1e-9)
@@ -195,6 +195,39 @@ def test_the_controllers_capsules_of_the_measured_arm_enclose_pybullets_links(lo
                 compared += 1
     sim.set_obstacles({})
     assert compared > 50 and near <= 0.05 * compared
+
+
+def test_the_controllers_link_rows_measure_what_pybullet_measures(loop):
+    """The links' rows sit at coal's nearest points of each link's convex hull (as PyBullet collides a
+    link's mesh): at postures of the simulated iiwa, the least row clearance to a sphere near the arm
+    equals PyBullet's closest-point distance within 2 mm (its collision margin)."""
+    from dmp_obstacle_avoidance.common.barrier_constants import LINK_REACH, LR_POINT
+    from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES
+    from dmp_obstacle_avoidance.compiled.packing import obstacle_row
+    sim = loop.simulator
+    controller = ReactiveController(config=ControllerConfig())
+    arm = controller.measured_arm
+    rng = np.random.default_rng(9)
+    errors = []
+    for n, target in enumerate(([0.55, -0.3, 0.45], [0.4, 0.3, 0.3], [0.6, 0.1, 0.6])):
+        sim.place_at(target)
+        q = sim.world.joint_state()[0]
+        assert controller.update_joint_state(arm.joint_names, q, float(n)) is None
+        for _ in range(20):
+            k = int(rng.integers(len(arm.capsules)))
+            sphere = Sphere(arm.starts[k] + rng.uniform() * (arm.ends[k] - arm.starts[k]) + rng.normal(0.0, 0.1, 3),
+                            0.03)
+            sim.set_obstacles({"s": sphere})
+            measured, _, link = sim.world.closest_link(0.5)
+            rows = arm.witness_rows([sphere], np.array([KIND_CODES["sphere"]]), np.array([obstacle_row(sphere)]),
+                                    LINK_REACH)
+            if link == "base" or not 0.0 < float(measured) < 0.2 or not len(rows):
+                continue
+            ours = min(float(sphere.signed_distance(row[LR_POINT:LR_POINT + 3])) for row in rows)
+            errors.append(ours - float(measured))
+    sim.set_obstacles({})
+    assert len(errors) > 30
+    assert np.abs(errors).max() < 0.002, np.abs(errors).max()
 
 
 def test_a_bad_orientation_is_refused_and_keeps_the_last():

@@ -361,10 +361,11 @@ def test_joint_states_measure_the_arm_and_malformed_ones_are_refused(client, tmp
     def publish():
         msg = JointState()
         msg.header.stamp = client.node.get_clock().now().to_msg()
-        if feed["bad"] is not None:
+        if feed["bad"] == "old":  # a stamp from long ago: out of order
+            msg.name, msg.position, msg.header.stamp.sec = names, list(DEFAULT_Q), 1
+            pub.publish(msg)
+        elif feed["bad"] is not None:
             msg.name, msg.position = feed["bad"]
-            if feed["bad"][0] == "old":
-                msg.name, msg.position, msg.header.stamp.sec = names, list(DEFAULT_Q), 1
             pub.publish(msg)
         elif feed["good"]:
             msg.name, msg.position = names, list(DEFAULT_Q)
@@ -375,9 +376,9 @@ def test_joint_states_measure_the_arm_and_malformed_ones_are_refused(client, tmp
         assert client.wait(lambda: len(client.setpoints) > 20 and pub.get_subscription_count() > 0)
         assert client.wait(lambda: client.statuses and client.status_value("arm") == "measured", 10.0)
         for bad in ((names[:-1], list(DEFAULT_Q)[:-1]), (["x"] * 7, list(DEFAULT_Q)),
-                    (names, [float("nan")] * 7), ("old", None)):
+                    (names, [float("nan")] * 7), "old"):
             feed["bad"] = bad
-            client.spin(0.3)
+            client.spin(1.1)  # the node logs a refusal at most once a second
         feed["bad"] = None
         client.spin(0.3)
         assert client.status_value("arm") == "measured"

@@ -72,6 +72,11 @@ class LinkRepulsion:
         n = len(self.capsules)
         self._starts, self._ends = np.zeros((n, 3)), np.zeros((n, 3))
         self._radii = np.array([c.radius for c in self.capsules], float)
+        self._local_starts = np.array([c.start for c in self.capsules], float).reshape(n, 3)
+        self._local_ends = np.array([c.end for c in self.capsules], float).reshape(n, 3)
+        joints = np.array([c.joint for c in self.capsules], int)
+        self._joint_ids = [int(j) for j in np.unique(joints)]
+        self._joint_of = np.searchsorted(self._joint_ids, joints)
         self.set_obstacles({})
         self.closest = np.inf         # the last computed link clearance (m), for status
         self.active = False
@@ -124,8 +129,11 @@ class LinkRepulsion:
         out[:] = 0.0
         self.active = False
         data = self.data
-        for k, capsule in enumerate(self.capsules):
-            self._starts[k], self._ends[k] = capsule.world_segment(data.oMi[capsule.joint])
+        placements = [data.oMi[j] for j in self._joint_ids]
+        rotations = np.array([m.rotation for m in placements])[self._joint_of]
+        origins = np.array([m.translation for m in placements])[self._joint_of]
+        self._starts[:] = np.einsum("kij,kj->ki", rotations, self._local_starts) + origins
+        self._ends[:] = np.einsum("kij,kj->ki", rotations, self._local_ends) + origins
         self.closest = segment_clearances(self._starts, self._ends, self._radii, c.samples, self._kinds, self._rows,
                                           self._n, c.influence, self._points, self._normals, self._clearances)
         if self.closest >= c.influence:

@@ -25,9 +25,11 @@ from typing import List, Optional, Sequence
 import numpy as np
 
 from dmp_obstacle_avoidance.arm.capsules import LinkCapsule, link_capsules
+from dmp_obstacle_avoidance.arm.collision import LinkHulls
 from dmp_obstacle_avoidance.arm.kinematics import END_EFFECTOR, ArmModel, quaternion_xyzw
-from dmp_obstacle_avoidance.common.barrier_constants import LR_WIDTH
-from dmp_obstacle_avoidance.compiled.links import witness_rows
+from dmp_obstacle_avoidance.common.barrier_constants import (LR_CAPSULE, LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT,
+                                                              LR_RADIUS, LR_WIDTH)
+from dmp_obstacle_avoidance.compiled.links import place_capsules, point_map, witness_rows
 
 #: Damping of the end-effector pseudo-inverse (m^2): only against a singular Jacobian. The IK's own
 #: damping (``arm.ik.IKGains.damping``, 1e-3) lags the reference a little, but its position feedback
@@ -39,25 +41,45 @@ LIMIT_SLACK = 0.1
 
 
 class MeasuredArm:
-    """Kinematic model, capsules and the latest measured posture of one arm."""
+    """Kinematic model, capsules, exact link shapes and the latest measured posture of one arm.
 
-    def __init__(self, arm: ArmModel, capsules: Optional[Sequence[LinkCapsule]] = None):
+    With ``hulls`` (``arm.collision.LinkHulls``) a link's row is at coal's nearest point of the
+    link's convex shape (radius 0); without, at the nearest point of its capsules' axes (their
+    radius). Either way the capsules select which pairs get a row. ``names`` name what a row's
+    ``LR_CAPSULE`` index refers to (the link, or the capsule)."""
+
+    def __init__(self, arm: ArmModel, capsules: Optional[Sequence[LinkCapsule]] = None, hulls=None):
         self.arm = arm
         self.capsules: List[LinkCapsule] = list(link_capsules(arm) if capsules is None else capsules)
+        self.hulls = hulls
         n = len(self.capsules)
-        self.names = [c.name for c in self.capsules]
+        self.capsule_names = [c.name for c in self.capsules]
+        self.names = list(hulls.names) if hulls is not None else self.capsule_names
         self.radii = np.array([c.radius for c in self.capsules], float)
         self._local_starts = np.array([c.start for c in self.capsules], float).reshape(n, 3)
         self._local_ends = np.array([c.end for c in self.capsules], float).reshape(n, 3)
         self._joints = np.array([c.joint for c in self.capsules], int)
+        self._joint_ids = [int(j) for j in np.unique(self._joints)]
+        self._joint_of = np.searchsorted(self._joint_ids, self._joints)  # each capsule's row of _joint_ids
         self.starts, self.ends = np.zeros((n, 3)), np.zeros((n, 3))
         self.maps_start, self.maps_end = np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+        n_joints = len(self._joint_ids)
+        self.joint_linear, self.joint_angular = np.zeros((n_joints, 3, 3)), np.zeros((n_joints, 3, 3))
+        self._placements = {}             # joint id -> its placement (pin.SE3) at the last update
         self.ee_position = np.zeros(3)
         self.ee_orientation = np.array([0.0, 0.0, 0.0, 1.0])
         self.q = None
         self.version = 0                  # +1 per update
         self._index = {name: i for i, name in enumerate(arm.joint_names)}
         self._rows = np.zeros((max(4 * n, 1), LR_WIDTH))
+        self._hull_rows = np.zeros((max(4 * n, 1), LR_WIDTH))
+        self._map = np.zeros((3, 3))
+        self._joint_row = {j: k for k, j in enumerate(self._joint_ids)}
+        # per joint id, the links (hulls) it carries: a capsule's pair is asked of each
+        self._links_of = {j: [] for j in self._joint_ids}
+        if hulls is not None:
+            for link, joint in enumerate(hulls.joints):
+                self._links_of.setdefault(joint, []).append(link)
 
     @property
     def joint_names(self) -> List[str]:
@@ -94,27 +116,22 @@ class MeasuredArm:
         self.q = q.copy()
         self.ee_position = placement.translation.copy()
         self.ee_orientation = quaternion_xyzw(placement.rotation)
-        A = J @ J.T
-        A[np.diag_indices(6)] += MAP_DAMPING
-        # the joint velocity per unit of commanded end-effector velocity (orientation held): nq x 3
-        P = J.T @ np.linalg.solve(A, np.eye(6)[:, :3])
         data = arm.data
-        for joint in np.unique(self._joints):
-            joint = int(joint)
-            Jj = arm.joint_jacobian(joint)
-            linear, angular = Jj[:3] @ P, Jj[3:] @ P         # 3 x 3 each: origin velocity, angular velocity
-            oMi = data.oMi[joint]
-            for k in np.flatnonzero(self._joints == joint):
-                start = oMi.rotation @ self._local_starts[k] + oMi.translation
-                end = oMi.rotation @ self._local_ends[k] + oMi.translation
-                self.starts[k], self.ends[k] = start, end
-                # v_p = v_o + w x (p - o) = v_o - [p - o]_x w
-                self.maps_start[k] = linear - _skew(start - oMi.translation) @ angular
-                self.maps_end[k] = linear - _skew(end - oMi.translation) @ angular
+        jacobians = np.array([arm.joint_jacobian(j) for j in self._joint_ids])       # (J, 6, nq)
+        placements = [data.oMi[j] for j in self._joint_ids]
+        rotations = np.array([m.rotation for m in placements])
+        origins = np.array([m.translation for m in placements])
+        place_capsules(np.ascontiguousarray(J), MAP_DAMPING, jacobians, rotations, origins, self._joint_of,
+                       self._local_starts, self._local_ends, self.starts, self.ends, self.maps_start, self.maps_end,
+                       self.joint_linear, self.joint_angular)
+        self._placements = dict(zip(self._joint_ids, (m.copy() for m in placements)))
+        self._origins = origins
         self.version += 1
 
-    def witness_rows(self, kinds, rows, n_obs: int, reach: float) -> np.ndarray:
-        """The link rows (``compiled.links``) of the capsules within ``reach`` of the packed obstacles."""
+    def witness_rows(self, obstacles, kinds, rows, reach: float) -> np.ndarray:
+        """The link rows (``compiled.links``) for the obstacles (objects, and packed: ``kinds``,
+        ``rows``) within ``reach`` of a link."""
+        n_obs = len(obstacles)
         if self.q is None or n_obs == 0:
             return self._rows[:0]
         needed = len(self.capsules) * n_obs
@@ -122,7 +139,42 @@ class MeasuredArm:
             self._rows = np.zeros((needed, LR_WIDTH))
         m = witness_rows(self.starts, self.ends, self.maps_start, self.maps_end, self.radii, self.ee_position,
                          kinds, rows, n_obs, reach, self._rows)
-        return self._rows[:m]
+        if self.hulls is None or m == 0:
+            return self._rows[:m]
+        # the capsules' pairs within reach, asked again of the links' exact shapes
+        capsule_joint = self._joints
+        pairs = sorted({(link, int(self._rows[r, LR_OBSTACLE])) for r in range(m)
+                        for link in self._links_of[int(capsule_joint[int(self._rows[r, LR_CAPSULE])])]})
+        out = self._hull_rows
+        if out.shape[0] < len(pairs):
+            out = self._hull_rows = np.zeros((len(pairs), LR_WIDTH))
+        k = 0
+        for link, i, distance, point in self.hulls.witnesses(self._placements, obstacles, pairs):
+            if distance > reach:
+                continue
+            joint = self._joint_row[self.hulls.joints[link]]
+            row = out[k]
+            row[LR_OBSTACLE], row[LR_CAPSULE], row[LR_RADIUS] = i, link, 0.0
+            row[LR_POINT:LR_POINT + 3] = point
+            row[LR_EE:LR_EE + 3] = self.ee_position
+            point_map(self.joint_linear[joint], self.joint_angular[joint], self._origins[joint], point,
+                      self._map)
+            row[LR_MAP:LR_MAP + 9] = self._map.reshape(-1)
+            k += 1
+        return out[:k]
+
+    def warm_up(self):
+        """Compile (or load from numba's cache) the kernels of ``update`` and ``witness_rows`` on a
+        throw-away copy, not on the first joint states inside the control loop."""
+        from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES
+        from dmp_obstacle_avoidance.compiled.packing import obstacle_row
+        from dmp_obstacle_avoidance.geometry.shapes import Sphere
+        spare = MeasuredArm(self.arm, self.capsules, self.hulls)
+        spare.update(np.clip(np.zeros(self.arm.nq), self.arm.lower, self.arm.upper))
+        k = len(self.capsules) // 2
+        sphere = Sphere(0.5 * (spare.starts[k] + spare.ends[k]) + np.array([0.0, 0.0, 0.15]), 0.05)
+        spare.witness_rows([sphere], np.array([KIND_CODES["sphere"]], np.int64), np.array([obstacle_row(sphere)]),
+                           1.0)
 
     def segment_gaps(self, centers: np.ndarray, bounds: np.ndarray) -> np.ndarray:
         """``(obstacles,)``: the least distance from each bounding sphere to a capsule (m)."""
@@ -140,19 +192,18 @@ def measured_arm(robot_description: str = "", urdf_path: str = "", end_effector:
                  tool_offset=(0.0, 0.0, 0.0)) -> MeasuredArm:
     """A new ``MeasuredArm`` of the URDF text (else the file, else the iiwa); the model and its
     capsules are loaded once per process and URDF (``ValueError`` with the reason if it does not load)."""
-    arm, capsules = _load(robot_description or "", urdf_path or "", end_effector, tuple(map(float, tool_offset)))
-    return MeasuredArm(arm, capsules)
+    arm, capsules, hulls = _load(robot_description or "", urdf_path or "", end_effector,
+                                 tuple(map(float, tool_offset)))
+    return MeasuredArm(arm, capsules, hulls)
 
 
 @functools.lru_cache(maxsize=8)
 def _load(robot_description: str, urdf_path: str, end_effector: str, tool_offset: tuple):
     try:
         arm = ArmModel(urdf_path or None, end_effector, tool_offset, urdf_xml=robot_description or None)
-        return arm, tuple(link_capsules(arm))
+        return arm, tuple(link_capsules(arm)), LinkHulls(arm)
     except Exception as exc:  # pinocchio raises several types for a URDF it cannot read
         source = "robot_description" if robot_description else (urdf_path or "the iiwa URDF")
         raise ValueError(f"cannot load the arm from {source}: {exc}") from None
 
 
-def _skew(v) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

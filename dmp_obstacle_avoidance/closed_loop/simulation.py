@@ -55,6 +55,23 @@ class SimulatedRun:
         return float(self.clearance.min()) if len(self.clearance) else float("inf")
 
     @property
+    def peak_measured_acceleration(self) -> float:
+        """The measured end effector's peak acceleration (m/s^2): the second derivative of its
+        1 kHz positions by a Savitzky-Golay filter (21 ms window, cubic), which keeps the motion
+        and drops the millimetre-scale chatter of the physics' contacts and the tracking."""
+        if len(self.y) < 21:
+            return 0.0
+        from scipy.signal import savgol_filter
+        dt = float(self.t[1] - self.t[0])
+        acceleration = savgol_filter(self.y, 21, 3, deriv=2, delta=dt, axis=0)
+        return float(np.linalg.norm(acceleration, axis=1).max())
+
+    @property
+    def contact_link(self) -> str:
+        """The link that touched an obstacle ("" without contact): the closest one then."""
+        return self.closest_link if self.contact else ""
+
+    @property
     def goal_error(self) -> float:
         return float(np.linalg.norm(self.y[-1] - self.goal))
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import enum
+import functools
 
 
 class LimitFlag(enum.IntFlag):
@@ -28,10 +29,16 @@ class LimitFlag(enum.IntFlag):
     @classmethod
     def names(cls, flags: int) -> tuple:
         """The lower-case names of the limits in ``flags`` (GOAL_REACHED excluded)."""
-        return tuple(f.name.lower() for f in _LIMITS if flags & f)
+        return _names(int(flags))
 
 
-_LIMITS = [f for f in LimitFlag if f not in (LimitFlag.NONE, LimitFlag.GOAL_REACHED)]
+_LIMITS = [(int(f), f.name.lower()) for f in LimitFlag if f not in (LimitFlag.NONE, LimitFlag.GOAL_REACHED)]
+
+
+@functools.lru_cache(maxsize=1024)
+def _names(flags: int) -> tuple:
+    # every tick asks: an enum's bit operations cost microseconds each, a cached tuple nothing
+    return tuple(name for bit, name in _LIMITS if flags & bit)
 
 
 #: 1/s: near ``max_velocity`` the acceleration along the velocity is held to

@@ -30,33 +30,88 @@ from dmp_obstacle_avoidance.common.barrier_constants import (LR_CAPSULE, LR_EE, 
 from dmp_obstacle_avoidance.compiled.barrier import distance_and_normal
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, signed_distance
 
-#: Ternary-search steps for a witness point: the signed distance of a convex obstacle is convex
-#: along a segment, so the search converges to its minimum; 40 steps shrink the interval by 1e-7.
-WITNESS_STEPS = 40
+#: Golden-section steps for a witness point: the signed distance of a convex obstacle is convex
+#: along a segment, so the search converges to its minimum; 32 steps shrink the interval by 2e-7.
+WITNESS_STEPS = 32
+_GOLDEN = 0.6180339887498949
+
+
+@njit(cache=True)
+def _distance_at(start, end, kind, row, s, p):
+    for j in range(3):
+        p[j] = start[j] + s * (end[j] - start[j])
+    return signed_distance(kind, row, p)
 
 
 @njit(cache=True)
 def segment_witness(start, end, kind, row):
     """``(s, d)``: the fraction along ``start -> end`` of the point nearest the obstacle and
-    its signed distance there."""
+    its signed distance there (golden-section search: one distance per step)."""
     p = np.empty(3)
     lo, hi = 0.0, 1.0
+    a, b = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
+    da, db = _distance_at(start, end, kind, row, a, p), _distance_at(start, end, kind, row, b, p)
     for _ in range(WITNESS_STEPS):
-        a = lo + (hi - lo) / 3.0
-        b = hi - (hi - lo) / 3.0
-        for j in range(3):
-            p[j] = start[j] + a * (end[j] - start[j])
-        da = signed_distance(kind, row, p)
-        for j in range(3):
-            p[j] = start[j] + b * (end[j] - start[j])
-        if da <= signed_distance(kind, row, p):
-            hi = b
+        if da <= db:
+            hi, b, db = b, a, da
+            a = hi - _GOLDEN * (hi - lo)
+            da = _distance_at(start, end, kind, row, a, p)
         else:
-            lo = a
-    s = 0.5 * (lo + hi)
-    for j in range(3):
-        p[j] = start[j] + s * (end[j] - start[j])
-    return s, signed_distance(kind, row, p)
+            lo, a, da = a, b, db
+            b = lo + _GOLDEN * (hi - lo)
+            db = _distance_at(start, end, kind, row, b, p)
+    best, d = (a, da) if da <= db else (b, db)
+    for s in (0.0, 1.0):  # the minimum at an end: the search only comes within its tolerance of it
+        e = _distance_at(start, end, kind, row, s, p)
+        if e < d:
+            best, d = s, e
+    return best, d
+
+
+@njit(cache=True)
+def place_capsules(ee_jacobian, damping, jacobians, rotations, origins, joint_of, local_starts, local_ends,
+                   starts, ends, maps_start, maps_end, linear, angular):
+    """The capsules' segments in the world and the maps ``M`` at their ends (``arm.measured_arm``):
+    ``P = J_ee^T (J_ee J_ee^T + damping I)^-1 [I_3; 0]`` (nq x 3), then per end point ``p`` of a
+    capsule on joint ``j`` (origin ``o``, rotation ``R``, 6 x nq Jacobian ``J_j``, row
+    ``joint_of[k]`` of the joint arrays): ``p = R p_local + o`` and
+    ``M = J_j,v P + (J_j,w P) x (p - o)`` column by column (``v_p = v_o + w x (p - o)``);
+    ``linear`` / ``angular`` (J, 3, 3) receive each joint's ``J_j,v P`` and ``J_j,w P``."""
+    A = ee_jacobian @ ee_jacobian.T
+    for i in range(6):
+        A[i, i] += damping
+    rhs = np.zeros((6, 3))
+    for i in range(3):
+        rhs[i, i] = 1.0
+    P = ee_jacobian.T @ np.linalg.solve(A, rhs)
+    n_joints = jacobians.shape[0]
+    for j in range(n_joints):
+        linear[j] = jacobians[j, :3] @ P
+        angular[j] = jacobians[j, 3:] @ P
+    r = np.empty(3)
+    for k in range(joint_of.shape[0]):
+        j = joint_of[k]
+        for local, points, maps in ((local_starts, starts, maps_start), (local_ends, ends, maps_end)):
+            for a in range(3):
+                r[a] = rotations[j, a, 0] * local[k, 0] + rotations[j, a, 1] * local[k, 1] \
+                    + rotations[j, a, 2] * local[k, 2]
+                points[k, a] = origins[j, a] + r[a]
+            for c in range(3):
+                w0, w1, w2 = angular[j, 0, c], angular[j, 1, c], angular[j, 2, c]
+                maps[k, 0, c] = linear[j, 0, c] + w1 * r[2] - w2 * r[1]
+                maps[k, 1, c] = linear[j, 1, c] + w2 * r[0] - w0 * r[2]
+                maps[k, 2, c] = linear[j, 2, c] + w0 * r[1] - w1 * r[0]
+
+
+@njit(cache=True)
+def point_map(linear, angular, origin, p, out):
+    """``M`` (3 x 3) of a point ``p`` fixed to a joint: ``linear + angular x (p - origin)`` column by column."""
+    r0, r1, r2 = p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]
+    for c in range(3):
+        w0, w1, w2 = angular[0, c], angular[1, c], angular[2, c]
+        out[0, c] = linear[0, c] + w1 * r2 - w2 * r1
+        out[1, c] = linear[1, c] + w2 * r0 - w0 * r2
+        out[2, c] = linear[2, c] + w0 * r1 - w1 * r0
 
 
 @njit(cache=True)

@@ -23,8 +23,8 @@ a point sliding past leaves along the tangent and the DMP has to pull it back
 (on the tuning scenes the median detour was 20 % of the path, against 14 %
 with the term). The term takes the point's velocity to be ``yd``: the
 controller keeps it for the controlled point and the tool points (rigid
-offsets along the held tool axis), not for the forearm and housing points,
-whose offsets turn with the arm (``curvature_rows``). With ``k1 = 2 lambda,
+offsets along the held tool axis). The links' rows (``link_conditions``) have
+no curvature term: their points move with ``M yd``, not ``yd``. With ``k1 = 2 lambda,
 k0 = lambda^2`` (a double pole at ``-lambda``) and ``h' + lambda h >= 0`` at
 the start, ``h`` stays >= 0.
 

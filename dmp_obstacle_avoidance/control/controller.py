@@ -118,11 +118,14 @@ class ReactiveController:
         return self._compiled or None
 
     def warm_up(self):
-        """Compile (or load from numba's cache) the kernel now, not on the first
-        tick of a movement; the node calls this before its timer starts."""
+        """Compile (or load from numba's cache) the kernels now -- the tick's and the measured
+        arm's -- not on the first tick of a movement or the first joint states; the node calls
+        this before its timer starts."""
         runner = self.compiled_tick() if self._config.backend == "compiled" else None
         if runner is not None:
             runner.warm_up()
+        if self.measured_arm is not None:
+            self.measured_arm.warm_up()
         return self.backend
 
     # ------------------------------------------------------------- inputs

@@ -36,5 +36,5 @@ class LinkRows:
                 else np.zeros((1, OB_WIDTH))
         if arm.version != self._arm_version:
             self._arm_version = arm.version
-            self.rows = arm.witness_rows(self.kinds, self.obstacle_rows, len(layout.considered), LINK_REACH)
+            self.rows = arm.witness_rows(layout.considered, self.kinds, self.obstacle_rows, LINK_REACH)
         return self.rows

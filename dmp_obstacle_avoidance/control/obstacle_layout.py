@@ -6,7 +6,8 @@ selection: those the coupling or the barrier can meet, nearest first, at most
 
 1. ``grown``: each grown by ``obstacle_inflation`` (the tool's radius): the
    coupling's features (all rows are the coupling's when ``copies_coupled``);
-2. ``exact``: each obstacle's exact growth by the same radius (``Obstacle.rounded``),
+2. ``exact``: each obstacle's exact growth (``Obstacle.rounded``) by the point's own clearance
+   (``ObstacleSet.point_clearance``: ``point_clearance`` beside the links' rows, else the same radius),
    for the barrier (none when ``copies_coupled``);
 3. one copy per obstacle and arm point ``j``: the obstacle shifted by ``-offsets[j]`` and
    rounded by ``copy_radii[j]`` (grown, when ``copies_coupled``), so that the point at

@@ -203,7 +203,8 @@ class ObstacleSet:
 
     def layout(self) -> ObstacleLayout:
         """The considered obstacles' rows (``control.obstacle_layout``): each grown by
-        ``obstacle_inflation`` for the coupling, its exact growth for the barrier, and for every
+        ``obstacle_inflation`` for the coupling, its exact growth by ``point_clearance()`` for the
+        barrier, and for every
         arm point a copy rounded by its radius (less the barrier's margin: the radius is the
         clearance the point keeps) and shifted by minus its offset: the point at ``y + o``
         touches an obstacle exactly when ``y`` touches the shifted copy, so the coupling and the
@@ -217,18 +218,19 @@ class ObstacleSet:
         offsets = self.offsets()
         radii = self._radii()
         self.select_if_stale(self._locate()[0])
+        clearance = self.point_clearance()
         key = (self._considered_version, c.obstacle_inflation, self.points_version, radii, c.tool_points_coupling,
-               c.barrier_margin)
+               c.barrier_margin, clearance)
         if key != self._layout_key:
             inflation, exact = c.obstacle_inflation, not c.tool_points_coupling
             same_growth = self._layout_key is not None and self._layout_key[1] == inflation \
-                and self._layout_key[4] == c.tool_points_coupling
+                and self._layout_key[4] == c.tool_points_coupling and self._layout_key[6] == clearance
             previous = self._grown if same_growth else {}
             self._grown = {}
             for ob in self._considered:
                 grown = previous.get(id(ob))
                 if grown is None or grown[0] is not ob:
-                    grown = (ob, ob.inflated(inflation), ob.rounded(inflation) if exact else None)
+                    grown = (ob, ob.inflated(inflation), ob.rounded(clearance) if exact else None)
                 self._grown[id(ob)] = grown
             bodies = list(self._grown.values())
             self._layout = ObstacleLayout(
@@ -238,6 +240,13 @@ class ObstacleSet:
                 rigid_points=len(c.tool_point_offsets), copies_coupled=not exact)
             self._layout_key = key
         return self._layout
+
+    def point_clearance(self) -> float:
+        """The growth of the controlled point's own barrier rows: ``point_clearance`` while the
+        measured arm's links have rows (they keep the flange and the wrist), else
+        ``obstacle_inflation`` (the tool's radius covers the flange)."""
+        c = self.config
+        return c.point_clearance if c.arm_rows and self.measured_arm is not None else c.obstacle_inflation
 
     def objects(self):
         """Every row of ``layout()`` as an obstacle object, in row order (the numpy

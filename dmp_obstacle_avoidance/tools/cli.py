@@ -323,9 +323,15 @@ def cmd_simulate(args) -> int:
     print(f"Coupling: {choice.description}; controller {values['rate_hz']:g} Hz, physics "
           f"{sim_values['physics_rate_hz']:g} Hz; barrier {'on' if config.barrier else 'off'}, {arm}")
     worker_args = (values, sim_values, args.model, args.no_arm_avoidance)
+    contacts, successes = {}, 0
     for timed in map_in_order(simulate_worker, worker_args, scenes, **_scale_out(args)):
         target = timed.run.write_csv(out / f"{timed.scene.name}.csv")
         print(f"{describe_simulated(timed)} -> {target}")
+        successes += timed.run.success
+        if timed.run.contact:
+            contacts[timed.run.contact_link] = contacts.get(timed.run.contact_link, 0) + 1
+    by_link = ", ".join(f"{link}: {n}" for link, n in sorted(contacts.items())) or "none"
+    print(f"{successes} of {len(scenes)} scenes succeeded; scenes with a contact, by link: {by_link}")
     return 0
 
 

@@ -82,8 +82,10 @@ def describe_rollout(timed: TimedRun) -> str:
 
 def describe_simulated(timed: TimedRun) -> str:
     run = timed.run
-    verdict = "success" if run.success else ("contact" if run.contact else "goal missed")
+    verdict = "success" if run.success else (f"contact ({run.contact_link})" if run.contact else "goal missed")
     return (f"{run.name}: {verdict}; arm clearance {1000 * run.min_clearance:.1f} mm "
             f"(closest: {run.closest_link or 'none'}), {int(run.contacts.max(initial=0))} contacts, goal error "
-            f"{1000 * run.goal_error:.2f} mm, joint limits {'kept' if run.joint_limits_kept else 'EXCEEDED'}; "
+            f"{1000 * run.goal_error:.2f} mm, peak acceleration {run.peak_measured_acceleration:.1f} m/s^2 "
+            f"(measured; setpoint {float(np.linalg.norm(run.setpoint_acceleration, axis=1).max()):.1f}), "
+            f"joint limits {'kept' if run.joint_limits_kept else 'EXCEEDED'}; "
             f"{run.t[-1]:.2f} s simulated in {timed.wall:.2f} s ({run.t[-1] / timed.wall:.1f}x real time)")
