@@ -19,7 +19,7 @@ dmp_controller:
     feature_source: dmp                     # dmp | measured, live
     phase_stop_gain: 0.0                    # 1/m^2, [0, 1e+06], live
     max_velocity: 1.0                       # m/s, [0.01, 10], live
-    max_acceleration: 10.0                  # m/s^2, [0.1, 200], live
+    max_acceleration: 7.5                   # m/s^2, [0.1, 200], live
     max_jerk: 1000.0                        # m/s^3, [0, 1e+06], live
     barrier: true                           # live
     barrier_margin: 0.005                   # m, [0, 0.5], live

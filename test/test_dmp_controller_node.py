@@ -217,7 +217,7 @@ def test_fuzzed_inputs_never_crash_or_break_limits(client, tmp_path):
         for _, m in client.setpoints:
             p, v, a = position(m), velocity(m), acceleration(m)
             assert np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and np.all(np.isfinite(a))
-            assert np.linalg.norm(v) <= 1.0 + 1e-9 and np.linalg.norm(a) <= 10.0 + 1e-9
+            assert np.linalg.norm(v) <= 1.0 + 1e-9 and np.linalg.norm(a) <= 7.5 + 1e-9
             assert np.all(p >= [-0.9, -0.9, 0.05]) and np.all(p <= [0.9, 0.9, 1.2])
         assert int(client.status_value("active_obstacles")) >= 200
     log = (tmp_path / "c.log").read_text()
@@ -239,7 +239,7 @@ def test_parameters_services_and_stale_state(client, tmp_path):
         got = call(client, GetParameters, "/dmp_controller/get_parameters",
                    GetParameters.Request(names=["movement_duration", "max_acceleration", "gamma"]))
         assert got.values[0].double_value == 1.5
-        assert got.values[1].double_value == 10.0
+        assert got.values[1].double_value == 7.5
         assert list(got.values[2].double_array_value) == [4000.0, 4000.0, 40.0]
         bad = call(client, SetParameters, "/dmp_controller/set_parameters",
                    SetParameters.Request(parameters=[Parameter("max_velocity", value=-2.0).to_parameter_msg()]))

@@ -40,7 +40,9 @@ CONTROLLER = parameter_table(
     P("feature_source", "dmp", "state the features see: dmp | measured", choices=("dmp", "measured"), live=True, group="controller"),
     P("phase_stop_gain", 0.0, "phase stopping alpha (eq. 3.2); 0 = off", "1/m^2", (0.0, 1e6), live=True, group="controller"),
     P("max_velocity", 1.0, "setpoint speed limit", "m/s", (0.01, 10.0), live=True, group="controller"),
-    P("max_acceleration", 10.0, "setpoint acceleration limit", "m/s^2", (0.1, 200.0), live=True, group="controller"),
+    P("max_acceleration", 7.5, "setpoint acceleration limit (7.5: the measured end effector's p90 peak "
+      "stays under 8 m/s^2 through the physics; on the tuning scenes 10 changed no outcome)", "m/s^2",
+      (0.1, 200.0), live=True, group="controller"),
     P("max_jerk", 1000.0, "limit on the setpoint acceleration's change (an obstacle appearing, the "
       "coupling switching on); 0 = none", "m/s^3", (0.0, 1e6), live=True, group="controller"),
     P("barrier", True, "collision barrier on the acceleration: the setpoint stays outside every inflated "

@@ -10,7 +10,7 @@ held position: before any goal, after a movement, after a stop), ``moving``
 ``stop()``; the movement is dropped), ``paused`` (the end-effector state is
 stale: the DMP is frozen -- phase and transformation system, as eq. 3.2's
 phase stopping does for a lagging arm -- and the setpoint brakes to rest at
-``max_acceleration``, within 50 ms from 0.5 m/s; fresh states resume the
+``max_acceleration``, within 67 ms from 0.5 m/s; fresh states resume the
 *same* movement from the held setpoint with its phase and goal).
 
 The arm is measured (``update_joint_state``): its links' capsules, from the
