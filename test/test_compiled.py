@@ -282,6 +282,13 @@ def test_every_constant_a_kernel_shares_with_its_reference_comes_from_the_refere
     assert seen >= 16  # the ten flags, the barrier's constants, the shared tolerances
 
 
+def _random_obstacles(rng, most):
+    """One to ``most`` random obstacles of any shape near (0.5, 0, 0.5), 30 % of them moving."""
+    obstacles = [random_obstacle(rng, kind, center=rng.uniform([0.4, -0.1, 0.4], [0.6, 0.1, 0.6]))
+                 for kind in rng.choice(["sphere", "ellipsoid", "cylinder", "box"], rng.integers(1, most + 1))]
+    return [ob.moved(velocity=rng.normal(0, 0.1, 3)) if rng.random() < 0.3 else ob for ob in obstacles]
+
+
 def _no_links():
     """``barrier_filter``'s link arguments for no link rows."""
     return (np.zeros((1, 3)), np.zeros(1), 0, np.full(1, -1, np.int64), np.zeros((1, 3)), np.zeros((1, 20)),
@@ -297,10 +304,7 @@ def test_barrier_filters_agree():
     config = BarrierConfig(margin=0.005, k0=100.0, k1=20.0)
     acted = braked = 0
     for trial in range(400):
-        obstacles = [random_obstacle(rng, kind, center=rng.uniform([0.4, -0.1, 0.4], [0.6, 0.1, 0.6]))
-                     for kind in rng.choice(["sphere", "ellipsoid", "cylinder", "box"], rng.integers(1, 5))]
-        obstacles = [ob.moved(velocity=rng.normal(0, 0.1, 3)) if rng.random() < 0.3 else ob for ob in obstacles]
-        obstacles = [ob.rounded(0.03) if rng.random() < 0.3 else ob for ob in obstacles]
+        obstacles = [ob.rounded(0.03) if rng.random() < 0.3 else ob for ob in _random_obstacles(rng, 4)]
         target = obstacles[0]
         y = target.closest_point(target.center + rng.normal(0, 1, 3)) + rng.normal(0, 0.03, 3)
         yd = rng.normal(0, 0.5, 3) + 0.5 * (target.center - y) / np.linalg.norm(target.center - y)
@@ -332,9 +336,7 @@ def test_link_rows_agree_and_brake_for_the_link():
     config = BarrierConfig(margin=0.005, k0=100.0, k1=20.0)
     acted = braked_for_link = 0
     for trial in range(300):
-        obstacles = [random_obstacle(rng, kind, center=rng.uniform([0.4, -0.1, 0.4], [0.6, 0.1, 0.6]))
-                     for kind in rng.choice(["sphere", "ellipsoid", "cylinder", "box"], rng.integers(1, 3))]
-        obstacles = [ob.moved(velocity=rng.normal(0, 0.1, 3)) if rng.random() < 0.3 else ob for ob in obstacles]
+        obstacles = _random_obstacles(rng, 2)
         y = rng.uniform([0.3, -0.3, 0.6], [0.7, 0.3, 0.8])
         yd = rng.normal(0, 0.5, 3)
         rows = np.zeros((rng.integers(1, 5), LR_WIDTH))

@@ -115,27 +115,26 @@ def test_no_import_cycles():
     assert not cycles, "\n".join(cycles)
 
 
-def test_the_core_never_imports_ros_or_the_simulator():
+def third_party_imports(folders, libraries):
+    """``module:line imports target`` for every import of one of ``libraries`` in ``folders``."""
     bad = []
     for name, path in package_modules().items():
-        if folder_of(name) not in CORE:
+        if folder_of(name) not in folders:
             continue
         for imported, line in imports_of(path):
             target = imported[-1] if isinstance(imported, tuple) else imported
-            if target.split(".")[0] in NOT_IN_CORE:
+            if target.split(".")[0] in libraries:
                 bad.append(f"{name}:{line} imports {target}")
+    return bad
+
+
+def test_the_core_never_imports_ros_or_the_simulator():
+    bad = third_party_imports(CORE, NOT_IN_CORE)
     assert not bad, "\n".join(bad)
 
 
 def test_pinocchio_and_coal_live_in_arm_only():
-    bad = []
-    for name, path in package_modules().items():
-        if folder_of(name) == "arm":
-            continue
-        for imported, line in imports_of(path):
-            target = imported[-1] if isinstance(imported, tuple) else imported
-            if target.split(".")[0] in ARM_ONLY:
-                bad.append(f"{name}:{line} imports {target}")
+    bad = third_party_imports(set(LAYERS) - {"arm"}, ARM_ONLY)
     assert not bad, "\n".join(bad)
 
 

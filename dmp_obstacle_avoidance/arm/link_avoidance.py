@@ -37,7 +37,7 @@ below and beside the forearm it kept 0.3 mm where this keeps 39 mm.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, Hashable, List, Optional, Sequence, Tuple
+from typing import Dict, Hashable, Optional, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -170,9 +170,3 @@ class LinkRepulsion:
 
 def _skew(v) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def capsule_segments(arm, q, capsules: Sequence[LinkCapsule]) -> List[Tuple[str, np.ndarray, np.ndarray]]:
-    """``(name, start, end)`` of each capsule's axis at ``q`` (for tests and plots)."""
-    pin.forwardKinematics(arm.model, arm.data, q)
-    return [(c.name, *c.world_segment(arm.data.oMi[c.joint])) for c in capsules]

@@ -70,7 +70,6 @@ class MeasuredArm:
         self.ee_orientation = np.array([0.0, 0.0, 0.0, 1.0])
         self.q = None
         self.version = 0                  # +1 per update
-        self._index = {name: i for i, name in enumerate(arm.joint_names)}
         self._rows = np.zeros((max(4 * n, 1), LR_WIDTH))
         self._hull_rows = np.zeros((max(4 * n, 1), LR_WIDTH))
         self._map = np.zeros((3, 3))

@@ -1,5 +1,6 @@
-"""Refused input: counted per kind and logged at most once a second per
-message text, so a flood of bad messages cannot flood the log."""
+"""Refused input: counted per kind and logged at most once a second (rclpy
+throttles per call site, so one line a second for all kinds together), so a
+flood of bad messages cannot flood the log; ``summary`` counts every kind."""
 from __future__ import annotations
 
 
