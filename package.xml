@@ -24,8 +24,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
-  <!-- pinocchio and pybullet: rosdep keys ros-jazzy-pinocchio / python3-pybullet-pip -->
+  <!-- pinocchio, coal and pybullet: rosdep keys ros-jazzy-pinocchio / ros-jazzy-coal / python3-pybullet-pip -->
   <exec_depend>pinocchio</exec_depend>
+  <exec_depend>coal</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
