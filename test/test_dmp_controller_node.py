@@ -250,11 +250,16 @@ def test_parameters_services_and_stale_state(client, tmp_path):
         ok = call(client, SetParameters, "/dmp_controller/set_parameters",
                   SetParameters.Request(parameters=[Parameter("max_velocity", value=0.2).to_parameter_msg()]))
         assert ok.results[0].successful
+        before = len(client.setpoints)
         started = call(client, Trigger, "/dmp_controller/start", Trigger.Request())
         assert started.success
-        client.spin(0.8)
-        speeds = [np.linalg.norm(velocity(m)) for _, m in client.setpoints[-300:]]
-        assert 0.19 < max(speeds) <= 0.2 + 1e-9  # the new limit acted on the next ticks
+
+        def speeds():
+            return [np.linalg.norm(velocity(m)) for _, m in client.setpoints[before:]]
+        # waited for, not timed: on a starved host the setpoints this client receives lag the node
+        assert client.wait(lambda: max(speeds(), default=0.0) > 0.19, 10.0), max(speeds(), default=0.0)
+        client.spin(0.3)
+        assert max(speeds()) <= 0.2 + 1e-9  # the new limit acted on the next ticks, and holds
         # the ee_state publisher stops: the setpoint brakes to rest and holds, and says so
         client.feeding = False
         assert client.wait(lambda: np.linalg.norm(velocity(client.setpoints[-1][1])) == 0.0, 5.0)
