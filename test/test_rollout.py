@@ -35,7 +35,7 @@ def tick_by_tick(scene):
     """The node's loop written out: the default coupling and config, obstacles as the scenario sends them
     (once when they appear, moving ones again at 50 Hz), a perfect tracker at 1 kHz whose arm is the IK
     layer on its own (``arm.tracker.KinematicArm``, as a robot bridge would run it), its joint
-    positions the joint states every tick."""
+    positions the joint states at 250 Hz."""
     from dmp_obstacle_avoidance.arm.tracker import KinematicArm
     choice = build_coupling()
     c = ReactiveController(dmp=choice.dmp, coupling=choice.coupling,
@@ -59,7 +59,8 @@ def tick_by_tick(scene):
         sp = c.tick(now, 0.001)
         c.update_measurement(sp.position, sp.velocity, now)
         arm.step(sp.position, sp.velocity, 0.001)
-        c.update_joint_state(names, arm.q, now)
+        if i % 4 == 0:  # joint states at 250 Hz
+            c.update_joint_state(names, arm.q, now)
         positions.append(sp.position)
         if c.mode == "holding" and c.reason == "goal reached":
             break

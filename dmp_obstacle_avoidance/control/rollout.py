@@ -10,8 +10,9 @@ velocity, which the coupling and the barrier use between updates.
 
 With ``arm_rows`` on, the perfect tracker has an arm: the IK layer
 (``arm.tracker.KinematicArm``, the simulator's, with its null-space link
-avoidance) follows the setpoints, and its joint positions are the joint
-states the controller measures, every tick. The point is judged; the arm is
+avoidance) follows the setpoints every tick, and its joint positions are the
+joint states the controller measures, at ``joint_state_rate_hz`` (250 Hz, as
+the simulator's closed loop feeds them). The point is judged; the arm is
 modelled.
 """
 from __future__ import annotations
@@ -45,7 +46,7 @@ class Rollout:
 
 def rollout_scene(scene: Scene, coupling=None, dmp=None, config: Optional[ControllerConfig] = None,
                   rate_hz: float = 1000.0, settle: Optional[float] = None,
-                  obstacle_rate_hz: float = 50.0) -> Rollout:
+                  obstacle_rate_hz: float = 50.0, joint_state_rate_hz: float = 250.0) -> Rollout:
     """Run one movement from ``scene.start`` to ``scene.goal`` (tau = its duration).
 
     ``coupling``/``dmp`` as ``ReactiveController`` takes them (``None``: its
@@ -61,6 +62,7 @@ def rollout_scene(scene: Scene, coupling=None, dmp=None, config: Optional[Contro
     settle = 1.0 + 0.5 * scene.duration if settle is None else float(settle)
     n_max = int(round((scene.duration + settle) * rate_hz))
     resend = max(1, int(round(rate_hz / obstacle_rate_hz)))
+    joint_state_every = max(1, int(round(rate_hz / joint_state_rate_hz)))  # as the simulator publishes them
     start = np.asarray(scene.start, float)
     controller.update_measurement(start, np.zeros(3), 0.0)
     arm = modelled_arm(controller.measured_arm) if controller.measured_arm is not None else None
@@ -93,7 +95,8 @@ def rollout_scene(scene: Scene, coupling=None, dmp=None, config: Optional[Contro
             if changed:  # the IK's links see what the controller does
                 arm.set_obstacles(dict(present))
             arm.step(sp.position, sp.velocity, dt)
-            controller.update_joint_state(names, arm.q, now)
+            if i % joint_state_every == 0:
+                controller.update_joint_state(names, arm.q, now)
             q.append(arm.q.copy())
         t.append(now)
         y.append(sp.position)
