@@ -41,10 +41,6 @@ class LinkCapsule:
     end: Tuple[float, float, float]
     radius: float
 
-    def world_segment(self, placement) -> Tuple[np.ndarray, np.ndarray]:
-        """The segment's ends in the world for the joint's placement (pin.SE3)."""
-        R, p = placement.rotation, placement.translation
-        return R @ np.asarray(self.start) + p, R @ np.asarray(self.end) + p
 
 
 def enclosing_capsule(points: np.ndarray, trials: int = 48) -> Tuple[np.ndarray, np.ndarray, float]:

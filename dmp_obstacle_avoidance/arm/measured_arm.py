@@ -26,7 +26,7 @@ import numpy as np
 
 from dmp_obstacle_avoidance.arm.capsules import LinkCapsule, link_capsules
 from dmp_obstacle_avoidance.arm.collision import LinkHulls
-from dmp_obstacle_avoidance.arm.kinematics import END_EFFECTOR, ArmModel, quaternion_xyzw
+from dmp_obstacle_avoidance.arm.kinematics import END_EFFECTOR, ArmModel
 from dmp_obstacle_avoidance.common.barrier_constants import (LR_CAPSULE, LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT,
                                                               LR_RADIUS, LR_WIDTH)
 from dmp_obstacle_avoidance.compiled.links import place_capsules, point_map, witness_rows
@@ -53,8 +53,7 @@ class MeasuredArm:
         self.capsules: List[LinkCapsule] = list(link_capsules(arm) if capsules is None else capsules)
         self.hulls = hulls
         n = len(self.capsules)
-        self.capsule_names = [c.name for c in self.capsules]
-        self.names = list(hulls.names) if hulls is not None else self.capsule_names
+        self.names = list(hulls.names) if hulls is not None else [c.name for c in self.capsules]
         self.radii = np.array([c.radius for c in self.capsules], float)
         self._local_starts = np.array([c.start for c in self.capsules], float).reshape(n, 3)
         self._local_ends = np.array([c.end for c in self.capsules], float).reshape(n, 3)
@@ -67,7 +66,6 @@ class MeasuredArm:
         self.joint_linear, self.joint_angular = np.zeros((n_joints, 3, 3)), np.zeros((n_joints, 3, 3))
         self._placements = {}             # joint id -> its placement (pin.SE3) at the last update
         self.ee_position = np.zeros(3)
-        self.ee_orientation = np.array([0.0, 0.0, 0.0, 1.0])
         self.q = None
         self.version = 0                  # +1 per update
         self._rows = np.zeros((max(4 * n, 1), LR_WIDTH))
@@ -114,7 +112,6 @@ class MeasuredArm:
         placement, J = arm.placement_and_jacobian(q)
         self.q = q.copy()
         self.ee_position = placement.translation.copy()
-        self.ee_orientation = quaternion_xyzw(placement.rotation)
         data = arm.data
         jacobians = np.array([arm.joint_jacobian(j) for j in self._joint_ids])       # (J, 6, nq)
         placements = [data.oMi[j] for j in self._joint_ids]
