@@ -26,4 +26,16 @@ iiwa_sim:
     link_avoidance: true                    # live
     link_avoidance_influence: 0.12          # m, [0.001, 1], live
     link_avoidance_max_speed: 0.5           # m/s, [0, 5], live
+    camera: false                           # restart-only
+    camera_rate_hz: 15.0                    # Hz, [0.5, 60], restart-only
+    camera_width: 160                       # px, [8, 1280], restart-only
+    camera_height: 120                      # px, [8, 960], restart-only
+    camera_fov_deg: 50.0                    # deg, [5, 150], restart-only
+    camera_near: 0.2                        # m, [0.01, 10], restart-only
+    camera_far: 3.0                         # m, [0.1, 50], restart-only
+    camera_position: [1.15, -0.4, 0.9]      # m, [-10, 10], restart-only
+    camera_orientation: [0.777202, 0.415946, -0.222798, -0.416301]# [-1, 1], restart-only
+    camera_noise: 0.003                     # 1/m, [0, 0.1], restart-only
+    camera_dropout: 0.02                    # [0, 0.9], restart-only
+    camera_frame_id: camera_depth_optical_frame# restart-only
     frame_id: world                         # read-only

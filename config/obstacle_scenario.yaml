@@ -7,4 +7,5 @@ obstacle_scenario:
     start_tolerance: 0.01                   # m, [0.0001, 1], restart-only
     rate_hz: 50.0                           # Hz, [1, 1000], restart-only
     republish_period: 0.5                   # s, [0.05, 60], live
+    sensor_only: false                      # restart-only
     frame_id: world                         # read-only

@@ -8,11 +8,11 @@ PACKAGE = "dmp_obstacle_avoidance"
 ROOT = Path(__file__).resolve().parent.parent / PACKAGE
 
 #: folder -> layer; a module may import its own folder and lower layers only
-LAYERS = {"common": 0, "dmp": 1, "geometry": 1, "coupling": 2, "compiled": 3, "arm": 4, "control": 5, "sim": 5, "bridge": 5,
-          "learning": 6, "ros": 6, "closed_loop": 6, "tools": 7}
+LAYERS = {"common": 0, "dmp": 1, "geometry": 1, "coupling": 2, "compiled": 3, "arm": 4, "perception": 5,
+          "control": 6, "sim": 6, "bridge": 6, "learning": 7, "ros": 7, "closed_loop": 7, "tools": 8}
 #: third-party modules the core (below sim / ros / tools) must never import
 NOT_IN_CORE = ("rclpy", "pybullet", "pinocchio", "pin", "coal")
-CORE = ("common", "dmp", "geometry", "coupling", "compiled", "control", "learning")
+CORE = ("common", "dmp", "geometry", "coupling", "compiled", "perception", "control", "learning")
 #: the arm's kinematics and collision libraries, imported in ``arm/`` only (DESIGN.md 5c)
 ARM_ONLY = ("pinocchio", "pin", "coal")
 

@@ -121,14 +121,13 @@ def split_capsules(points: np.ndarray, splits: int = 15) -> List[Tuple[np.ndarra
 
 
 def _collision_parts(arm):
-    """Per moving joint: ``(frame name, points, radius)`` of each collision geometry, in the joint's frame."""
+    """Per joint: ``(frame name, points, radius)`` of each collision geometry, in the joint's frame
+    (joint 0, the universe: the world-fixed geometry, e.g. the base, in the world frame)."""
     geometry_model = pin.buildGeomFromUrdfString(arm.model, arm.urdf_xml, pin.COLLISION,
                                                  package_dirs=arm.package_dirs)
     per_joint = {}
     for ob in geometry_model.geometryObjects:
         joint = int(ob.parentJoint)
-        if joint == 0:
-            continue
         points, radius = geometry_points(ob.geometry)
         if not isinstance(ob.geometry, (coal.Sphere, coal.Cylinder, coal.Capsule, coal.Box)):
             points = points * np.asarray(ob.meshScale, float)
@@ -140,8 +139,19 @@ def _collision_parts(arm):
 def link_capsules(arm) -> List[LinkCapsule]:
     """The capsules of every link with collision geometry (``arm``: ``arm.kinematics.ArmModel``),
     in joint order, named after the link; the world-fixed geometry is left out."""
+    return _fitted_capsules({j: p for j, p in _collision_parts(arm).items() if j != 0})
+
+
+def fixed_capsules(arm) -> List[LinkCapsule]:
+    """The world-fixed geometry (the base link) as capsules in the world frame (joint 0); none
+    when the URDF fixes no collision geometry to the world."""
+    parts = _collision_parts(arm).get(0)
+    return _fitted_capsules({0: parts}) if parts else []
+
+
+def _fitted_capsules(parts_by_joint) -> List[LinkCapsule]:
     capsules = []
-    for joint, parts in sorted(_collision_parts(arm).items()):
+    for joint, parts in sorted(parts_by_joint.items()):
         name = parts[0][0]
         if len(parts) == 1 and parts[0][2] > 0.0:  # a primitive with a radius: its own axis
             _, points, radius = parts[0]

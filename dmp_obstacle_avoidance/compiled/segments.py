@@ -112,3 +112,25 @@ def null_space_push(clearances, normals, points, joint_index, jacobians, origins
                 gain += along * missing
                 weight += along * along
     return gain, weight, active
+
+
+@njit(cache=True, nogil=True)
+def points_in_capsules(points, starts, ends, radii, margin, inside):
+    """``inside[i]`` set when point ``i`` lies within a capsule (segment ``starts[k] -> ends[k]``,
+    radius ``radii[k] + margin``): a depth cloud's self-filter (``arm.self_filter``)."""
+    n_caps = starts.shape[0]
+    for i in range(points.shape[0]):
+        if inside[i]:
+            continue
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        for k in range(n_caps):
+            ax, ay, az = ends[k, 0] - starts[k, 0], ends[k, 1] - starts[k, 1], ends[k, 2] - starts[k, 2]
+            rx, ry, rz = px - starts[k, 0], py - starts[k, 1], pz - starts[k, 2]
+            length2 = ax * ax + ay * ay + az * az
+            s = (rx * ax + ry * ay + rz * az) / length2 if length2 > 1e-18 else 0.0
+            s = min(max(s, 0.0), 1.0)
+            dx, dy, dz = rx - s * ax, ry - s * ay, rz - s * az
+            r = radii[k] + margin
+            if dx * dx + dy * dy + dz * dz <= r * r:
+                inside[i] = True
+                break

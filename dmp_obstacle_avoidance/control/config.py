@@ -15,6 +15,7 @@ import numpy as np
 
 from dmp_obstacle_avoidance.common.parameters import CPU_NICE, FRAME_ID, Parameter, check_fields, config_dataclass, \
     parameter_table
+from dmp_obstacle_avoidance.perception.config import POINTS_PARAMETERS
 
 P = Parameter
 
@@ -126,6 +127,7 @@ CONTROLLER = parameter_table(
       group="controller"),
     P("max_dt", 0.02, "a longer gap between ticks is integrated as this (a stalled loop does not jump the "
       "setpoint)", "s", (1e-4, 1.0), live=True, group="controller"),
+    *POINTS_PARAMETERS,
     FRAME_ID,
 )
 

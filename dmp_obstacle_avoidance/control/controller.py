@@ -44,6 +44,7 @@ from dmp_obstacle_avoidance.control.setpoint import Setpoint
 from dmp_obstacle_avoidance.coupling.models import CouplingModel
 from dmp_obstacle_avoidance.dmp import DMP
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
+from dmp_obstacle_avoidance.perception.config import PointsConfig
 
 _NONFINITE, _GOAL_REACHED = int(LimitFlag.NONFINITE), int(LimitFlag.GOAL_REACHED)
 
@@ -81,6 +82,8 @@ class ReactiveController:
         self.pauses = 0                 # stale-state pauses of the current movement
         self._compiled = None           # compiled.runner.CompiledTick, built on first use
         self._previous_tick = -math.inf
+        self.cloud_obstacles = None     # perception.pipeline.CloudObstacles, once enable_points
+        self.last_cloud = None          # its last CloudResult
 
     # ------------------------------------------------------------- config
     @property
@@ -96,6 +99,9 @@ class ReactiveController:
             self.obstacle_set.measured_arm = self.measured_arm
         self._config = config
         self.obstacle_set.set_config(self._config)
+        if self.cloud_obstacles is not None:
+            self.cloud_obstacles.workspace = (np.asarray(config.workspace_min, float),
+                                              np.asarray(config.workspace_max, float))
 
     def set_coupling_safety(self, safety):
         """Replace the coupling's safety filter (clamp, projection); the next tick uses it."""
@@ -126,6 +132,8 @@ class ReactiveController:
             runner.warm_up()
         if self.measured_arm is not None:
             self.measured_arm.warm_up()
+        if self.cloud_obstacles is not None:
+            self.cloud_obstacles.warm_up()
         return self.backend
 
     # ------------------------------------------------------------- inputs
@@ -149,24 +157,59 @@ class ReactiveController:
             self.obstacle_set.set_tool_orientation(orientation / size)
         return None
 
-    def update_joint_state(self, names, positions, stamp: float) -> Optional[str]:
+    def update_joint_state(self, names, positions, stamp: float, measured: Optional[float] = None) -> Optional[str]:
         """The arm's measured joint positions by name (a ``sensor_msgs/JointState``'s); refused
         (the reason) when a joint of the model is missing or named twice, a position is not
         finite or past its limits, or the stamp is older than the last one accepted. Without
-        ``arm_rows`` they are ignored."""
-        arm = self.measured_arm
-        if arm is None or not self._config.arm_rows:
+        ``arm_rows`` (and without clouds to self-filter) they are ignored. ``measured``: when they
+        were measured, on the clouds' clock (default ``stamp``), for the self-filter."""
+        arm = self.measured_arm if self._config.arm_rows else None
+        body = self.cloud_obstacles.arm_body if self.cloud_obstacles is not None else None
+        if arm is None and body is None:
             return None
         if not math.isfinite(stamp):
             return "joint_states stamp is not finite"
         if stamp < self.joint_time:
             return "joint_states are older than the last ones (out of order)"
-        q, reason = arm.joint_positions(names, positions)
+        q, reason = (arm or body.arm).joint_positions(names, positions)
         if reason:
             return reason
-        arm.update(q)
+        if arm is not None:
+            arm.update(q)
+        if body is not None:
+            body.record(q, stamp if measured is None else measured)
         self.joint_time = float(stamp)
         return None
+
+    # ------------------------------------------------------- point clouds
+    def enable_points(self, config: PointsConfig):
+        """Take obstacles from point clouds (``update_points``): the pipeline
+        (``perception.pipeline.CloudObstacles``) with the arm's body for its self-filter."""
+        from dmp_obstacle_avoidance.arm.self_filter import ArmBody
+        from dmp_obstacle_avoidance.perception.pipeline import CloudObstacles
+        c = self._config
+        arm = measured_arm(c.robot_description, c.urdf_path, c.end_effector_frame, c.tool_offset)  # its own posture
+        workspace = (np.asarray(c.workspace_min, float), np.asarray(c.workspace_max, float))
+        self.cloud_obstacles = CloudObstacles(config, workspace, ArmBody(arm))
+
+    def update_points(self, points, stamp: float, now: float, age: float = 0.0, in_world: bool = False):
+        """One cloud (``(N, 3)`` or ``(H, W, 3)``, the camera's frame unless ``in_world``) stamped
+        ``stamp`` (the joint states' clock), ``age`` s old: its clusters become the obstacles
+        ``("points", track)``, each living ``points_timeout`` unless seen again. Returns the
+        ``CloudResult`` and the refusals (reasons)."""
+        pipeline = self.cloud_obstacles
+        result = pipeline.process(points, stamp, age, in_world)
+        lifetime = pipeline.config.points_timeout
+        refused = []
+        for key, ob in result.obstacles.items():
+            reason = self.obstacle_set.upsert(("points", key), ob, now, lifetime)
+            if reason:
+                refused.append(f"cluster {key}: {reason}")
+        for key in [k for k in self.registry.as_dict() if isinstance(k, tuple) and k[0] == "points"
+                    and k[1] not in pipeline.tracker.tracks]:
+            self.registry.delete(key)  # its track ended
+        self.last_cloud = result
+        return result, refused
 
     @property
     def arm_status(self) -> str:

@@ -5,7 +5,10 @@ depth 1), ``joint_states`` (JointState, sensor-data QoS: the measured arm, whose
 links get barrier rows), ``goal`` (PoseStamped). Out: ``setpoint`` (MultiDOFJointTrajectory,
 one point), ``setpoint_pose`` (PoseStamped) and ``setpoint_twist`` (TwistStamped), the same setpoint
 decimated to ``cartesian_output_rate_hz`` for Cartesian stacks, ``status`` (DiagnosticStatus, ~10 Hz),
-``~/markers`` (planned path and coupling vector). Services ``~/start``, ``~/stop``, ``~/reset``.
+``~/markers`` (planned path, coupling vector, and the point clusters as obstacles). Services ``~/start``,
+``~/stop``, ``~/reset``. With ``use_points``: ``points`` (sensor_msgs/PointCloud2, sensor-data QoS, in
+``points_frame_id`` or ``frame_id``), a depth camera's cloud; each cluster becomes an obstacle
+(``perception.pipeline``). ``use_markers`` false: ``obstacles`` is not subscribed.
 """
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ from geometry_msgs.msg import Point, PoseStamped, Transform, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, PointCloud2
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
@@ -27,8 +30,10 @@ from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
-from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, frame_matches
-from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, controller_config
+from dmp_obstacle_avoidance.perception.config import PointsConfig
+from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, frame_matches, obstacle_to_marker
+from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER, controller_config, points_config
+from dmp_obstacle_avoidance.ros.point_clouds import cloud_xyz
 from dmp_obstacle_avoidance.ros.params import ConfigError, declare_all
 from dmp_obstacle_avoidance.ros.refusals import Refusals
 from dmp_obstacle_avoidance.ros.runtime import Publications, run_node
@@ -94,6 +99,8 @@ class DmpControllerNode(Node):
         try:
             self.controller = ReactiveController(dmp=choice.dmp, coupling=choice.coupling,
                                                  config=controller_config(v))
+            if v["use_points"]:
+                self.controller.enable_points(points_config(v))
         except ValueError as exc:  # e.g. a robot_description that does not load
             raise ConfigError(str(exc)) from None
         started = time.monotonic()
@@ -102,7 +109,12 @@ class DmpControllerNode(Node):
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-        self.create_subscription(MarkerArray, "obstacles", self._on_obstacles, reliable)
+        if v["use_markers"]:
+            self.create_subscription(MarkerArray, "obstacles", self._on_obstacles, reliable)
+        if v["use_points"]:
+            self.create_subscription(PointCloud2, "points", self._on_points, qos_profile_sensor_data)
+        self.clouds = 0
+        self.cloud_seconds = np.zeros(64)  # the last clouds' processing times
         self.create_subscription(Odometry, "ee_state", self._on_ee_state, best_effort)
         self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data)
         self.create_subscription(PoseStamped, "goal", self._on_goal, reliable)
@@ -165,6 +177,11 @@ class DmpControllerNode(Node):
         self.controller.config = config  # takes effect on the next tick (obstacle_timeout included)
         if "coupling_max" in changed or "project_orthogonal" in changed:
             self.controller.set_coupling_safety(CouplingParameters.from_mapping(values).safety())
+        if self.controller.cloud_obstacles is not None and set(changed) & set(PointsConfig.PARAMETERS):
+            try:
+                self.controller.cloud_obstacles.set_config(points_config(values))
+            except ValueError as exc:
+                return str(exc)
         return None
 
     # ------------------------------------------------------------- inputs
@@ -192,7 +209,7 @@ class DmpControllerNode(Node):
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if self._last_joint_stamp is not None and stamp < self._last_joint_stamp:
             return self.refusals.refuse("joint_states", "stamp older than the previous one (out of order)")
-        reason = self.controller.update_joint_state(msg.name, msg.position, self._now())
+        reason = self.controller.update_joint_state(msg.name, msg.position, self._now(), measured=stamp)
         if reason:
             return self.refusals.refuse("joint_states", reason)
         self._last_joint_stamp = stamp
@@ -213,6 +230,25 @@ class DmpControllerNode(Node):
         problems = apply_marker_array(self.controller, msg, self._now(), self.frame_id)
         if problems:
             self.refusals.refuse("obstacle", f"{problems[0]} ({len(problems)} in this message)")
+
+    def _on_points(self, msg: PointCloud2):
+        in_world = frame_matches(msg.header, self.frame_id)
+        if not in_world and not frame_matches(msg.header, self.values["points_frame_id"]):
+            return self.refusals.refuse("points", f"frame {msg.header.frame_id!r} is neither "
+                                        f"{self.values['points_frame_id']!r} nor {self.frame_id!r} (no TF here)")
+        points, reason = cloud_xyz(msg)
+        if reason:
+            return self.refusals.refuse("points", reason)
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        ros_now = self.get_clock().now().nanoseconds * 1e-9
+        age = min(max(ros_now - stamp, 0.0), 0.5)  # a clock apart by more is not believed
+        result, refused = self.controller.update_points(points, stamp, self._now(), age, in_world)
+        self.cloud_seconds[self.clouds % len(self.cloud_seconds)] = result.total_seconds
+        self.clouds += 1
+        if result.warning:
+            self.refusals.refuse("points", result.warning)
+        if refused:
+            self.refusals.refuse("points", f"{refused[0]} ({len(refused)} in this cloud)")
 
     def _on_start(self, request, response):
         reason = self.controller.start()
@@ -313,10 +349,21 @@ class DmpControllerNode(Node):
             "ticks": str(self.ticks),
             "total_missed_ticks": str(max(0, int(round((now - self._started) / self.period)) - self.ticks)),
             "refused": self.refusals.summary(),
+            **self._points_status(),
             "publish_failures": str(self.publications.failed),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.publications.publish(self.pub_status, status)
+
+    def _points_status(self) -> dict:
+        cloud = self.controller.last_cloud
+        if not self.values["use_points"]:
+            return {}
+        n = min(self.clouds, len(self.cloud_seconds))
+        return {"clouds": str(self.clouds),
+                "point_clusters": str(len(cloud.obstacles)) if cloud is not None else "0",
+                "cloud_ms_median": f"{1e3 * float(np.median(self.cloud_seconds[:n])):.3f}" if n else "nan",
+                "cloud_counts": ",".join(f"{k}={v}" for k, v in cloud.counts.items()) if cloud is not None else ""}
 
     def _publish_markers(self, sp):
         c = self.controller
@@ -337,7 +384,18 @@ class DmpControllerNode(Node):
         tip = sp.position + 0.002 * sp.coupling
         arrow.points = [Point(x=float(sp.position[0]), y=float(sp.position[1]), z=float(sp.position[2])),
                         Point(x=float(tip[0]), y=float(tip[1]), z=float(tip[2]))]
-        self.publications.publish(self.pub_markers, MarkerArray(markers=[path, arrow]))
+        markers = [path, arrow]
+        if self.values["use_points"]:
+            # the clusters as the controller believes them; DELETEALL first drops the ended tracks'
+            clear = Marker(ns="point_clusters", action=Marker.DELETEALL)
+            clear.header.frame_id = self.frame_id
+            markers.append(clear)
+            for key, ob in c.registry.as_dict().items():
+                if isinstance(key, tuple) and key[0] == "points":
+                    m = obstacle_to_marker(ob, "point_clusters", key[1], self.frame_id)
+                    m.header.stamp = stamp
+                    markers.append(m)
+        self.publications.publish(self.pub_markers, MarkerArray(markers=markers))
 
 
 def main(args=None):

@@ -4,7 +4,9 @@ In: ``setpoint`` (trajectory_msgs/MultiDOFJointTrajectory, one point) with
 ``command_interface`` cartesian; with joint, as a ros2_control arm, ``joint_trajectory``
 (trajectory_msgs/JointTrajectory: its first point, reached at ``time_from_start``) and
 ``commands`` (std_msgs/Float64MultiArray: joint positions); both:
-``obstacles`` (visualization_msgs/MarkerArray). Out: ``joint_states`` (at
+``obstacles`` and ``world_obstacles`` (visualization_msgs/MarkerArray: the world's bodies;
+a scenario run sensor-only sends them to the simulator alone). Out: ``points``
+(sensor_msgs/PointCloud2, with ``camera``: the depth camera, sensor-data QoS), ``joint_states`` (at
 ``joint_states_rate_hz``), ``ee_state`` (nav_msgs/Odometry, at ``publish_rate_hz``), ``clearance`` (std_msgs/Float64, negative =
 penetration), ``contacts`` (std_msgs/Int32), ``~/status``
 (diagnostic_msgs/DiagnosticStatus: tracking or holding, at 10 Hz and on change).
@@ -22,14 +24,15 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
-from sensor_msgs.msg import JointState
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Float64, Float64MultiArray, Int32
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from dmp_obstacle_avoidance.geometry.registry import ObstacleRegistry
-from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, sim_config
+from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, camera_config, sim_config
+from dmp_obstacle_avoidance.ros.point_clouds import xyz_cloud
 from dmp_obstacle_avoidance.sim.simulator import ArmSimulator
 from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, duration_seconds, frame_matches
 from dmp_obstacle_avoidance.ros.refusals import Refusals
@@ -65,6 +68,14 @@ class IiwaSimNode(Node):
         else:
             self.create_subscription(MultiDOFJointTrajectory, "setpoint", self._on_setpoint, reliable)
         self.create_subscription(MarkerArray, "obstacles", self._on_obstacles, reliable)
+        self.create_subscription(MarkerArray, "world_obstacles", self._on_obstacles, reliable)
+        self.camera = None
+        if values["camera"]:
+            from dmp_obstacle_avoidance.sim.depth_camera import DepthCamera
+            self.camera = DepthCamera(self.sim.world.client, camera_config(values))
+            self.pub_points = self.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+        self._next_frame = 0.0
+        self.frames = 0
         self.pub_joints = self.create_publisher(JointState, "joint_states", 10)
         self.pub_ee = self.create_publisher(Odometry, "ee_state", 10)
         self.pub_clearance = self.create_publisher(Float64, "clearance", 10)
@@ -201,6 +212,9 @@ class IiwaSimNode(Node):
         if v["joint_states_rate_hz"] > 0 and now >= self._next_joints:
             self._next_joints = now + 1.0 / v["joint_states_rate_hz"]
             self._publish_joints()
+        if self.camera is not None and now >= self._next_frame:
+            self._next_frame = now + 1.0 / v["camera_rate_hz"]
+            self._publish_points()
         if now >= self._next_clearance:
             self._next_clearance = now + 1.0 / v["clearance_rate_hz"]
             clearance, contacts = self.sim.clearance(v["clearance_max_distance"])
@@ -224,9 +238,16 @@ class IiwaSimNode(Node):
                   "refused": str(self.refusals.total), "capped_steps": str(self.capped_steps),
                   # whole-arm avoidance: the links' push in the null space acts, and their clearance (capsules)
                   "link_avoidance_active": str(self.sim.link_repulsion.active).lower(),
-                  "link_clearance": f"{self.sim.link_repulsion.closest:.4f}"}
+                  "link_clearance": f"{self.sim.link_repulsion.closest:.4f}",
+                  "camera_frames": str(self.frames)}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.publications.publish(self.pub_status, status)
+
+    def _publish_points(self):
+        # stamped with the render's time, on the joint states' clock: the self-filter matches the two
+        msg = xyz_cloud(self.camera.points(), self.values["camera_frame_id"], self.get_clock().now().to_msg())
+        self.publications.publish(self.pub_points, msg)
+        self.frames += 1
 
     def _publish_joints(self):
         q, qd = self.sim.world.joint_state()

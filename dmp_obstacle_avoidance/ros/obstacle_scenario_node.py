@@ -2,7 +2,9 @@
 
 Publishes ``goal`` (geometry_msgs/PoseStamped) and ``obstacles``
 (visualization_msgs/MarkerArray), both reliable and transient-local so that
-late joiners get the current state. Timeline: first the goal is the
+late joiners get the current state. With ``sensor_only`` (or ``--sensor-only``
+before ``--ros-args``) the obstacles go to ``world_obstacles`` instead: the
+simulated world holds them and its depth camera sees them, the controller does not. Timeline: first the goal is the
 scenario's start (the controller brings the arm there); scenario time 0 is
 when ``ee_state`` shows the arm at rest at the start (or ``approach_time``
 after launch, whichever comes first); then the goal switches to the scenario's
@@ -57,7 +59,8 @@ class ObstacleScenarioNode(Node):
         self.frame_id = self.values["frame_id"]
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_obstacles = self.create_publisher(MarkerArray, "obstacles", latched)
+        self.pub_obstacles = self.create_publisher(
+            MarkerArray, "world_obstacles" if self.values["sensor_only"] else "obstacles", latched)
         self.pub_goal = self.create_publisher(PoseStamped, "goal", latched)
         self.pub_time = self.create_publisher(Float64, "~/scenario_time", 10)
         self.deadline = time.monotonic() + self.values["approach_time"]
@@ -127,7 +130,11 @@ class ObstacleScenarioNode(Node):
 
 
 def main(args=None):
-    return run_node(ObstacleScenarioNode, "obstacle_scenario", args)
+    argv = list(sys.argv if args is None else args)
+    if "--sensor-only" in argv:  # the flag is the parameter: sensor_only:=true
+        argv.remove("--sensor-only")
+        argv += (["--ros-args"] if "--ros-args" not in argv else []) + ["-p", "sensor_only:=true"]
+    return run_node(ObstacleScenarioNode, "obstacle_scenario", argv)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ from dmp_obstacle_avoidance.common.parameters import CPU_NICE, FRAME_ID, Paramet
 from dmp_obstacle_avoidance.control.config import CONTROLLER
 from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFFSET
 from dmp_obstacle_avoidance.bridge.config import ARM_BRIDGE
+from dmp_obstacle_avoidance.geometry.camera import DEFAULT_CAMERA_ORIENTATION, DEFAULT_CAMERA_POSITION
 
 P = Parameter
 
@@ -51,6 +52,21 @@ IIWA_SIM = parameter_table(
     P("link_avoidance_influence", 0.12, "link clearance below which the push starts", "m", (0.001, 1.0),
       live=True),
     P("link_avoidance_max_speed", 0.5, "push speed of a link point at contact", "m/s", (0.0, 5.0), live=True),
+    P("camera", False, "render a fixed depth camera (PyBullet's tiny renderer) and publish points "
+      "(PointCloud2, x y z float32, organised, NaN without a return) in camera_frame_id"),
+    P("camera_rate_hz", 15.0, "depth camera frame rate (simulated time)", "Hz", (0.5, 60.0)),
+    P("camera_width", 160, "depth image width", "px", (8, 1280)),
+    P("camera_height", 120, "depth image height", "px", (8, 960)),
+    P("camera_fov_deg", 50.0, "vertical field of view", "deg", (5.0, 150.0)),
+    P("camera_near", 0.2, "nearest return", "m", (0.01, 10.0)),
+    P("camera_far", 3.0, "range: farther pixels return nothing", "m", (0.1, 50.0)),
+    P("camera_position", list(DEFAULT_CAMERA_POSITION), "optical frame origin in frame_id", "m", (-10.0, 10.0),
+      length=3),
+    P("camera_orientation", list(DEFAULT_CAMERA_ORIENTATION), "optical frame orientation (x, y, z, w; z along the "
+      "view, x right, y down) in frame_id", "", (-1.0, 1.0), length=4),
+    P("camera_noise", 0.003, "depth noise: sigma = camera_noise * depth^2", "1/m", (0.0, 0.1)),
+    P("camera_dropout", 0.02, "share of pixels without a return, drawn each frame", "", (0.0, 0.9)),
+    P("camera_frame_id", "camera_depth_optical_frame", "frame of points"),
     FRAME_ID,
 )
 
@@ -63,6 +79,8 @@ OBSTACLE_SCENARIO = parameter_table(
     P("rate_hz", 50.0, "republish rate while obstacles move", "Hz", (1.0, 1000.0)),
     P("republish_period", 0.5, "re-send goal and scene this often: volatile subscribers that joined late get "
       "them too", "s", (0.05, 60.0), live=True),
+    P("sensor_only", False, "the scene's obstacles go to world_obstacles only (the simulated world: the "
+      "depth camera sees them) and not to obstacles: the controller knows them through the camera alone"),
     FRAME_ID,
 )
 
@@ -113,6 +131,22 @@ def controller_config(values: dict):
     from dmp_obstacle_avoidance.control.config import ControllerConfig
     return ControllerConfig(**{name: (list(v) if isinstance(v, (list, tuple)) else v)
                                for name, v in values.items() if name in ControllerConfig.PARAMETERS})
+
+
+def camera_config(values: dict):
+    """The ``DepthCameraConfig`` of an ``iiwa_sim`` parameter set."""
+    from dmp_obstacle_avoidance.sim.depth_camera import DepthCameraConfig
+    return DepthCameraConfig(position=list(values["camera_position"]), orientation=list(values["camera_orientation"]),
+                             width=values["camera_width"], height=values["camera_height"],
+                             fov_deg=values["camera_fov_deg"], near=values["camera_near"], far=values["camera_far"],
+                             noise=values["camera_noise"], dropout=values["camera_dropout"])
+
+
+def points_config(values: dict):
+    """The ``PointsConfig`` of a controller parameter set (its ``points`` entries)."""
+    from dmp_obstacle_avoidance.perception.config import PointsConfig
+    return PointsConfig(**{name: (list(v) if isinstance(v, (list, tuple)) else v)
+                           for name, v in values.items() if name in PointsConfig.PARAMETERS})
 
 
 def sim_config(values: dict):

@@ -17,6 +17,7 @@ TOPICS = {
     "/clearance": ("std_msgs/msg/Float64", "reliable"),
     "/contacts": ("std_msgs/msg/Int32", "reliable"),
     "/obstacles": ("visualization_msgs/msg/MarkerArray", "latched"),
+    "/world_obstacles": ("visualization_msgs/msg/MarkerArray", "latched"),
     "/goal": ("geometry_msgs/msg/PoseStamped", "latched"),
     "/obstacle_scenario/scenario_time": ("std_msgs/msg/Float64", "reliable"),
     "/iiwa_sim/status": ("diagnostic_msgs/msg/DiagnosticStatus", "reliable"),

@@ -94,6 +94,28 @@ class PyBulletArm:
             return pb.createCollisionShape(pb.GEOM_BOX, halfExtents=ob.half.tolist(), physicsClientId=c)
         raise ValueError(f"unsupported obstacle {ob!r}")
 
+    def _visual_shape(self, ob: Obstacle) -> int:
+        """What the depth camera renders (the tiny renderer draws visual shapes; a mesh
+        collision shape made from vertices alone has none)."""
+        c, colour = self.client, [0.8, 0.8, 0.8, 1.0]
+        if isinstance(ob, Sphere):
+            return pb.createVisualShape(pb.GEOM_SPHERE, radius=ob.radius, rgbaColor=colour, physicsClientId=c)
+        if isinstance(ob, Ellipsoid):
+            from scipy.spatial import ConvexHull
+            from dmp_obstacle_avoidance.geometry.shapes import fibonacci_directions
+            vertices = fibonacci_directions(400) * ob.semi_axes
+            hull = ConvexHull(vertices)
+            # outward-facing triangles: flip those whose normal points inwards
+            faces = [f if np.dot(np.cross(vertices[f[1]] - vertices[f[0]], vertices[f[2]] - vertices[f[0]]),
+                                 vertices[f].mean(axis=0)) > 0 else f[::-1] for f in hull.simplices]
+            return pb.createVisualShape(pb.GEOM_MESH, vertices=vertices.tolist(),
+                                        indices=np.asarray(faces, int).reshape(-1).tolist(), rgbaColor=colour,
+                                        physicsClientId=c)
+        if isinstance(ob, Cylinder):
+            return pb.createVisualShape(pb.GEOM_CYLINDER, radius=ob.radius, length=ob.height, rgbaColor=colour,
+                                        physicsClientId=c)
+        return pb.createVisualShape(pb.GEOM_BOX, halfExtents=ob.half.tolist(), rgbaColor=colour, physicsClientId=c)
+
     def set_obstacles(self, obstacles: Dict[Hashable, Obstacle]):
         """Make the world hold exactly these obstacles: new ones are created,
         moved ones re-posed, resized ones rebuilt, missing ones removed."""
@@ -115,7 +137,7 @@ class PyBulletArm:
             if current is not None:
                 pb.removeBody(current[0], physicsClientId=c)
             body = pb.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=self._collision_shape(ob),
-                                      basePosition=ob.center.tolist(), baseOrientation=ob.orientation.tolist(),
+                                      baseVisualShapeIndex=self._visual_shape(ob), basePosition=ob.center.tolist(), baseOrientation=ob.orientation.tolist(),
                                       physicsClientId=c)
             self.bodies[key] = (body, ob)
 

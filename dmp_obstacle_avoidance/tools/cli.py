@@ -70,7 +70,7 @@ def cmd_demo(args) -> int:
         out = Path(args.out or "out/demo") / Path(name).stem
         try:
             result = run_scenario(name, out, coupling=args.coupling, bag=not args.no_bag, progress=_progress,
-                                  timeout=args.timeout, bridge=args.bridge)
+                                  timeout=args.timeout, bridge=args.bridge, camera=args.camera)
         except SystemRunError as exc:
             print(f"dmp-oa demo: {name}: {exc}", file=sys.stderr)
             return 1
@@ -425,6 +425,8 @@ def build_parser() -> argparse.ArgumentParser:
                            "avoids")
     demo.add_argument("--bridge", action="store_true", help="four nodes: arm_bridge turns the setpoints into joint "
                                                              "commands and iiwa_sim takes them as a ros2_control arm")
+    demo.add_argument("--camera", action="store_true", help="the scene reaches the controller through iiwa_sim's "
+                                                             "simulated depth camera (points) alone, not as markers")
     demo.add_argument("--no-bag", action="store_true", help="do not write the rosbag2")
     demo.add_argument("--timeout", type=float, default=120.0, help="longest run per scenario (s)")
     demo.add_argument("--offline", action="store_true",

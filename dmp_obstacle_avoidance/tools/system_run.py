@@ -86,7 +86,8 @@ class DemoSystem:
     def __init__(self, scenario: str, coupling: str = "learnt", log_dir: Path = Path("out/demo/logs"),
                  domain: Optional[int] = None, controller_args: Sequence[str] = (),
                  sim_args: Sequence[str] = (), approach_time: float = 15.0,
-                 topics: Optional[Sequence[str]] = None, bridge: bool = False, bridge_args: Sequence[str] = ()):
+                 topics: Optional[Sequence[str]] = None, bridge: bool = False, bridge_args: Sequence[str] = (),
+                 camera: bool = False):
         self.scenario_file = scenario_path(scenario)
         self.scene: Scene = load_scene(self.scenario_file)
         self.coupling = coupling
@@ -94,16 +95,23 @@ class DemoSystem:
         self.domain = int(self.env["ROS_DOMAIN_ID"])
         self.supervisor = ProcessSupervisor(self.env, log_dir)
         self.bridge = bridge
+        self.camera = camera
         joint_mode = ["-p", "command_interface:=joint"] if bridge else []
+        # camera: the scene reaches the controller through the simulated depth camera alone
+        camera_sim = ["-p", "camera:=true"] if camera else []
+        camera_controller = ["-p", "use_points:=true", "-p", "use_markers:=false"] if camera else []
+        camera_scenario = ["-p", "sensor_only:=true"] if camera else []
         self.commands = {
             "iiwa_sim": [executable("iiwa_sim"), "--ros-args", "--params-file", str(config_path("iiwa_sim.yaml")),
-                         *joint_mode, *sim_args],
+                         *joint_mode, *camera_sim, *sim_args],
             "dmp_controller": [executable("dmp_controller"), "--ros-args", "--params-file",
                                str(config_path("controller.yaml")),
-                               *controller_overrides(coupling, self.scene.duration), *controller_args],
+                               *controller_overrides(coupling, self.scene.duration), *camera_controller,
+                               *controller_args],
             "obstacle_scenario": [executable("obstacle_scenario"), "--ros-args", "--params-file",
                                   str(config_path("obstacle_scenario.yaml")), "-p",
-                                  f"scenario:={self.scenario_file}", "-p", f"approach_time:={approach_time}"],
+                                  f"scenario:={self.scenario_file}", "-p", f"approach_time:={approach_time}",
+                                  *camera_scenario],
         }
         if bridge:
             self.commands["arm_bridge"] = [executable("arm_bridge"), "--ros-args", "--params-file",
@@ -319,7 +327,8 @@ def write_outputs(result: DemoResult, system: DemoSystem, out: Path, bag: bool =
     lines = [f"# Demo: {result.scenario}", "",
              f"Scenario file: `{system.scenario_file}`  ",
              f"Coupling: {result.coupling}; nodes: iiwa_sim, dmp_controller, obstacle_scenario"
-             f"{', arm_bridge (iiwa_sim on joint commands)' if system.bridge else ''} "
+             f"{', arm_bridge (iiwa_sim on joint commands)' if system.bridge else ''}"
+             f"{'; obstacles through the depth camera only' if system.camera else ''} "
              f"(separate processes, ROS_DOMAIN_ID {system.domain})", "",
              f"**{'Success' if result.success else 'FAILED'}**: goal error {row['goal_error_mm']} mm, "
              f"minimum arm clearance {row['min_clearance_mm']} mm, contacts {result.contacts}, "
@@ -340,11 +349,13 @@ def write_outputs(result: DemoResult, system: DemoSystem, out: Path, bag: bool =
 
 def run_scenario(scenario: str, out: Path, coupling: str = "learnt", bag: bool = True,
                  domain: Optional[int] = None, progress: Callable[[str], None] = None,
-                 timeout: float = 120.0, bridge: bool = False) -> DemoResult:
+                 timeout: float = 120.0, bridge: bool = False, camera: bool = False) -> DemoResult:
     say = progress or (lambda message: None)
     out = Path(out)
-    with DemoSystem(scenario, coupling, log_dir=out / "logs", domain=domain, bridge=bridge) as system:
+    with DemoSystem(scenario, coupling, log_dir=out / "logs", domain=domain, bridge=bridge, camera=camera) as system:
         nodes = "iiwa_sim (joint commands), arm_bridge and dmp_controller" if bridge else "iiwa_sim and dmp_controller"
+        if camera:
+            nodes += ", obstacles through iiwa_sim's depth camera only"
         say(f"{system.scene.name}: starting {nodes} ({coupling} coupling, ROS_DOMAIN_ID {system.domain})")
         system.run(timeout=timeout, progress=say)
         system.supervisor.stop_all()
