@@ -19,7 +19,7 @@ arm_bridge:
     ik_position_gain: 50.0                  # 1/s, [0, 1000], live
     ik_posture_gain: 2.0                    # 1/s, [0, 100], live
     ik_damping: 0.001                       # [1e-09, 1], live
-    q_rest: [0.0, 0.5, 0.0, -1.4, 0.0, 1.2, 0.0]# rad, [-6.3, 6.3], restart-only
+    q_rest: [0.0, 0.5, 0.0, -1.4, 0.0, 1.2, 0.0] # rad, [-6.3, 6.3], restart-only
     orientation: [0.0, 1.0, 0.0, 0.0]       # [-1, 1], restart-only
     urdf_path: ""                           # restart-only
     robot_description: ""                   # restart-only

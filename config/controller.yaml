@@ -61,14 +61,15 @@ dmp_controller:
     max_dt: 0.02                            # s, [0.0001, 1], live
     use_markers: true                       # restart-only
     use_points: false                       # restart-only
-    points_frame_id: camera_depth_optical_frame# restart-only
+    points_frame_id: camera_depth_optical_frame # restart-only
     camera_position: [1.15, -0.4, 0.9]      # m, [-10, 10], restart-only
-    camera_orientation: [0.777202, 0.415946, -0.222798, -0.416301]# [-1, 1], restart-only
+    camera_orientation: [0.777202, 0.415946, -0.222798, -0.416301] # [-1, 1], restart-only
     points_timeout: 0.5                     # s, [0.01, 60], live
     points_voxel_size: 0.01                 # m, [0.002, 0.2], live
     points_cluster_tolerance: 0.025         # m, [0.003, 0.5], live
     points_min_cluster: 8                   # [1, 100000], live
     points_self_filter_margin: 0.03         # m, [0, 0.3], live
+    points_posture_timeout: 0.1             # s, [0.001, 10], live
     points_inflation: 0.005                 # m, [0, 0.2], live
     points_max: 100000                      # [100, 1e+07], live
     points_track_gate: 0.15                 # m, [0.01, 2], live

@@ -19,7 +19,7 @@ iiwa_sim:
     ik_position_gain: 50.0                  # 1/s, [0, 1000], live
     ik_posture_gain: 2.0                    # 1/s, [0, 100], live
     ik_damping: 0.001                       # [1e-09, 1], live
-    q_init: [0.0, 0.5, 0.0, -1.4, 0.0, 1.2, 0.0]# rad, [-3.1, 3.1], restart-only
+    q_init: [0.0, 0.5, 0.0, -1.4, 0.0, 1.2, 0.0] # rad, [-3.1, 3.1], restart-only
     orientation: [0.0, 1.0, 0.0, 0.0]       # [-1, 1], restart-only
     tool_offset: [0.0, 0.0, 0.05]           # m, [-0.5, 0.5], restart-only
     reach: 0.95                             # m, [0.1, 1.3], live
@@ -34,8 +34,8 @@ iiwa_sim:
     camera_near: 0.2                        # m, [0.01, 10], restart-only
     camera_far: 3.0                         # m, [0.1, 50], restart-only
     camera_position: [1.15, -0.4, 0.9]      # m, [-10, 10], restart-only
-    camera_orientation: [0.777202, 0.415946, -0.222798, -0.416301]# [-1, 1], restart-only
+    camera_orientation: [0.777202, 0.415946, -0.222798, -0.416301] # [-1, 1], restart-only
     camera_noise: 0.003                     # 1/m, [0, 0.1], restart-only
     camera_dropout: 0.02                    # [0, 0.9], restart-only
-    camera_frame_id: camera_depth_optical_frame# restart-only
+    camera_frame_id: camera_depth_optical_frame # restart-only
     frame_id: world                         # read-only

@@ -440,3 +440,79 @@ def test_setpoint_pose_and_twist_are_the_same_ticks_setpoint_decimated(client, t
     # decimated: 1 kHz setpoints, 200 Hz Cartesian outputs (every 5th setpoint)
     ratio = len([s for s in client.setpoints]) / max(len(poses), 1)
     assert 3.0 < ratio < 8.0, ratio
+
+
+def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_path):
+    """With use_points the node takes points (PointCloud2, sensor-data QoS): a sphere's cloud is
+    one cluster, and the arm's own cloud, rendered by the simulator's camera at the posture the
+    joint states give, none. An empty cloud, a cloud of NaNs, one in an unknown frame, one
+    without a z field, one with too few bytes and one with 10x a camera's points get a throttled
+    message or the empty result; the node lives on and every setpoint is finite."""
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState, PointCloud2
+    from dmp_obstacle_avoidance.ros.point_clouds import xyz_cloud
+    from dmp_obstacle_avoidance.sim.depth_camera import DepthCamera
+    from dmp_obstacle_avoidance.sim.simulator import ArmSimulator, SimConfig
+    sim = ArmSimulator(SimConfig())
+    camera = DepthCamera(sim.world.client)
+    q, _ = sim.world.joint_state()
+
+    def returns():  # the pixels with a return, as iiwa_sim publishes them
+        points = camera.points().reshape(-1, 3)
+        return points[np.isfinite(points).all(axis=1)]
+    arm_alone = returns()
+    sim.set_obstacles({"s": __import__("dmp_obstacle_avoidance.geometry.shapes", fromlist=["Sphere"]).Sphere(
+        [0.5, -0.3, 0.4], 0.05)})
+    with_sphere = returns()
+    sim.close()
+    names = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
+    pub_joints = client.node.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
+    pub_points = client.node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+
+    def joints():
+        msg = JointState(name=names, position=[float(v) for v in q])
+        msg.header.stamp = client.node.get_clock().now().to_msg()
+        pub_joints.publish(msg)
+    client.node.create_timer(0.01, joints)
+
+    def cloud(points, frame="camera_depth_optical_frame"):
+        msg = xyz_cloud(points, frame, client.node.get_clock().now().to_msg())
+        pub_points.publish(msg)
+        return msg
+
+    def clusters():
+        return int(client.status_value("point_clusters"))
+    # points_max: 10x these clouds' points is over it (and still a few hundred kB: DDS delivers it)
+    with node_process(["dmp_controller", "--ros-args", "--params-file", CONFIG, "-p", "use_points:=true",
+                       "-p", "points_timeout:=0.3", "-p", f"points_max:={5 * len(with_sphere)}"],
+                      client.domain, tmp_path / "c.log") as proc:
+        assert client.wait(lambda: len(client.setpoints) > 20 and pub_points.get_subscription_count() > 0)
+        assert client.wait(lambda: client.statuses and client.status_value("arm") == "measured", 10.0)
+        for _ in range(5):
+            cloud(with_sphere)
+            client.spin(0.07)
+        assert client.wait(lambda: clusters() == 1, 5.0), client.status_value("cloud_counts")
+        assert client.wait(lambda: clusters() == 0, 5.0)  # no longer seen: gone after points_timeout
+        for _ in range(5):
+            cloud(arm_alone)
+            client.spin(0.07)
+        client.spin(0.3)
+        counts = client.status_value("cloud_counts")
+        assert clusters() == 0 and int(dict(kv.split("=") for kv in counts.split(","))["voxels"]) > 300, counts
+        no_z, short = cloud(with_sphere), cloud(with_sphere)
+        no_z.fields = no_z.fields[:2]
+        short.data = short.data[:100]
+        for send in (lambda: cloud(np.zeros((0, 3))), lambda: cloud(np.full((40, 30, 3), np.nan)),
+                     lambda: cloud(np.resize(with_sphere, (10 * len(with_sphere), 3))),
+                     lambda: cloud(with_sphere, frame="some_camera"),
+                     lambda: pub_points.publish(no_z), lambda: pub_points.publish(short)):
+            for _ in range(3):  # best effort: a cloud may be lost; the node logs a refusal once a second
+                send()
+                client.spin(0.4)
+        assert proc.poll() is None
+        assert "points" in client.status_value("refused")
+        for _, m in client.setpoints:
+            assert np.all(np.isfinite(position(m))) and np.all(np.isfinite(acceleration(m)))
+    log = (tmp_path / "c.log").read_text()
+    assert "points_max" in log and "some_camera" in log and "no field z" in log and "bytes" in log, log[-3000:]
+    assert "Traceback" not in log

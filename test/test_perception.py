@@ -166,3 +166,22 @@ def test_a_cloud_of_the_arm_alone_gives_no_obstacle_after_the_self_filter(camera
     assert result.obstacles == {}, result.counts  # the false obstacles it would make: none
     unfiltered, _ = pipeline(self_filter=False)
     assert len(unfiltered.process(camera.points(), 1.0).obstacles) >= 1  # without the filter: the arm is one
+
+
+def test_without_a_posture_near_the_clouds_stamp_the_cloud_is_refused(camera_world):
+    """Before the first joint states (or with stale ones) the arm's own points would become
+    obstacles: the cloud is refused whole, with the reason, and nothing is tracked."""
+    sim, camera, _ = camera_world
+    sim.set_obstacles({})
+    sim.place_at([0.55, -0.30, 0.45])
+    q, _ = sim.world.joint_state()
+    cloud, body = pipeline()
+    points = camera.points()
+    result = cloud.process(points, 5.0)
+    assert result.refused and "no joint_states yet" in result.warning and result.obstacles == {}
+    body.record(q, 4.0)  # a second before the cloud: stale
+    result = cloud.process(points, 5.0)
+    assert result.refused and "-1.000 s" in result.warning and not cloud.tracker.tracks
+    body.record(q, 4.95)
+    result = cloud.process(points, 5.0)
+    assert not result.refused and result.obstacles == {}

@@ -13,10 +13,10 @@ from ros_helpers import unique_domain
 
 
 
-def _run(tmp_path, coupling, scenario="sphere_mid_motion", bridge=False, topics=ANALYSED_TOPICS):
+def _run(tmp_path, coupling, scenario="sphere_mid_motion", bridge=False, topics=ANALYSED_TOPICS, camera=False):
     """One run of the nodes: ``(DemoResult, the nodes' graph, the recorder's messages of ``topics``)``."""
     with DemoSystem(scenario, coupling, log_dir=tmp_path, domain=unique_domain(), topics=topics,
-                    bridge=bridge) as system:
+                    bridge=bridge, camera=camera) as system:
         system.run(timeout=120.0)
         system.supervisor.stop_all()
         return analyse(system), system.graph, {t: system.recorder.decoded(t) for t in topics}
@@ -234,3 +234,26 @@ def test_the_four_node_system_through_the_arm_bridge_gives_the_three_node_outcom
     assert bridge["mode"] == "tracking" and bridge["refused"] == ""
     assert set(graph) == {"iiwa_sim", "arm_bridge", "dmp_controller", "obstacle_scenario"}
     _assert_graph(graph, {"iiwa_sim": {"command_interface": "joint"}})
+
+
+@pytest.mark.parametrize("scenario", ["sphere_mid_motion", "moving_obstacle"])
+def test_obstacles_seen_by_the_depth_camera_alone_are_avoided_as_the_markers_are(tmp_path, scenario):
+    """The scenario's obstacles reach the controller only through iiwa_sim's depth camera (points,
+    PointCloud2): the outcome of the marker run -- success, no contact -- and the arm's clearance
+    within 2 cm of it (runs the busy machine did not pause). The controller saw the obstacle as
+    one cluster (and no false one from the arm), and the graph is the documented one."""
+    result, graph, messages = _run(tmp_path, "learnt", scenario, camera=True)
+    markers = _learnt(tmp_path) if scenario == "sphere_mid_motion" else _run(tmp_path, "learnt", scenario)[0]
+    assert markers.success and markers.contacts == 0, markers.summary_row()
+    assert result.success and result.contacts == 0, (result.summary_row(), result.loop.get("cloud_counts"))
+    if not (_paused(result) or _paused(markers)):
+        assert abs(result.min_clearance - markers.min_clearance) < 0.02, (result.min_clearance, markers.min_clearance)
+    clusters = {kv.value for _, m in messages["/status"] for kv in m.values if kv.key == "point_clusters"}
+    assert clusters <= {"0", "1"} and "1" in clusters, clusters  # the sphere, and nothing from the arm
+    assert int(result.loop["clouds"]) > 20
+    # the one refusal: clouds that came before the first joint states (the arm cannot be told from obstacles)
+    refusals = [line for line in (tmp_path / "dmp_controller.log").read_text().splitlines() if "refused" in line]
+    assert all("no joint_states yet" in line for line in refusals), refusals
+    _assert_graph(graph, {"iiwa_sim": {"camera": "true"},
+                          "dmp_controller": {"use_points": "true", "use_markers": "false"},
+                          "obstacle_scenario": {"sensor_only": "true"}})

@@ -187,7 +187,8 @@ def yaml_text(node: str, table: Dict[str, Parameter], executable: Optional[str] 
         entry = f"    {p.name}: {_yaml_value(p.default)}"
         notes = [n for n in (p.unit, _span(p).replace("\\|", "|"),
                              "read-only" if p.read_only else ("live" if p.live else "restart-only")) if n]
-        lines.append(f"{entry:<44}# {', '.join(notes)}" if notes else entry)
+        # at least one space before the comment: YAML reads "value# note" as one string
+        lines.append(f"{entry + ' ':<44}# {', '.join(notes)}" if notes else entry)
     return "\n".join(lines) + "\n"
 
 

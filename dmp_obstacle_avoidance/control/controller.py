@@ -199,6 +199,8 @@ class ReactiveController:
         ``CloudResult`` and the refusals (reasons)."""
         pipeline = self.cloud_obstacles
         result = pipeline.process(points, stamp, age, in_world)
+        if result.refused:
+            return result, []
         lifetime = pipeline.config.points_timeout
         refused = []
         for key, ob in result.obstacles.items():

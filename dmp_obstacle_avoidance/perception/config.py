@@ -27,6 +27,9 @@ POINTS_PARAMETERS = (
     P("points_min_cluster", 8, "clusters of fewer voxels are noise", "", (1, 100000), live=True, group="points"),
     P("points_self_filter_margin", 0.03, "points within the arm's capsules grown by this are the arm itself "
       "(depth noise, and the arm's motion between joint states)", "m", (0.0, 0.3), live=True, group="points"),
+    P("points_posture_timeout", 0.1, "a cloud is used only with a joint state measured this near its stamp "
+      "(before the first joint states, or with stale ones, the arm cannot be told from obstacles: the cloud is "
+      "refused)", "s", (0.001, 10.0), live=True, group="points"),
     P("points_inflation", 0.005, "a fitted shape is grown until 95 % of its points are inside, then by this",
       "m", (0.0, 0.2), live=True, group="points"),
     P("points_max", 100000, "a larger cloud is thinned to this many points (every k-th), with a warning", "",

@@ -9,7 +9,8 @@ frame) and returns the obstacles it shows, keyed by track:
 3. cropped to the workspace box;
 4. voxel grid (``cloud.voxel_downsample``);
 5. self-filter: voxels within the arm's capsules grown by ``points_self_filter_margin``, at the
-   posture measured nearest the cloud's stamp, are dropped (``arm.self_filter.ArmBody``);
+   posture measured nearest the cloud's stamp, are dropped (``arm.self_filter.ArmBody``); without
+   a posture within ``points_posture_timeout`` of the stamp the cloud is refused whole;
 6. Euclidean clusters (``clusters.euclidean_clusters``), fewer than ``points_min_cluster``
    voxels dropped;
 7. a shape per cluster (``shape_fit.fit_obstacle``: sphere, upright cylinder, box turned about
@@ -47,6 +48,7 @@ class CloudResult:
     counts: Dict[str, int] = field(default_factory=dict)
     seconds: Dict[str, float] = field(default_factory=dict)
     warning: Optional[str] = None
+    refused: bool = False   # not used at all (``warning`` says why): the obstacles stand as they were
 
     @property
     def total_seconds(self) -> float:
@@ -92,7 +94,14 @@ class CloudObstacles:
         result.counts["voxels"] = len(voxels)
         t1 = clock()
         if self.arm_body is not None and len(voxels):
-            self.arm_body.pose_at(stamp)
+            posed = self.arm_body.pose_at(stamp)
+            if posed is None or abs(posed - stamp) > c.points_posture_timeout:
+                # the arm's own points would be taken for obstacles
+                result.warning = ("no joint_states yet" if posed is None else
+                                  f"no joint_states within {c.points_posture_timeout} s of the cloud's stamp "
+                                  f"(nearest {posed - stamp:+.3f} s)") + ": the arm cannot be told from obstacles"
+                result.refused = True
+                return result
             voxels = voxels[~self.arm_body.mask(voxels, c.points_self_filter_margin)]
         result.counts["not_arm"] = len(voxels)
         t2 = clock()

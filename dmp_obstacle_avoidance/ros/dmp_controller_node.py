@@ -114,6 +114,7 @@ class DmpControllerNode(Node):
         if v["use_points"]:
             self.create_subscription(PointCloud2, "points", self._on_points, qos_profile_sensor_data)
         self.clouds = 0
+        self._cluster_keys = set()
         self.cloud_seconds = np.zeros(64)  # the last clouds' processing times
         self.create_subscription(Odometry, "ee_state", self._on_ee_state, best_effort)
         self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data)
@@ -242,7 +243,13 @@ class DmpControllerNode(Node):
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         ros_now = self.get_clock().now().nanoseconds * 1e-9
         age = min(max(ros_now - stamp, 0.0), 0.5)  # a clock apart by more is not believed
+        known = set(self._cluster_keys)
         result, refused = self.controller.update_points(points, stamp, self._now(), age, in_world)
+        for key in sorted(set(result.obstacles) - known):
+            ob = result.obstacles[key]
+            self.get_logger().info(f"cluster {key}: a {result.families[key]} at "
+                                   f"{np.round(ob.center, 3).tolist()}, {1e3 * ob.bounding_radius:.0f} mm")
+        self._cluster_keys = set(self.controller.cloud_obstacles.tracker.tracks)
         self.cloud_seconds[self.clouds % len(self.cloud_seconds)] = result.total_seconds
         self.clouds += 1
         if result.warning:
@@ -360,8 +367,10 @@ class DmpControllerNode(Node):
         if not self.values["use_points"]:
             return {}
         n = min(self.clouds, len(self.cloud_seconds))
+        clusters = sum(1 for key in self.controller.registry.as_dict() if isinstance(key, tuple) and key[0] == "points")
         return {"clouds": str(self.clouds),
-                "point_clusters": str(len(cloud.obstacles)) if cloud is not None else "0",
+                # the clusters the controller avoids now: the last cloud's and those living on (points_timeout)
+                "point_clusters": str(clusters),
                 "cloud_ms_median": f"{1e3 * float(np.median(self.cloud_seconds[:n])):.3f}" if n else "nan",
                 "cloud_counts": ",".join(f"{k}={v}" for k, v in cloud.counts.items()) if cloud is not None else ""}
 

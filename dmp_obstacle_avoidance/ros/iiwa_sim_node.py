@@ -6,7 +6,7 @@ In: ``setpoint`` (trajectory_msgs/MultiDOFJointTrajectory, one point) with
 ``commands`` (std_msgs/Float64MultiArray: joint positions); both:
 ``obstacles`` and ``world_obstacles`` (visualization_msgs/MarkerArray: the world's bodies;
 a scenario run sensor-only sends them to the simulator alone). Out: ``points``
-(sensor_msgs/PointCloud2, with ``camera``: the depth camera, sensor-data QoS), ``joint_states`` (at
+(sensor_msgs/PointCloud2, with ``camera``: the depth camera's returns, sensor-data QoS), ``joint_states`` (at
 ``joint_states_rate_hz``), ``ee_state`` (nav_msgs/Odometry, at ``publish_rate_hz``), ``clearance`` (std_msgs/Float64, negative =
 penetration), ``contacts`` (std_msgs/Int32), ``~/status``
 (diagnostic_msgs/DiagnosticStatus: tracking or holding, at 10 Hz and on change).
@@ -245,7 +245,12 @@ class IiwaSimNode(Node):
 
     def _publish_points(self):
         # stamped with the render's time, on the joint states' clock: the self-filter matches the two
-        msg = xyz_cloud(self.camera.points(), self.values["camera_frame_id"], self.get_clock().now().to_msg())
+        # the pixels with a return only (unorganised, dense), as depth drivers publish by default: a
+        # 160 x 120 organised cloud is 230 kB, past Linux's default socket buffer (212 kB), which a
+        # best-effort reader then loses whole when it is slow; the returns are a sixth of it here
+        points = self.camera.points().reshape(-1, 3)
+        msg = xyz_cloud(points[np.isfinite(points).all(axis=1)], self.values["camera_frame_id"],
+                        self.get_clock().now().to_msg())
         self.publications.publish(self.pub_points, msg)
         self.frames += 1
 

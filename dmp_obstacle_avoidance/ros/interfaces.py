@@ -38,7 +38,10 @@ P, S, V = "publisher", "subscription", "service"
 INTERFACES: Dict[str, List[Interface]] = {
     "dmp_controller": [
         Interface(S, "obstacles", "visualization_msgs/msg/MarkerArray", RELIABLE,
-                  "obstacles (SPHERE, CUBE, CYLINDER; ns + id a key; DELETE, DELETEALL)"),
+                  "obstacles (SPHERE, CUBE, CYLINDER; ns + id a key; DELETE, DELETEALL)", "use_markers: true"),
+        Interface(S, "points", "sensor_msgs/msg/PointCloud2", SENSOR_DATA,
+                  "a depth camera's cloud (x, y, z; in points_frame_id or frame_id): each cluster an obstacle",
+                  "use_points: true"),
         Interface(S, "ee_state", "nav_msgs/msg/Odometry", BEST_EFFORT_1, "the measured end effector"),
         Interface(S, "joint_states", "sensor_msgs/msg/JointState", SENSOR_DATA,
                   "the measured arm: every link gets barrier rows (by joint name)"),
@@ -52,7 +55,7 @@ INTERFACES: Dict[str, List[Interface]] = {
         Interface(P, "status", "diagnostic_msgs/msg/DiagnosticStatus", DEFAULT_10,
                   "mode, reason, loop statistics, limits, refusals (status_rate_hz and at once on a change)"),
         Interface(P, "~/markers", "visualization_msgs/msg/MarkerArray", DEFAULT_10,
-                  "planned path and coupling vector (markers_rate_hz)"),
+                  "planned path, coupling vector, the point clusters' obstacles (markers_rate_hz)"),
         Interface(V, "~/start", "std_srvs/srv/Trigger", "", "move to default_goal"),
         Interface(V, "~/stop", "std_srvs/srv/Trigger", "", "brake to rest and end the movement"),
         Interface(V, "~/reset", "std_srvs/srv/Trigger", "", "forget the movement and hold"),
@@ -66,6 +69,10 @@ INTERFACES: Dict[str, List[Interface]] = {
         Interface(S, "commands", "std_msgs/msg/Float64MultiArray", COMMAND,
                   "joint positions as forward_position_controller takes them", "command_interface: joint"),
         Interface(S, "obstacles", "visualization_msgs/msg/MarkerArray", RELIABLE, "obstacles as PyBullet bodies"),
+        Interface(S, "world_obstacles", "visualization_msgs/msg/MarkerArray", RELIABLE,
+                  "the world's bodies no controller is told of (a sensor-only scenario's): the camera sees them"),
+        Interface(P, "points", "sensor_msgs/msg/PointCloud2", SENSOR_DATA,
+                  "the depth camera's returns: x, y, z float32 in camera_frame_id (camera_rate_hz)", "camera: true"),
         Interface(P, "joint_states", "sensor_msgs/msg/JointState", DEFAULT_10,
                   "joint positions, velocities, torques (joint_states_rate_hz)"),
         Interface(P, "ee_state", "nav_msgs/msg/Odometry", DEFAULT_10, "end-effector pose and velocity"),
@@ -90,7 +97,10 @@ INTERFACES: Dict[str, List[Interface]] = {
     ],
     "obstacle_scenario": [
         Interface(S, "ee_state", "nav_msgs/msg/Odometry", BEST_EFFORT_1, "waits for the arm at the scenario start"),
-        Interface(P, "obstacles", "visualization_msgs/msg/MarkerArray", LATCHED, "the scenario's obstacles"),
+        Interface(P, "obstacles", "visualization_msgs/msg/MarkerArray", LATCHED, "the scenario's obstacles",
+                  "sensor_only: false"),
+        Interface(P, "world_obstacles", "visualization_msgs/msg/MarkerArray", LATCHED,
+                  "the scenario's obstacles for the simulated world alone", "sensor_only: true"),
         Interface(P, "goal", "geometry_msgs/msg/PoseStamped", LATCHED, "the scenario's goal"),
         Interface(P, "~/scenario_time", "std_msgs/msg/Float64", DEFAULT_10,
                   "seconds since the scenario began (negative while waiting)"),
@@ -102,7 +112,8 @@ def expected_graph(node: str, settings: Dict[str, str] = None) -> Dict[str, Dict
     """``{kind: {resolved name: type}}`` of ``node`` with ``settings`` (``{"command_interface": "joint"}``):
     the interfaces whose ``when`` the settings meet, else their defaults (the first listed)."""
     settings = dict(settings or {})
-    defaults = {"command_interface": "cartesian", "command_type": "joint_trajectory", "publish_clock": "false"}
+    defaults = {"command_interface": "cartesian", "command_type": "joint_trajectory", "publish_clock": "false",
+                "use_markers": "true", "use_points": "false", "camera": "false", "sensor_only": "false"}
     chosen = {**defaults, **settings}
     graph: Dict[str, Dict[str, str]] = {P: {}, S: {}, V: {}}
     for i in INTERFACES[node]:

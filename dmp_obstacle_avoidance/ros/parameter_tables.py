@@ -53,7 +53,7 @@ IIWA_SIM = parameter_table(
       live=True),
     P("link_avoidance_max_speed", 0.5, "push speed of a link point at contact", "m/s", (0.0, 5.0), live=True),
     P("camera", False, "render a fixed depth camera (PyBullet's tiny renderer) and publish points "
-      "(PointCloud2, x y z float32, organised, NaN without a return) in camera_frame_id"),
+      "(PointCloud2, x y z float32, the pixels with a return: unorganised, dense) in camera_frame_id"),
     P("camera_rate_hz", 15.0, "depth camera frame rate (simulated time)", "Hz", (0.5, 60.0)),
     P("camera_width", 160, "depth image width", "px", (8, 1280)),
     P("camera_height", 120, "depth image height", "px", (8, 960)),
