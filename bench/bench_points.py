@@ -1,16 +1,20 @@
 """Obstacles from depth clouds (JSON lines).
 
-* ``cloud_to_obstacles``: ``CloudObstacles.process`` (perception/pipeline.py) on 160 x 120 clouds
-  the simulated camera (sim/depth_camera.py) renders of every shipped scenario's obstacles with
-  the arm at five postures along the scenario's path: the median time in all and per stage,
-  and the self-filter's share.
+* ``cloud_to_obstacles``: ``CloudObstacles.process`` (perception/pipeline.py) on organised
+  160 x 120 clouds the simulated camera (sim/depth_camera.py) renders of every shipped scenario's
+  obstacles with the arm at five postures along the scenario's path, each cloud ``--repeats``
+  times as a stream at 15 Hz (the first time: the obstacles' first sight, every cluster fitted;
+  then a static track's shape holds its cluster): the median time in all and per stage, the first
+  sight's, and the self-filter's share.
 * ``cloud_peer``: open3d's ``voxel_down_sample`` and ``cluster_dbscan`` (eps the cluster
   tolerance, min_points 1: single linkage, as ours) on the same clouds, in the world frame and
   cropped, against our voxel grid and Euclidean clusters on the same input, in the same run.
   Without open3d (``requirements-bench.txt``) the row says so.
 * ``cloud_to_setpoint``: the ``dmp_controller`` node as a process with ``use_points``, fed joint
-  states and a cloud every 1/15 s over DDS; every 0.3 s the cloud switches between the arm alone
-  and the arm with a sphere. Latency from publishing the first cloud with (without) the sphere to
+  states and a cloud (the pixels with a return, as ``iiwa_sim`` publishes them) every 1/15 s over
+  DDS; every 0.3 s the cloud switches between the arm alone and the arm with a sphere
+  (``points_timeout`` 0.01 s, so a cluster no longer seen goes with the next cloud). ``load``:
+  idle, or ``hog`` (two busy loops, one per core, at the test's priority). Latency from publishing the first cloud with (without) the sphere to
   the controller's status that counts one (no) cluster: the status goes out in the tick that
   first computes a setpoint with the changed obstacle set, right after that setpoint, so its
   receive time bounds the cloud -> setpoint latency from above (as ``bench_loop.py``'s
@@ -69,13 +73,16 @@ def pipeline_rows(clouds, repeats: int):
     body = ArmBody(measured_arm())
     cloud = CloudObstacles(config, WORKSPACE, body)
     cloud.warm_up()
-    totals, stages, found = [], {}, []
+    totals, first, stages, found = [], [], {}, []
     for k, (name, points, q) in enumerate(clouds):
-        body.record(q, float(k))
-        for r in range(repeats):
-            cloud.tracker.reset()
-            result = cloud.process(points, float(k))
+        cloud.tracker.reset()
+        for r in range(repeats):  # the first sight of the scene, then a stream of frames of it
+            stamp = k + r / 15.0
+            body.record(q, stamp)
+            result = cloud.process(points, stamp)
             totals.append(result.total_seconds)
+            if r == 0:
+                first.append(result.total_seconds)
             for stage, seconds in result.seconds.items():
                 stages.setdefault(stage, []).append(seconds)
         found.append(len(result.obstacles))
@@ -83,6 +90,7 @@ def pipeline_rows(clouds, repeats: int):
     share = float(np.median(np.array(stages["self_filter"]) / np.array(totals)))
     emit("cloud_to_obstacles", clouds=len(clouds), repeats=repeats, points_per_cloud=int(clouds[0][1].size // 3),
          median_ms=round(float(np.median(total)), 3), p90_ms=round(float(np.percentile(total, 90)), 3),
+         first_sight_median_ms=round(1e3 * float(np.median(first)), 3),
          **{f"{stage}_median_ms": round(1e3 * float(np.median(v)), 3) for stage, v in stages.items()},
          self_filter_share=round(share, 3), target_median_ms=5.0,
          obstacles_per_cloud=round(float(np.mean(found)), 2))
@@ -120,29 +128,35 @@ def peer_rows(clouds, rotation, translation, repeats: int):
          same_cluster_counts=sum(a == b for a, b in zip(ours_counts, counts[:len(inputs)])))
 
 
-def node_row(clouds, seconds: float):
+def node_row(clouds, seconds: float, hog: bool = False):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticStatus
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import JointState, PointCloud2
     from dmp_obstacle_avoidance.ros.point_clouds import xyz_cloud
     sys.path.insert(0, str(ROOT / "test"))
-    from ros_helpers import ros_env, spin_until, unique_domain
+    from ros_helpers import cpu_hog, ros_env, spin_until, unique_domain
     # the arm alone, and the same posture with a sphere, from the sphere_mid_motion scenario's start
     sim = ArmSimulator(SimConfig())
     camera = DepthCamera(sim.world.client)
     sim.place_at([0.55, -0.30, 0.45])
     q, _ = sim.world.joint_state()
     from dmp_obstacle_avoidance.geometry.shapes import Sphere
-    alone = camera.points()
+
+    def returns():  # the pixels with a return, as iiwa_sim publishes them
+        points = camera.points().reshape(-1, 3)
+        return points[np.isfinite(points).all(axis=1)]
+    alone = returns()
     sim.set_obstacles({"s": Sphere([0.55, 0.02, 0.44], 0.06)})
-    with_sphere = camera.points()
+    with_sphere = returns()
     sim.close()
     domain = unique_domain()
     env = ros_env(domain)
     log = open(Path(tempfile.mkdtemp()) / "controller.log", "w")
     proc = subprocess.Popen([str(Path(sys.executable).parent / "dmp_controller"), "--ros-args", "--params-file",
-                             str(ROOT / "config" / "controller.yaml"), "-p", "use_points:=true"],
+                             str(ROOT / "config" / "controller.yaml"), "-p", "use_points:=true",
+                             # a cluster no longer seen goes at once: its disappearance is timed too
+                             "-p", "points_timeout:=0.01"],
                             env=env, stdout=log, stderr=subprocess.STDOUT)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
@@ -178,7 +192,11 @@ def node_row(clouds, seconds: float):
         spin_until(executor, lambda: pub_points.get_subscription_count() > 0 and statuses, 60.0)
         spin_until(executor, lambda: False, 1.0)
         node.create_timer(1.0 / 15.0, frame)
-        spin_until(executor, lambda: False, seconds)
+        if hog:
+            with cpu_hog():
+                spin_until(executor, lambda: False, seconds)
+        else:
+            spin_until(executor, lambda: False, seconds)
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -194,7 +212,7 @@ def node_row(clouds, seconds: float):
             latencies.append(hit - t_event)
     lat = np.array(latencies) * 1e3
     last = changes[-1][1] if changes else {}
-    emit("cloud_to_setpoint", events=len(events) - 1, detected=len(lat),
+    emit("cloud_to_setpoint", load="hog" if hog else "idle", events=len(events) - 1, detected=len(lat),
          median_ms=round(float(np.median(lat)), 2) if len(lat) else None,
          p90_ms=round(float(np.percentile(lat, 90)), 2) if len(lat) else None,
          camera_period_ms=round(CAMERA_PERIOD_MS, 1), target_median_ms=round(CAMERA_PERIOD_MS + 5.0, 1),
@@ -213,7 +231,8 @@ def main():
     pipeline_rows(clouds, args.repeats)
     peer_rows(clouds, rotation, translation, args.repeats)
     if not args.no_node:
-        node_row(clouds, args.seconds)
+        for hog in (False, True):
+            node_row(clouds, args.seconds, hog)
 
 
 if __name__ == "__main__":

@@ -79,27 +79,35 @@ def test_a_shape_is_fitted_to_the_side_the_camera_sees(obstacle, family):
 
 
 def test_tracks_keep_their_key_estimate_velocity_and_end_after_the_timeout():
+    fits = []
+
+    def fit(points):
+        fits.append(len(points))
+        return fit_obstacle(points, None, 0.005)
     tracker = ClusterTracker(gate=0.15, timeout=0.5)
     velocity = np.array([-0.15, 0.0, 0.0])
-    keys, estimates = set(), []
+    keys = set()
     for k in range(15):
         t = k / 15.0
         sphere = Sphere(np.array([0.75, 0.05, 0.45]) + velocity * t, 0.05)
-        fit = fit_obstacle(visible_points(sphere, seed=k), None, 0.005)
-        track = tracker.update([fit], t)[0]
+        (track,) = tracker.update([visible_points(sphere, seed=k)], t, fit)
         keys.add(track.key)
-        estimates.append(track.obstacle.velocity.copy())
-    assert keys == {0}
-    assert np.allclose(estimates[-1], velocity, atol=0.03)
-    # a static one: its jitter reads no motion and keeps the same obstacle object
-    static = ClusterTracker()
+    assert keys == {0} and len(fits) >= 13  # a moving one is fitted every frame once it is seen to move
+    assert np.allclose(track.obstacle.velocity, velocity, atol=0.03)
+    assert np.linalg.norm(track.obstacle.center - sphere.center) < 0.01
+    # a static one: its jitter reads no motion, and the shape it was seen with holds it (no refit)
+    static, fits[:] = ClusterTracker(), []
     sphere = Sphere([0.5, 0.0, 0.4], 0.05)
-    tracks = [static.update([fit_obstacle(visible_points(sphere, seed=s), None, 0.005)], s / 15.0)[0]
-              for s in range(6)]
-    assert not tracks[-1].obstacle.velocity.any()
+    tracks = [static.update([visible_points(sphere, seed=s)], s / 15.0, fit)[0] for s in range(6)]
+    assert not tracks[-1].obstacle.velocity.any() and len(fits) < 6
     assert len({id(t.obstacle) for t in tracks[2:]}) == 1
-    assert static.update([], 0.4 + 5 / 15.0) == [] and static.tracks
-    static.update([], 0.6 + 5 / 15.0)
+    # half of it hidden (behind the arm): still the whole sphere
+    points = visible_points(sphere, seed=9)
+    (half,) = static.update([points[points[:, 1] > sphere.center[1]]], 6 / 15.0, fit)
+    assert half.obstacle is tracks[-1].obstacle
+    # unseen: it lives on for the timeout, then ends
+    assert static.update([], 0.8, fit) == [] and static.tracks
+    static.update([], 1.0, fit)
     assert not static.tracks
 
 

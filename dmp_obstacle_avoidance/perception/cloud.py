@@ -1,4 +1,7 @@
-"""A cloud's first steps: finite rows, the world frame, the workspace box, a voxel grid."""
+"""A cloud's first steps: finite rows, the world frame, the workspace box, a voxel grid.
+
+Column by column where numpy reduces an ``(N, 3)`` array along its short axis slowly
+(``isfinite(p).all(axis=1)`` on a 160 x 120 cloud: 600 us here; three columns: 30 us)."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,8 +9,9 @@ import numpy as np
 
 def finite_rows(points: np.ndarray) -> np.ndarray:
     """The rows of an ``(..., 3)`` array whose three coordinates are finite, as ``(N, 3)`` float64."""
-    points = np.asarray(points, float).reshape(-1, 3)
-    return points[np.isfinite(points).all(axis=1)]
+    points = np.asarray(points).reshape(-1, 3)
+    keep = np.isfinite(points[:, 0]) & np.isfinite(points[:, 1]) & np.isfinite(points[:, 2])
+    return points[keep].astype(float)
 
 
 def to_world(points: np.ndarray, rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -17,7 +21,9 @@ def to_world(points: np.ndarray, rotation: np.ndarray, translation: np.ndarray) 
 
 def crop(points: np.ndarray, lower, upper) -> np.ndarray:
     """The points inside the axis-aligned box ``[lower, upper]``."""
-    inside = np.all((points >= np.asarray(lower)) & (points <= np.asarray(upper)), axis=1)
+    inside = np.ones(len(points), bool)
+    for k in range(3):
+        inside &= (points[:, k] >= lower[k]) & (points[:, k] <= upper[k])
     return points[inside]
 
 

@@ -13,10 +13,11 @@ frame) and returns the obstacles it shows, keyed by track:
    a posture within ``points_posture_timeout`` of the stamp the cloud is refused whole;
 6. Euclidean clusters (``clusters.euclidean_clusters``), fewer than ``points_min_cluster``
    voxels dropped;
-7. a shape per cluster (``shape_fit.fit_obstacle``: sphere, upright cylinder, box turned about
-   z, or ellipsoid, grown to hold its points and by ``points_inflation``);
-8. tracks (``tracking.ClusterTracker``): the key and the velocity; the obstacle is placed where
-   its velocity carries it by ``now``.
+7. tracks (``tracking.ClusterTracker``): the key, the velocity, and a shape per cluster
+   (``shape_fit.fit_obstacle``: sphere, upright cylinder, box turned about z, or ellipsoid,
+   grown to hold its points and by ``points_inflation``) unless a static track's shape holds
+   the cluster already;
+8. a moving obstacle is placed where its velocity carries it in the cloud's ``age``.
 
 Fitted shapes rather than the points themselves: the controller's features and its barrier
 (the compiled tick) are exact for these four shapes, and a shape closes the side the camera does
@@ -108,24 +109,20 @@ class CloudObstacles:
         clusters = euclidean_clusters(voxels, c.points_cluster_tolerance, c.points_min_cluster)
         result.counts["clusters"] = len(clusters)
         t3 = clock()
-        fits, fitted = [], []
-        for members in clusters:
-            cluster = voxels[members]
+        def fit(cluster):
             view = cluster.mean(axis=0) - self.translation
-            fit = fit_obstacle(cluster, view / np.linalg.norm(view), c.points_inflation)
-            if fit is not None:
-                fits.append(fit)
-                fitted.append(cluster)
+            return fit_obstacle(cluster, view / np.linalg.norm(view), c.points_inflation)
+        tracks = self.tracker.update([voxels[members] for members in clusters], stamp, fit)
         t4 = clock()
-        for track in self.tracker.update(fits, stamp, fitted):
+        for track in tracks:
             ob = track.obstacle
             if ob.velocity.any() and age > 0.0:
                 ob = ob.moved(center=ob.center + ob.velocity * age)
             result.obstacles[track.key] = ob
             result.families[track.key] = track.family
         t5 = clock()
-        result.seconds = {"prepare": t1 - t0, "self_filter": t2 - t1, "cluster": t3 - t2, "fit": t4 - t3,
-                          "track": t5 - t4}
+        result.seconds = {"prepare": t1 - t0, "self_filter": t2 - t1, "cluster": t3 - t2,
+                          "fit_and_track": t4 - t3, "place": t5 - t4}
         self.clouds += 1
         return result
 

@@ -1,15 +1,18 @@
 """Cluster identity over frames, so an obstacle keeps its key and gets a velocity.
 
-Each frame's fitted clusters are assigned to the tracks by the Hungarian method
-(``scipy.optimize.linear_sum_assignment``) on the distance from a cluster's fitted centre to a
-track's centre predicted at the frame's stamp; a pair farther than ``gate`` is no match. An
-unmatched cluster starts a track; a track unmatched for ``timeout`` ends.
+Each frame's clusters are assigned to the tracks by the Hungarian method
+(``scipy.optimize.linear_sum_assignment``) on the distance from a cluster's centroid to a
+track's last centroid carried on at its velocity to the frame's stamp; a pair farther than
+``gate`` is no match. An unmatched cluster starts a track; a track unmatched for ``timeout``
+ends.
 
-The velocity is the fitted centre's displacement over the stamps' interval, smoothed
+The velocity is the fitted centre's displacement over the stamps' interval (the centroid moves
+as the visible part does), smoothed
 exponentially (``smoothing``, the previous estimate's weight); below ``still_speed`` it reads
 zero, so the jitter of a static obstacle's fit does not make it a moving one. A static track
 keeps its obstacle object while the new cluster's points lie inside it (95 % of them within
-``keep_within`` of it) or its new fit is within ``keep_within`` of it: the controller's obstacle
+``keep_within`` of it; then the cluster is not fitted at all) or its new fit is within
+``keep_within`` of it: the controller's obstacle
 set does not change for noise, and a static obstacle partly hidden -- behind the arm, or with
 its side next to the arm taken by the self-filter -- keeps the shape it was seen with whole,
 rather than shrinking where the arm is.
@@ -17,7 +20,7 @@ rather than shrinking where the arm is.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, List
+from typing import Callable, Dict, List
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -34,9 +37,7 @@ class Track:
     stamp: float
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     frames: int = 1
-
-    def predicted(self, stamp: float) -> np.ndarray:
-        return self.center + self.velocity * (stamp - self.stamp)
+    centroid: np.ndarray = field(default_factory=lambda: np.zeros(3))  # the cluster's mean at ``stamp``
 
 
 def _same_size(a: Obstacle, b: Obstacle, tolerance: float) -> bool:
@@ -57,34 +58,50 @@ class ClusterTracker:
     def reset(self):
         self.tracks.clear()
 
-    def update(self, fits, stamp: float, clusters=None) -> List[Track]:
-        """The tracks of this frame's fits (``shape_fit.Fit``), in the fits' order; ``clusters``:
-        each fit's points."""
+    def update(self, clusters, stamp: float, fit: Callable) -> List[Track]:
+        """The tracks of this frame's clusters (point arrays): each matched to a track by its
+        centroid, fitted (``fit(points)``: a ``shape_fit.Fit`` or ``None``) unless its static track's
+        obstacle holds it already; in the clusters' order, without those no shape fits."""
         for key in [k for k, t in self.tracks.items() if stamp - t.stamp > self.timeout]:
             del self.tracks[key]
         keys = list(self.tracks)
+        centroids = [c.mean(axis=0) for c in clusters]
         assigned = {}
-        if keys and fits:
-            predicted = np.array([self.tracks[k].predicted(stamp) for k in keys])
-            centers = np.array([f.obstacle.center for f in fits])
-            cost = np.linalg.norm(centers[:, None, :] - predicted[None], axis=2)
+        if keys and clusters:
+            predicted = np.array([self.tracks[k].centroid + self.tracks[k].velocity * (stamp - self.tracks[k].stamp)
+                                  for k in keys])
+            cost = np.linalg.norm(np.array(centroids)[:, None, :] - predicted[None], axis=2)
             rows, cols = linear_sum_assignment(np.where(cost <= self.gate, cost, 1e6))
             assigned = {int(r): keys[int(c)] for r, c in zip(rows, cols) if cost[r, c] <= self.gate}
         out = []
-        for i, fit in enumerate(fits):
-            key = assigned.get(i)
-            points = None if clusters is None else clusters[i]
-            out.append(self._continue(self.tracks[key], fit, stamp, points) if key is not None
-                       else self._start(fit, stamp))
+        for i, points in enumerate(clusters):
+            track = self.tracks.get(assigned.get(i))
+            if track is not None and self._holds(track, points):
+                track.stamp, track.centroid = float(stamp), centroids[i]
+                track.frames += 1
+                out.append(track)  # its centre too: the velocity is measured against the shape kept
+                continue
+            fitted = fit(points)
+            if fitted is None:
+                continue
+            out.append(self._continue(track, fitted, stamp, centroids[i]) if track is not None
+                       else self._start(fitted, stamp, centroids[i]))
         return out
 
-    def _start(self, fit, stamp: float) -> Track:
-        track = Track(self._next_key, fit.obstacle, fit.family, fit.obstacle.center.copy(), float(stamp))
+    def _holds(self, track: Track, points) -> bool:
+        """A static track's obstacle still holds the cluster (95 % of it within ``keep_within``)."""
+        if track.obstacle.velocity.any() or float(np.linalg.norm(track.velocity)) >= self.still_speed:
+            return False
+        return float(np.percentile(track.obstacle.signed_distance(points), 95)) <= self.keep_within
+
+    def _start(self, fit, stamp: float, centroid) -> Track:
+        track = Track(self._next_key, fit.obstacle, fit.family, fit.obstacle.center.copy(), float(stamp),
+                      centroid=centroid)
         self._next_key += 1
         self.tracks[track.key] = track
         return track
 
-    def _continue(self, track: Track, fit, stamp: float, points=None) -> Track:
+    def _continue(self, track: Track, fit, stamp: float, centroid) -> Track:
         dt = stamp - track.stamp
         center = fit.obstacle.center
         if dt > 1e-6:
@@ -94,19 +111,13 @@ class ClusterTracker:
             a = self.smoothing if track.frames > 1 else 0.0
             track.velocity = a * track.velocity + (1.0 - a) * raw
         moving = float(np.linalg.norm(track.velocity)) >= self.still_speed
-        velocity = track.velocity if moving else np.zeros(3)
         previous = track.obstacle
-        static = not moving and not previous.velocity.any()
-        holds = static and points is not None and float(np.percentile(previous.signed_distance(points), 95)) \
-            <= self.keep_within
-        unchanged = holds or (static and fit.family == track.family
-                              and float(np.linalg.norm(center - previous.center)) <= self.keep_within
-                              and _same_size(fit.obstacle, previous, self.keep_within))
-        if unchanged:
-            track.stamp = float(stamp)
-            track.frames += 1
-            return track  # its centre too: the velocity is measured against the shape kept
-        track.obstacle = fit.obstacle.moved(velocity=velocity)
-        track.family, track.center, track.stamp = fit.family, center.copy(), float(stamp)
+        unchanged = (not moving and not previous.velocity.any() and fit.family == track.family
+                     and float(np.linalg.norm(center - previous.center)) <= self.keep_within
+                     and _same_size(fit.obstacle, previous, self.keep_within))
+        if not unchanged:
+            track.obstacle = fit.obstacle.moved(velocity=track.velocity if moving else np.zeros(3))
+            track.family = fit.family
+        track.center, track.centroid, track.stamp = center.copy(), centroid, float(stamp)
         track.frames += 1
         return track
