@@ -37,6 +37,9 @@ test: $(STAMP)
 
 BENCH_STAMP := $(VENV)/.bench-installed
 $(BENCH_STAMP): $(STAMP) requirements-bench.txt
+	@# open3d's wheel links libusb-1.0, which a minimal Debian 12 lacks
+	@ldconfig -p | grep -q libusb-1.0 || { echo "libusb-1.0-0 is missing (open3d needs it); installing it with apt-get"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0; }
 	$(PY) -m pip install -q -r requirements-bench.txt
 	@touch $(BENCH_STAMP)
 

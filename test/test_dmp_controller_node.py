@@ -468,6 +468,9 @@ def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_pa
     names = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
     pub_joints = client.node.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
     pub_points = client.node.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
+    shown = []  # the clusters ~/markers shows
+    client.node.create_subscription(MarkerArray, "/dmp_controller/markers", lambda m: shown.extend(
+        k for k in m.markers if k.ns == "point_clusters" and k.action == Marker.ADD), 10)
 
     def joints():
         msg = JointState(name=names, position=[float(v) for v in q])
@@ -492,6 +495,8 @@ def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_pa
             cloud(with_sphere)
             client.spin(0.07)
         assert client.wait(lambda: clusters() == 1, 5.0), client.status_value("cloud_counts")
+        assert client.wait(lambda: shown, 2.0)
+        assert shown[-1].type == Marker.SPHERE and abs(shown[-1].pose.position.y + 0.3) < 0.01
         assert client.wait(lambda: clusters() == 0, 5.0)  # no longer seen: gone after points_timeout
         for _ in range(5):
             cloud(arm_alone)

@@ -91,3 +91,25 @@ def test_unknown_scenario_exits_with_the_list(tmp_path):
     result = subprocess.run([exe, "--ros-args", "-p", "scenario:=nope"], env=ros_env(unique_domain()),
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "no scenario 'nope'" in result.stderr and "sphere_mid_motion" in result.stderr
+
+
+def test_sensor_only_sends_the_scene_to_the_world_alone(tmp_path):
+    """``--sensor-only`` (the parameter ``sensor_only``): the scene goes to ``world_obstacles`` (the
+    simulated world, which the camera sees) and nothing to ``obstacles`` (the controller's)."""
+    domain = unique_domain()
+    args = ["obstacle_scenario", "--sensor-only", "--ros-args", "-p", "scenario:=sphere_mid_motion",
+            "-p", "approach_time:=0.2"]
+    with node_process(args, domain, tmp_path / "scenario.log"):
+        context, node, executor = client(domain)
+        try:
+            world, controller = [], []
+            node.create_subscription(MarkerArray, "world_obstacles", world.append, LATCHED)
+            node.create_subscription(MarkerArray, "obstacles", controller.append, LATCHED)
+            assert spin_until(executor, lambda: len(world) > 1, 20), (tmp_path / "scenario.log").read_text()
+            spin_until(executor, lambda: False, 1.0)
+            assert world[-1].markers[0].type == Marker.SPHERE and controller == []
+            assert node.count_publishers("obstacles") == 0 and node.count_publishers("world_obstacles") == 1
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.shutdown(context=context)

@@ -88,7 +88,7 @@ def test_launch_file_names_existing_executables_and_config_files():
     assert "generate_launch_description" in functions
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
     arguments = sorted(c.args[0].value for c in calls if getattr(c.func, "id", None) == "DeclareLaunchArgument")
-    assert arguments == ["bridge", "params_file", "record", "rviz", "scenario", "use_learnt_model"]
+    assert arguments == ["bridge", "camera", "params_file", "record", "rviz", "scenario", "use_learnt_model"]
     nodes = [c for c in calls if getattr(c.func, "id", None) == "Node"]
 
     def keyword(call, name):
@@ -114,19 +114,24 @@ def test_launch_file_names_existing_executables_and_config_files():
     joined = [c for c in calls if getattr(c.func, "attr", None) == "join"]
     files = [a.value for c in joined for a in c.args if isinstance(a, ast.Constant)
              and a.value.endswith((".yaml", ".rviz", ".xml"))]
-    assert sorted(files) == ["arm_bridge.yaml", "controller.yaml", "demo.rviz", "fastdds_profile.xml",
+    assert sorted(files) == ["arm_bridge.yaml", "controller.yaml", "demo.rviz", "fastdds_profile.xml", "iiwa_sim.yaml",
                              "iiwa_sim.yaml", "obstacle_scenario.yaml", "overrides.yaml"]
     for name in files:
         assert (ROOT / ("rviz" if name.endswith(".rviz") else "config") / name).is_file(), name
     # the parameters the launch arguments set exist on the nodes
     from dmp_obstacle_avoidance.ros import dmp_controller_node, iiwa_sim_node, obstacle_scenario_node
-    assert "use_learnt_model" in dmp_controller_node.SPEC and "scenario" in obstacle_scenario_node.SPEC
-    assert "command_interface" in iiwa_sim_node.SPEC
+    assert {"use_learnt_model", "use_points", "use_markers"} <= set(dmp_controller_node.SPEC)
+    assert {"scenario", "sensor_only"} <= set(obstacle_scenario_node.SPEC)
+    assert {"command_interface", "camera"} <= set(iiwa_sim_node.SPEC)
     # the robot description RViz shows: the simulated iiwa, every mesh an existing file
     namespace = {}
     exec(compile(ast.Module(body=[functions["iiwa_description"]], type_ignores=[]), "demo.launch.py", "exec"),
          {"importlib": __import__("importlib.util"), "os": os}, namespace)
     description = namespace["iiwa_description"]()
+    exec(compile(ast.Module(body=[functions["camera_transform_arguments"]], type_ignores=[]), "demo.launch.py",
+                 "exec"), {}, namespace)
+    transform = namespace["camera_transform_arguments"](str(ROOT / "config" / "iiwa_sim.yaml"))
+    assert transform[-4:] == ["--frame-id", "world", "--child-frame-id", "camera_depth_optical_frame"]
     import re
     meshes = re.findall(r'filename="file://([^"]+)"', description)
     assert len(meshes) >= 16 and all(Path(m).is_file() for m in meshes)
@@ -140,5 +145,5 @@ def test_the_rviz_config_shows_the_robot_obstacles_markers_and_setpoint():
     topics = {d["Class"]: d.get("Topic", d.get("Description Topic", {})).get("Value") for d in displays}
     assert topics["rviz_default_plugins/RobotModel"] == "/robot_description"
     shown = {d.get("Topic", {}).get("Value") for d in displays}
-    assert {"/obstacles", "/dmp_controller/markers", "/setpoint_pose", "/ee_state"} <= shown
+    assert {"/obstacles", "/dmp_controller/markers", "/setpoint_pose", "/ee_state", "/points"} <= shown
     assert config["Visualization Manager"]["Global Options"]["Fixed Frame"] == "world"
