@@ -504,13 +504,15 @@ def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_pa
         client.spin(0.3)
         counts = client.status_value("cloud_counts")
         assert clusters() == 0 and int(dict(kv.split("=") for kv in counts.split(","))["voxels"]) > 300, counts
-        no_z, short = cloud(with_sphere), cloud(with_sphere)
+        no_z, short, old = cloud(with_sphere), cloud(with_sphere), cloud(with_sphere)
         no_z.fields = no_z.fields[:2]
         short.data = short.data[:100]
+        old.header.stamp.sec -= 100
         for send in (lambda: cloud(np.zeros((0, 3))), lambda: cloud(np.full((40, 30, 3), np.nan)),
                      lambda: cloud(np.resize(with_sphere, (10 * len(with_sphere), 3))),
                      lambda: cloud(with_sphere, frame="some_camera"),
-                     lambda: pub_points.publish(no_z), lambda: pub_points.publish(short)):
+                     lambda: pub_points.publish(no_z), lambda: pub_points.publish(short),
+                     lambda: pub_points.publish(old)):
             for _ in range(3):  # best effort: a cloud may be lost; the node logs a refusal once a second
                 send()
                 client.spin(0.4)
@@ -520,4 +522,5 @@ def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_pa
             assert np.all(np.isfinite(position(m))) and np.all(np.isfinite(acceleration(m)))
     log = (tmp_path / "c.log").read_text()
     assert "points_max" in log and "some_camera" in log and "no field z" in log and "bytes" in log, log[-3000:]
+    assert "out of order" in log
     assert "Traceback" not in log

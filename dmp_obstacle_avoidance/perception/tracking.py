@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
+from dmp_obstacle_avoidance.perception.shape_fit import surface_distance
 
 
 @dataclass
@@ -92,7 +93,7 @@ class ClusterTracker:
         """A static track's obstacle still holds the cluster (95 % of it within ``keep_within``)."""
         if track.obstacle.velocity.any() or float(np.linalg.norm(track.velocity)) >= self.still_speed:
             return False
-        return float(np.percentile(track.obstacle.signed_distance(points), 95)) <= self.keep_within
+        return float(np.percentile(surface_distance(track.obstacle, points), 95)) <= self.keep_within
 
     def _start(self, fit, stamp: float, centroid) -> Track:
         track = Track(self._next_key, fit.obstacle, fit.family, fit.obstacle.center.copy(), float(stamp),

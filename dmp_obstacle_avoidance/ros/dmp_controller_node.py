@@ -115,6 +115,7 @@ class DmpControllerNode(Node):
             self.create_subscription(PointCloud2, "points", self._on_points, qos_profile_sensor_data)
         self.clouds = 0
         self._cluster_keys = set()
+        self._last_cloud_stamp = -np.inf
         self.cloud_seconds = np.zeros(64)  # the last clouds' processing times
         self.create_subscription(Odometry, "ee_state", self._on_ee_state, best_effort)
         self.create_subscription(JointState, "joint_states", self._on_joint_states, qos_profile_sensor_data)
@@ -241,6 +242,9 @@ class DmpControllerNode(Node):
         if reason:
             return self.refusals.refuse("points", reason)
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if stamp < self._last_cloud_stamp:
+            return self.refusals.refuse("points", "stamp older than the previous cloud's (out of order)")
+        self._last_cloud_stamp = stamp
         ros_now = self.get_clock().now().nanoseconds * 1e-9
         age = min(max(ros_now - stamp, 0.0), 0.5)  # a clock apart by more is not believed
         known = set(self._cluster_keys)
