@@ -193,3 +193,28 @@ def test_without_a_posture_near_the_clouds_stamp_the_cloud_is_refused(camera_wor
     body.record(q, 4.95)
     result = cloud.process(points, 5.0)
     assert not result.refused and result.obstacles == {}
+
+
+def test_markers_and_clouds_together_each_keep_their_own():
+    """Both inputs on: a marker's obstacle and a cloud's cluster stand side by side, and a marker
+    DELETEALL (of every namespace, or of one) takes the markers' alone."""
+    from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q
+    from dmp_obstacle_avoidance.control.controller import ReactiveController
+    from dmp_obstacle_avoidance.perception.tracking import ClusterKey
+    controller = ReactiveController()
+    controller.enable_points(PointsConfig())
+    names = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
+    assert controller.update_joint_state(names, DEFAULT_Q, 1.0) is None
+    seen = Sphere([0.5, -0.3, 0.4], 0.05)
+    result, refused = controller.update_points(visible_points(seen), 1.0, now=1.0, in_world=True)
+    assert refused == [] and list(controller.cloud_clusters()) == [ClusterKey(0)]
+    controller.upsert_obstacle(("scene", 0), Sphere([0.5, 0.3, 0.4], 0.05), 1.0)
+    assert len(controller.registry) == 2
+    controller.clear_obstacles("scene")
+    assert list(controller.registry.as_dict()) == [ClusterKey(0)]
+    controller.upsert_obstacle(("scene", 0), Sphere([0.5, 0.3, 0.4], 0.05), 1.0)
+    controller.clear_obstacles(None)
+    assert list(controller.registry.as_dict()) == [ClusterKey(0)]
+    # the cluster goes once its track ends (points_timeout after it was last seen)
+    controller.update_points(np.zeros((0, 3)), 1.0 + PointsConfig().points_timeout + 0.1, now=2.0)
+    assert controller.cloud_clusters() == {}

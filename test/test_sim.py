@@ -165,3 +165,21 @@ def test_one_solve_ik_equals_the_explicit_pseudo_inverse(sim):
         assert flags == 0
         np.testing.assert_allclose(out[1], expected, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(out[0], q + 0.001 * expected, rtol=0, atol=1e-15)
+
+
+def test_a_setpoint_not_yet_refreshed_is_carried_on_at_its_velocity():
+    """Between setpoints (the node steps the physics in batches; a late controller sends fewer) the
+    IK's target moves on at the setpoint's velocity instead of pulling the arm back to it: 40 ms
+    after a setpoint moving at 0.2 m/s the reference is 8 mm on (held at the setpoint, its position
+    gain of 50/s would leave it a lag of v / gain = 4 mm short of that)."""
+    simulator = ArmSimulator(SimConfig())
+    try:
+        start = simulator.state().ee_position
+        velocity = np.array([0.0, 0.2, 0.0])
+        assert simulator.command(start, velocity, stamp=simulator.t) is None
+        for _ in range(40):
+            simulator.step()
+        reference = simulator.arm.ee_position(simulator.ik.q_ref)
+        assert np.allclose(reference - start, velocity * 0.04, atol=1.5e-3), reference - start
+    finally:
+        simulator.close()

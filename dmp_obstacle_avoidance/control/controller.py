@@ -45,6 +45,7 @@ from dmp_obstacle_avoidance.coupling.models import CouplingModel
 from dmp_obstacle_avoidance.dmp import DMP
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 from dmp_obstacle_avoidance.perception.config import PointsConfig
+from dmp_obstacle_avoidance.perception.tracking import ClusterKey
 
 _NONFINITE, _GOAL_REACHED = int(LimitFlag.NONFINITE), int(LimitFlag.GOAL_REACHED)
 
@@ -195,7 +196,7 @@ class ReactiveController:
     def update_points(self, points, stamp: float, now: float, age: float = 0.0, in_world: bool = False):
         """One cloud (``(N, 3)`` or ``(H, W, 3)``, the camera's frame unless ``in_world``) stamped
         ``stamp`` (the joint states' clock), ``age`` s old: its clusters become the obstacles
-        ``("points", track)``, each living ``points_timeout`` unless seen again. Returns the
+        ``ClusterKey(track)``, each living ``points_timeout`` unless seen again. Returns the
         ``CloudResult`` and the refusals (reasons)."""
         pipeline = self.cloud_obstacles
         result = pipeline.process(points, stamp, age, in_world)
@@ -204,14 +205,17 @@ class ReactiveController:
         lifetime = pipeline.config.points_timeout
         refused = []
         for key, ob in result.obstacles.items():
-            reason = self.obstacle_set.upsert(("points", key), ob, now, lifetime)
+            reason = self.obstacle_set.upsert(ClusterKey(key), ob, now, lifetime)
             if reason:
                 refused.append(f"cluster {key}: {reason}")
-        for key in [k for k in self.registry.as_dict() if isinstance(k, tuple) and k[0] == "points"
-                    and k[1] not in pipeline.tracker.tracks]:
+        for key in [k for k in self.cloud_clusters() if k.track not in pipeline.tracker.tracks]:
             self.registry.delete(key)  # its track ended
         self.last_cloud = result
         return result, refused
+
+    def cloud_clusters(self):
+        """``{ClusterKey: obstacle}``: the obstacles the point clouds gave, now."""
+        return {k: ob for k, ob in self.registry.as_dict().items() if isinstance(k, ClusterKey)}
 
     @property
     def arm_status(self) -> str:
@@ -295,7 +299,10 @@ class ReactiveController:
         return self.registry.delete(key)
 
     def clear_obstacles(self, namespace: Optional[str] = None):
-        self.registry.clear(namespace)
+        """A marker DELETEALL: the markers' obstacles (of ``namespace``); the clouds' stay."""
+        for key in [k for k in self.registry.as_dict() if not isinstance(k, ClusterKey)
+                    and (namespace is None or (isinstance(k, tuple) and k[0] == namespace))]:
+            self.registry.delete(key)
 
     @property
     def obstacles_version(self) -> int:
@@ -363,6 +370,21 @@ class ReactiveController:
         return (self.position if self.position is not None else self.measured_position), self.measured_position
 
     # --------------------------------------------------------------- tick
+    def advance(self, now: float, elapsed: float, period: float) -> Optional[Setpoint]:
+        """The control steps a timer owes at ``now``, ``elapsed`` s after its last tick, whose period
+        is ``period``: ``elapsed`` (at most ``max_dt``) split into ``round(elapsed / period)`` equal
+        steps, so a late timer integrates at the control rate and its lateness does not change the
+        movement (steps of the whole gap let the barrier act too late: a closed loop ticking at
+        250 Hz kept 3.8 mm of the 18.5 mm it kept at 1 kHz past the tall cylinder). The last step's
+        setpoint, or ``None`` as ``tick``."""
+        elapsed = min(max(float(elapsed), 0.0), self._config.max_dt) if math.isfinite(elapsed) else 0.0
+        steps = max(1, int(round(elapsed / period))) if period > 0 else 1
+        step = elapsed / steps
+        setpoint = None
+        for k in range(steps):
+            setpoint = self.tick(now - (steps - 1 - k) * step, step)
+        return setpoint
+
     def tick(self, now: float, dt: float) -> Optional[Setpoint]:
         """One control step; ``None`` until an end-effector state has arrived."""
         c = self._config

@@ -109,6 +109,7 @@ class CloudObstacles:
         clusters = euclidean_clusters(voxels, c.points_cluster_tolerance, c.points_min_cluster)
         result.counts["clusters"] = len(clusters)
         t3 = clock()
+
         def fit(cluster):
             view = cluster.mean(axis=0) - self.translation
             return fit_obstacle(cluster, view / np.linalg.norm(view), c.points_inflation)

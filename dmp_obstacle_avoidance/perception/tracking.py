@@ -29,6 +29,13 @@ from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 from dmp_obstacle_avoidance.perception.shape_fit import surface_distance
 
 
+@dataclass(frozen=True)
+class ClusterKey:
+    """A track's key among the controller's obstacles: apart from the markers' ``(ns, id)`` keys, so
+    no marker (not even a DELETEALL) touches what the camera sees."""
+    track: int
+
+
 @dataclass
 class Track:
     key: int

@@ -254,8 +254,9 @@ class DmpControllerNode(Node):
             self.get_logger().info(f"cluster {key}: a {result.families[key]} at "
                                    f"{np.round(ob.center, 3).tolist()}, {1e3 * ob.bounding_radius:.0f} mm")
         self._cluster_keys = set(self.controller.cloud_obstacles.tracker.tracks)
-        self.cloud_seconds[self.clouds % len(self.cloud_seconds)] = result.total_seconds
-        self.clouds += 1
+        if not result.refused:
+            self.cloud_seconds[self.clouds % len(self.cloud_seconds)] = result.total_seconds
+            self.clouds += 1
         if result.warning:
             self.refusals.refuse("points", result.warning)
         if refused:
@@ -285,7 +286,7 @@ class DmpControllerNode(Node):
         dt = self.period if self._last_tick is None else start - self._last_tick
         self._last_tick = start
         c = self.controller
-        sp = c.tick(start, dt)
+        sp = c.advance(start, dt, self.period)  # a late tick catches up in control periods
         if sp is not None:
             self._publish(sp)
         self.ticks += 1
@@ -371,8 +372,8 @@ class DmpControllerNode(Node):
         if not self.values["use_points"]:
             return {}
         n = min(self.clouds, len(self.cloud_seconds))
-        clusters = sum(1 for key in self.controller.registry.as_dict() if isinstance(key, tuple) and key[0] == "points")
-        return {"clouds": str(self.clouds),
+        clusters = len(self.controller.cloud_clusters())
+        return {"clouds": str(self.clouds),  # used (refused ones are counted in refused)
                 # the clusters the controller avoids now: the last cloud's and those living on (points_timeout)
                 "point_clusters": str(clusters),
                 "cloud_ms_median": f"{1e3 * float(np.median(self.cloud_seconds[:n])):.3f}" if n else "nan",
@@ -403,11 +404,10 @@ class DmpControllerNode(Node):
             clear = Marker(ns="point_clusters", action=Marker.DELETEALL)
             clear.header.frame_id = self.frame_id
             markers.append(clear)
-            for key, ob in c.registry.as_dict().items():
-                if isinstance(key, tuple) and key[0] == "points":
-                    m = obstacle_to_marker(ob, "point_clusters", key[1], self.frame_id)
-                    m.header.stamp = stamp
-                    markers.append(m)
+            for key, ob in c.cloud_clusters().items():
+                m = obstacle_to_marker(ob, "point_clusters", key.track, self.frame_id)
+                m.header.stamp = stamp
+                markers.append(m)
         self.publications.publish(self.pub_markers, MarkerArray(markers=markers))
 
 

@@ -76,6 +76,7 @@ class IiwaSimNode(Node):
             self.pub_points = self.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
         self._next_frame = 0.0
         self.frames = 0
+        self._closest_link = ""   # the link nearest an obstacle (PyBullet's shapes), with the clearance
         self.pub_joints = self.create_publisher(JointState, "joint_states", 10)
         self.pub_ee = self.create_publisher(Odometry, "ee_state", 10)
         self.pub_clearance = self.create_publisher(Float64, "clearance", 10)
@@ -217,7 +218,7 @@ class IiwaSimNode(Node):
             self._publish_points()
         if now >= self._next_clearance:
             self._next_clearance = now + 1.0 / v["clearance_rate_hz"]
-            clearance, contacts = self.sim.clearance(v["clearance_max_distance"])
+            clearance, contacts, self._closest_link = self.sim.world.closest_link(v["clearance_max_distance"])
             self._clearance_msg.data = float(clearance) if np.isfinite(clearance) else float("inf")
             self._contacts_msg.data = int(contacts)
             self.publications.publish(self.pub_clearance, self._clearance_msg)
@@ -239,7 +240,7 @@ class IiwaSimNode(Node):
                   # whole-arm avoidance: the links' push in the null space acts, and their clearance (capsules)
                   "link_avoidance_active": str(self.sim.link_repulsion.active).lower(),
                   "link_clearance": f"{self.sim.link_repulsion.closest:.4f}",
-                  "camera_frames": str(self.frames)}
+                  "camera_frames": str(self.frames), "closest_link": self._closest_link}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.publications.publish(self.pub_status, status)
 

@@ -242,8 +242,11 @@ class ArmSimulator:
             self.limits = ()
             self.holding = False
         elif fresh:
-            position, velocity, _ = self._command
-            q_d, qd_d, qdd_d, self.limits = self.ik.step(position, velocity, c.time_step)
+            # the setpoint carried on at its velocity: between setpoints (the node steps the physics
+            # in batches; a late controller sends fewer) the IK's target moves on, not back
+            position, velocity, stamp = self._command
+            target = position + velocity * max(now - stamp, 0.0)
+            q_d, qd_d, qdd_d, self.limits = self.ik.step(target, velocity, c.time_step)
             self.holding = False
         else:
             if not self.holding:  # just went stale: freeze the reference where it is
