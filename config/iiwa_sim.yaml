@@ -35,7 +35,7 @@ iiwa_sim:
     camera_far: 3.0                         # m, [0.1, 50], restart-only
     camera_position: [1.15, -0.4, 0.9]      # m, [-10, 10], restart-only
     camera_orientation: [0.777202, 0.415946, -0.222798, -0.416301] # [-1, 1], restart-only
-    camera_noise: 0.003                     # 1/m, [0, 0.1], restart-only
+    camera_noise: 0.003                     # [0, 0.1], restart-only
     camera_dropout: 0.02                    # [0, 0.9], restart-only
     camera_frame_id: camera_depth_optical_frame # restart-only
     frame_id: world                         # read-only

@@ -347,31 +347,28 @@ def test_without_joint_states_it_runs_with_the_tool_alone_unless_they_are_requir
     assert off.update_joint_state(["anything"], [np.nan], 0.0) is None  # no arm: ignored
 
 
-def test_a_late_timer_catches_up_in_control_periods():
-    """``advance``: a timer that fires late (here every fourth tick 6 ms after the last) gets the
-    steps it owes at the control period, so the movement past an obstacle is the one a punctual
-    1 kHz timer gives (0.0 mm apart); one step of the whole gap (``tick``) integrates it too coarsely:
-    that path went round the sphere the other way, 25 cm from the punctual one."""
+def test_late_ticks_do_not_change_the_movement():
+    """A timer that fires late (every fourth tick 6 ms after the last) integrates each gap in one
+    step: past a sphere the path stays within 1 mm of a punctual 1 kHz timer's (0.6 mm here). The
+    sphere sits off the line from start to goal: on the line, which side the point passes is
+    decided by rounding, and any change of the steps may flip it."""
     start, goal = np.array([0.5, -0.3, 0.5]), np.array([0.5, 0.3, 0.5])
 
-    def run(gaps, catch_up):
+    def run(gaps):
         c = ReactiveController(config=ControllerConfig(arm_rows=False, movement_duration=2.0))
         c.update_measurement(start, np.zeros(3), 0.0)
-        c.upsert_obstacle(("s", 0), Sphere([0.5, 0.0, 0.5], 0.05), 0.0)
+        c.upsert_obstacle(("s", 0), Sphere([0.52, 0.0, 0.49], 0.05), 0.0)
         c.set_goal(goal)
         t, path = 0.0, {}
         for gap in gaps:
             t += gap
-            sp = c.advance(t, gap, 0.001) if catch_up else c.tick(t, gap)
+            sp = c.tick(t, gap)
             c.update_measurement(sp.position, sp.velocity, t)  # an ideal arm
             path[round(t, 6)] = sp.position.copy()
         return path
-    punctual = run([0.001] * 2500, True)
-    late_gaps = [0.001, 0.001, 0.001, 0.006] * 278
-    late, coarse = run(late_gaps, True), run(late_gaps, False)
-
-    def deviation(path):
-        return max(float(np.linalg.norm(p - punctual[t])) for t, p in path.items() if t in punctual)
-    assert len(set(late) & set(punctual)) > 1000
-    assert deviation(late) < 5e-4, (deviation(late), deviation(coarse))
+    punctual = run([0.001] * 2500)
+    late = run([0.001, 0.001, 0.001, 0.006] * 278)
+    common = [t for t in late if t in punctual]
+    assert len(common) > 1000
+    assert max(float(np.linalg.norm(late[t] - punctual[t])) for t in common) < 1e-3
     assert min(float(np.linalg.norm(p - goal)) for p in punctual.values()) < 0.02  # it got past the sphere

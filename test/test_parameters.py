@@ -28,17 +28,20 @@ def test_shipped_yaml_is_generated_from_the_table(node, tmp_path):
 
 
 def test_the_core_configs_are_made_from_the_controller_table():
-    """ControllerConfig's fields are the table's ``controller`` entries and CouplingParameters' its
-    ``coupling`` entries, with their defaults; the rest are the node's own."""
+    """ControllerConfig's fields are the table's ``controller`` entries, CouplingParameters' its
+    ``coupling`` entries and PointsConfig's its ``points`` entries, with their defaults; the rest
+    are the node's own."""
     from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters
+    from dmp_obstacle_avoidance.perception.config import PointsConfig
     assert list(ControllerConfig.__dataclass_fields__) == [n for n, p in CONTROLLER.items() if p.group == "controller"]
     assert list(CouplingParameters.__dataclass_fields__) == [n for n, p in CONTROLLER.items() if p.group == "coupling"]
-    config, coupling = ControllerConfig(), CouplingParameters()
+    assert list(PointsConfig.__dataclass_fields__) == [n for n, p in CONTROLLER.items() if p.group == "points"]
+    config, coupling, points = ControllerConfig(), CouplingParameters(), PointsConfig()
     for name, p in CONTROLLER.items():
-        owner = {"controller": config, "coupling": coupling}.get(p.group)
+        owner = {"controller": config, "coupling": coupling, "points": points}.get(p.group)
         if owner is not None:
             assert getattr(owner, name) == p.default, name
-    assert {p.group for p in CONTROLLER.values()} == {"node", "controller", "coupling"}
+    assert {p.group for p in CONTROLLER.values()} == {"node", "controller", "coupling", "points"}
 
 
 def test_the_config_refuses_what_the_table_refuses_and_the_cross_field_rules():

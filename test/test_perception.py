@@ -149,10 +149,10 @@ def test_the_rendered_depth_lies_on_the_bodies_with_the_documented_noise(camera_
         assert len(residual) > 50
         # the renderer draws a polygon inscribed in the sphere: its facets lie up to ~5 mm inside
         assert np.median(np.abs(residual)) < 0.006
-        # the noise: sigma = noise * z^2 along the view, the same scene rendered twice
+        # the noise: sigma = noise * z along the view, the same scene rendered twice
         z_exact, z_noisy = exact.depth(), noisy.depth()
         both = np.isfinite(z_exact) & np.isfinite(z_noisy)
-        ratio = (z_noisy[both] - z_exact[both]) / (noisy.config.noise * z_exact[both] ** 2)
+        ratio = (z_noisy[both] - z_exact[both]) / (noisy.config.noise * z_exact[both])
         assert abs(ratio.mean()) < 0.1 and 0.9 < ratio.std() < 1.1
         # no return: the background, and the 2 % dropout drawn each frame
         dropped = np.isnan(z_noisy[np.isfinite(z_exact)]).mean()

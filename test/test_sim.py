@@ -169,9 +169,11 @@ def test_one_solve_ik_equals_the_explicit_pseudo_inverse(sim):
 
 def test_a_setpoint_not_yet_refreshed_is_carried_on_at_its_velocity():
     """Between setpoints (the node steps the physics in batches; a late controller sends fewer) the
-    IK's target moves on at the setpoint's velocity instead of pulling the arm back to it: 40 ms
-    after a setpoint moving at 0.2 m/s the reference is 8 mm on (held at the setpoint, its position
-    gain of 50/s would leave it a lag of v / gain = 4 mm short of that)."""
+    IK's target moves on at the setpoint's velocity instead of pulling the arm back to it, for 10 ms
+    at the most (``CARRY_ON``: a controller that stops sending does not drive the arm on blind). 40 ms
+    after a setpoint at 0.2 m/s the IK's reference (position gain 50/s, the velocity fed forward) is
+    5.1 mm on: a target held at the setpoint would leave it 3.5 mm on (at most v / gain = 4 mm), one
+    carried on without end 8 mm."""
     simulator = ArmSimulator(SimConfig())
     try:
         start = simulator.state().ee_position
@@ -180,6 +182,7 @@ def test_a_setpoint_not_yet_refreshed_is_carried_on_at_its_velocity():
         for _ in range(40):
             simulator.step()
         reference = simulator.arm.ee_position(simulator.ik.q_ref)
-        assert np.allclose(reference - start, velocity * 0.04, atol=1.5e-3), reference - start
+        moved = reference - start
+        assert 0.0045 < moved[1] < 0.0065 and abs(moved[0]) < 1e-4 and abs(moved[2]) < 1e-4, moved
     finally:
         simulator.close()

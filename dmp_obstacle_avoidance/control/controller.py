@@ -370,21 +370,6 @@ class ReactiveController:
         return (self.position if self.position is not None else self.measured_position), self.measured_position
 
     # --------------------------------------------------------------- tick
-    def advance(self, now: float, elapsed: float, period: float) -> Optional[Setpoint]:
-        """The control steps a timer owes at ``now``, ``elapsed`` s after its last tick, whose period
-        is ``period``: ``elapsed`` (at most ``max_dt``) split into ``round(elapsed / period)`` equal
-        steps, so a late timer integrates at the control rate and its lateness does not change the
-        movement (steps of the whole gap let the barrier act too late: a closed loop ticking at
-        250 Hz kept 3.8 mm of the 18.5 mm it kept at 1 kHz past the tall cylinder). The last step's
-        setpoint, or ``None`` as ``tick``."""
-        elapsed = min(max(float(elapsed), 0.0), self._config.max_dt) if math.isfinite(elapsed) else 0.0
-        steps = max(1, int(round(elapsed / period))) if period > 0 else 1
-        step = elapsed / steps
-        setpoint = None
-        for k in range(steps):
-            setpoint = self.tick(now - (steps - 1 - k) * step, step)
-        return setpoint
-
     def tick(self, now: float, dt: float) -> Optional[Setpoint]:
         """One control step; ``None`` until an end-effector state has arrived."""
         c = self._config

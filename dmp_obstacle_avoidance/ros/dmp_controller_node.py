@@ -286,7 +286,7 @@ class DmpControllerNode(Node):
         dt = self.period if self._last_tick is None else start - self._last_tick
         self._last_tick = start
         c = self.controller
-        sp = c.advance(start, dt, self.period)  # a late tick catches up in control periods
+        sp = c.tick(start, dt)
         if sp is not None:
             self._publish(sp)
         self.ticks += 1

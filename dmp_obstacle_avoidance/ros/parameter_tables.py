@@ -64,7 +64,8 @@ IIWA_SIM = parameter_table(
       length=3),
     P("camera_orientation", list(DEFAULT_CAMERA_ORIENTATION), "optical frame orientation (x, y, z, w; z along the "
       "view, x right, y down) in frame_id", "", (-1.0, 1.0), length=4),
-    P("camera_noise", 0.003, "depth noise: sigma = camera_noise * depth^2", "1/m", (0.0, 0.1)),
+    P("camera_noise", 0.003, "depth noise, proportional to the depth: sigma = camera_noise * depth", "",
+      (0.0, 0.1)),
     P("camera_dropout", 0.02, "share of pixels without a return, drawn each frame", "", (0.0, 0.9)),
     P("camera_frame_id", "camera_depth_optical_frame", "frame of points"),
     FRAME_ID,

@@ -1,10 +1,12 @@
 """A fixed depth camera rendered by PyBullet's tiny renderer (CPU, no GPU; depth used alone).
 
 Noise model (documented in docs/architecture.md, "Obstacles from a depth camera"): each pixel's
-depth ``z`` gets Gaussian noise of standard deviation ``noise * z**2`` (structured-light and
-stereo cameras' error grows with the square of the depth: ``noise`` = 0.003 is 3 mm at 1 m,
-about a RealSense D435's), and a share ``dropout`` of the pixels, drawn anew each frame, returns
-nothing (NaN), as do pixels beyond ``far`` (no surface) or nearer than ``near``.
+depth ``z`` gets Gaussian noise along the view of standard deviation ``noise * z``, proportional
+to the depth (``noise`` = 0.003: 3 mm at 1 m, about a RealSense D435's there; a stereo camera's
+error grows with the square of the depth, which over this camera's 0.8-1.4 m differs from the
+proportional model by less than a factor 1.4). A share ``dropout`` of the pixels, drawn anew
+each frame, returns nothing (NaN), as do pixels beyond ``far`` (no surface) or nearer than
+``near``.
 """
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ class DepthCameraConfig:
     fov_deg: float = 50.0   # vertical
     near: float = 0.2       # m: the closest return
     far: float = 3.0        # m: the range
-    noise: float = 0.003    # 1/m: depth noise sigma = noise * z^2
+    noise: float = 0.003    # depth noise sigma = noise * z
     dropout: float = 0.02   # share of pixels without a return
     seed: int = 0
 
@@ -55,7 +57,7 @@ class DepthCamera:
         d = np.asarray(buffer, float).reshape(c.height, c.width)
         # OpenGL's depth buffer to metric depth
         z = c.far * c.near / (c.far - (c.far - c.near) * d)
-        z = z + self._rng.normal(size=z.shape) * (c.noise * z * z)
+        z = z + self._rng.normal(size=z.shape) * (c.noise * z)
         z[(d >= 1.0 - 1e-6) | (z < c.near) | (z > c.far) | (self._rng.random(z.shape) < c.dropout)] = np.nan
         return z
 

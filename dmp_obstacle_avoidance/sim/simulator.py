@@ -21,6 +21,11 @@ from dmp_obstacle_avoidance.arm.kinematics import ArmModel, joint_positions, qua
 
 
 
+#: s: how long a Cartesian setpoint is carried on at its velocity before the IK holds its position
+#: (until ``command_timeout`` holds the arm): a few setpoint periods, the physics' batches and a late tick.
+CARRY_ON = 0.01
+
+
 @dataclass
 class SimConfig:
     q_init: list = field(default_factory=lambda: list(DEFAULT_Q))
@@ -243,9 +248,10 @@ class ArmSimulator:
             self.holding = False
         elif fresh:
             # the setpoint carried on at its velocity: between setpoints (the node steps the physics
-            # in batches; a late controller sends fewer) the IK's target moves on, not back
+            # in batches; a late controller sends fewer) the IK's target moves on, not back; for
+            # CARRY_ON at most, so a controller that stops sending does not drive the arm on blind
             position, velocity, stamp = self._command
-            target = position + velocity * max(now - stamp, 0.0)
+            target = position + velocity * min(max(now - stamp, 0.0), CARRY_ON)
             q_d, qd_d, qdd_d, self.limits = self.ik.step(target, velocity, c.time_step)
             self.holding = False
         else:
