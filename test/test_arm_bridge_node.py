@@ -81,7 +81,8 @@ def test_the_bridge_refuses_bad_setpoints_and_joint_states_holds_and_publishes_o
         target = start + np.array([0.0, 0.08, 0.0])
         feed(2.0, setpoint(target))
         moved = np.array(commands[-1].points[0].positions)
-        assert np.linalg.norm(kinematic.arm.ee_position(moved) - target) < 0.005
+        assert np.linalg.norm(kinematic.arm.ee_position(moved) - target) < 0.005, \
+            (len(commands), [(values(m)["mode"], values(m).get("reason")) for m in status[-5:]])
         assert values(status[-1])["mode"] == "tracking"
         n = len(commands)
         for bad in (setpoint([np.nan, 0.0, 0.5]), setpoint([3.0, 0.0, 0.5]), setpoint(target, [np.inf, 0, 0])):
