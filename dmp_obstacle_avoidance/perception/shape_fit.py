@@ -33,7 +33,6 @@ from dmp_obstacle_avoidance.geometry.shapes import Box, Cylinder, Ellipsoid, Obs
 SIMPLER_WITHIN = (1.1, 0.0005)
 #: The least extent of a fitted shape along any axis (m): a patch seen edge-on is no thinner.
 MIN_SIZE = 0.02
-DEBUG = False
 _YAWS = np.radians(np.arange(0.0, 90.0, 2.0))
 
 
@@ -184,6 +183,4 @@ def fit_obstacle(points: np.ndarray, view=None, inflation: float = 0.0, families
     best = min(f.rms for f in fits)
     factor, extra = SIMPLER_WITHIN
     chosen = next(f for f in fits if f.rms <= factor * best + extra)
-    if DEBUG:
-        print({f.family: round(f.rms * 1e3, 2) for f in fits}, chosen.family)
     return Fit(grown_to_hold(chosen.obstacle, points, inflation), chosen.family, chosen.rms)

@@ -245,10 +245,10 @@ class IiwaSimNode(Node):
         self.publications.publish(self.pub_status, status)
 
     def _publish_points(self):
-        # stamped with the render's time, on the joint states' clock: the self-filter matches the two
-        # the pixels with a return only (unorganised, dense), as depth drivers publish by default: a
+        # The pixels with a return only (unorganised, dense), as depth drivers publish by default: a
         # 160 x 120 organised cloud is 230 kB, past Linux's default socket buffer (212 kB), which a
-        # best-effort reader then loses whole when it is slow; the returns are a sixth of it here
+        # best-effort reader then loses whole when it is slow; the returns are a sixth of it here.
+        # Stamped with the render's time, on the joint states' clock: the self-filter matches the two.
         points = self.camera.points().reshape(-1, 3)
         msg = xyz_cloud(points[np.isfinite(points).all(axis=1)], self.values["camera_frame_id"],
                         self.get_clock().now().to_msg())
