@@ -251,9 +251,11 @@ def test_obstacles_seen_by_the_depth_camera_alone_are_avoided_as_the_markers_are
     clusters = {kv.value for _, m in messages["/status"] for kv in m.values if kv.key == "point_clusters"}
     assert clusters <= {"0", "1"} and "1" in clusters, clusters  # the sphere, and nothing from the arm
     assert int(result.loop["clouds"]) > 20
-    # the one refusal: clouds that came before the first joint states (the arm cannot be told from obstacles)
-    refusals = [line for line in (tmp_path / "dmp_controller.log").read_text().splitlines() if "refused" in line]
-    assert all("no joint_states yet" in line for line in refusals), refusals
+    # the one refusal: clouds without a joint state near their stamp (before the first joint states, or
+    # with joint states late on a busy machine), whose arm cannot be told from obstacles
+    refusals = [line for line in (tmp_path / "dmp_controller.log").read_text().splitlines()
+                if "points refused" in line]
+    assert all("points refused: no joint_states" in line for line in refusals), refusals
     _assert_graph(graph, {"iiwa_sim": {"camera": "true"},
                           "dmp_controller": {"use_points": "true", "use_markers": "false"},
                           "obstacle_scenario": {"sensor_only": "true"}})
