@@ -485,10 +485,8 @@ def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_pa
 
     def clusters():
         return int(client.status_value("point_clusters"))
-    # points_max: 10x these clouds' points is over it (and still a few hundred kB: DDS delivers it)
     with node_process(["dmp_controller", "--ros-args", "--params-file", CONFIG, "-p", "use_points:=true",
-                       "-p", "points_timeout:=0.3", "-p", f"points_max:={5 * len(with_sphere)}"],
-                      client.domain, tmp_path / "c.log") as proc:
+                       "-p", "points_timeout:=0.3"], client.domain, tmp_path / "c.log") as proc:
         assert client.wait(lambda: len(client.setpoints) > 20 and pub_points.get_subscription_count() > 0)
         assert client.wait(lambda: client.statuses and client.status_value("arm") == "measured", 10.0)
         for _ in range(5):
@@ -508,8 +506,13 @@ def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_pa
         no_z.fields = no_z.fields[:2]
         short.data = short.data[:100]
         old.header.stamp.sec -= 100
+        # more points than points_max: 10x a camera's cloud is over it (192,000 points; the core test sends
+        # those), but 2.3 MB do not cross a default socket buffer (212 kB) best effort: points_max comes down
+        result = call(client, SetParameters, "/dmp_controller/set_parameters", SetParameters.Request(
+            parameters=[Parameter("points_max", value=len(with_sphere) // 10).to_parameter_msg()]))
+        assert result.results[0].successful, result.results[0].reason
         for send in (lambda: cloud(np.zeros((0, 3))), lambda: cloud(np.full((40, 30, 3), np.nan)),
-                     lambda: cloud(np.resize(with_sphere, (10 * len(with_sphere), 3))),
+                     lambda: cloud(with_sphere),
                      lambda: cloud(with_sphere, frame="some_camera"),
                      lambda: pub_points.publish(no_z), lambda: pub_points.publish(short),
                      lambda: pub_points.publish(old)):
