@@ -516,9 +516,9 @@ def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_pa
                      lambda: cloud(with_sphere, frame="some_camera"),
                      lambda: pub_points.publish(no_z), lambda: pub_points.publish(short),
                      lambda: pub_points.publish(old)):
-            for _ in range(3):  # best effort: a cloud may be lost; the node logs a refusal once a second
+            for _ in range(5):  # best effort: a cloud may be lost; the node logs a refusal once a second
                 send()
-                client.spin(0.4)
+                client.spin(0.3)
         assert proc.poll() is None
         assert "points" in client.status_value("refused")
         for _, m in client.setpoints:

@@ -48,10 +48,6 @@ class ArmBody:
         while len(self._postures) > 1 and self._postures[0][0] < stamp - self.history:
             self._postures.popleft()
 
-    @property
-    def known(self) -> bool:
-        return bool(self._postures)
-
     def pose_at(self, stamp: float) -> Optional[float]:
         """Place the capsules at the posture measured nearest ``stamp``; that posture's stamp, or
         ``None`` without any posture yet."""

@@ -60,11 +60,6 @@ class PinholeCamera:
         uu, vv = np.meshgrid(u, v)
         return np.dstack([uu, vv, np.ones_like(uu)])
 
-    def points(self, depth: np.ndarray) -> np.ndarray:
-        """``(height, width, 3)`` optical-frame points of a depth image (z along the view, m;
-        NaN where there is no return)."""
-        return self.rays() * np.asarray(depth, float)[..., None]
-
 
 def camera_pose(position, orientation):
     """``(rotation, translation)`` of a pose (position, quaternion x, y, z, w)."""

@@ -67,7 +67,6 @@ class CloudObstacles:
         self.arm_body = arm_body
         self.tracker = ClusterTracker(gate=config.points_track_gate, timeout=config.points_timeout)
         self.rotation, self.translation = camera_pose(config.camera_position, config.camera_orientation)
-        self.clouds = 0
 
     def set_config(self, config: PointsConfig):
         self.config = config.validate()
@@ -97,10 +96,10 @@ class CloudObstacles:
         if self.arm_body is not None and len(voxels):
             posed = self.arm_body.pose_at(stamp)
             if posed is None or abs(posed - stamp) > c.points_posture_timeout:
-                # the arm's own points would be taken for obstacles
-                result.warning = ("no joint_states yet" if posed is None else
+                # the arm's own points would be taken for obstacles (after a points_max warning, if any)
+                result.warning = "; ".join(filter(None, [result.warning, ("no joint_states yet" if posed is None else
                                   f"no joint_states within {c.points_posture_timeout} s of the cloud's stamp "
-                                  f"(nearest {posed - stamp:+.3f} s)") + ": the arm cannot be told from obstacles"
+                                  f"(nearest {posed - stamp:+.3f} s)") + ": the arm cannot be told from obstacles"]))
                 result.refused = True
                 return result
             voxels = voxels[~self.arm_body.mask(voxels, c.points_self_filter_margin)]
@@ -124,7 +123,6 @@ class CloudObstacles:
         t5 = clock()
         result.seconds = {"prepare": t1 - t0, "self_filter": t2 - t1, "cluster": t3 - t2,
                           "fit_and_track": t4 - t3, "place": t5 - t4}
-        self.clouds += 1
         return result
 
     def warm_up(self):
