@@ -16,6 +16,7 @@ from dmp_obstacle_avoidance.control.controller import ReactiveController
 from dmp_obstacle_avoidance.control.random_scenes import random_obstacle as sampled_obstacle
 from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
 from dmp_obstacle_avoidance.coupling.features import FeatureBasis, FeatureConfig
+from dmp_obstacle_avoidance.coupling.neural import N_INPUTS, N_OUTPUTS, Network, NeuralConfig, NeuralCouplingModel
 from dmp_obstacle_avoidance.geometry.shapes import Ellipsoid, Sphere
 
 TOL = 1e-12
@@ -90,10 +91,18 @@ def _models():
                                            beta=[2.0], phi3_k=[2.0, 5.0]))
     odd = CouplingModel(no_centre, rng.normal(size=(3, no_centre.n_regressors)) * 80.0)
     routed = ShapeRoutedCoupling({"sphere": learnt, "box": odd}, fallback=hand)
-    return {"hand_tuned": hand, "options": options, "learnt": learnt, "no_centre": odd, "routed": routed}
+    sizes = [N_INPUTS, 24, 16, N_OUTPUTS]
+    network = Network([rng.normal(size=(a, b)) / np.sqrt(a) for a, b in zip(sizes[:-1], sizes[1:])],
+                      [rng.normal(size=b) for b in sizes[1:]], rng.normal(size=N_INPUTS) * 0.1,
+                      rng.uniform(0.05, 0.5, N_INPUTS))
+    neural = NeuralCouplingModel(NeuralConfig(hidden=[24, 16], curvature_max=2.0), network)
+    mixed = ShapeRoutedCoupling({"cylinder": neural, "box": learnt}, fallback=hand)
+    return {"hand_tuned": hand, "options": options, "learnt": learnt, "no_centre": odd, "routed": routed,
+            "neural": neural, "routed_neural": mixed}
 
 
-@pytest.mark.parametrize("name", ["hand_tuned", "options", "learnt", "no_centre", "routed"])
+@pytest.mark.parametrize("name", ["hand_tuned", "options", "learnt", "no_centre", "routed", "neural",
+                                  "routed_neural"])
 def test_coupling_term_equals_numpy_models(name):
     model = _models()[name]
     packed = pack_coupling(model)
@@ -127,7 +136,8 @@ def test_coupling_term_equals_numpy_models(name):
         for i, w in enumerate(weights):
             pob.obstacle_rows[i, geometry.OB_BOUND] = _bound_for_weight(pob.obstacle_rows[i], y, w)
         coupling_raw(packed.model_options, packed.model_scalars, packed.distance_decays, packed.angle_decays,
-                     packed.phi3_decays, packed.model_weights, pob.obstacle_codes, pob.obstacle_rows,
+                     packed.phi3_decays, packed.model_weights, packed.network, packed.activations,
+                     pob.obstacle_codes, pob.obstacle_rows,
                      pob.surface_points, pob.n, y, yd, goal, True, tau, 10.0, 1.0, phi, scratch, out)
         scale = max(1.0, float(np.abs(ref).max()))
         np.testing.assert_allclose(out, ref, rtol=0, atol=TOL * scale * 100, err_msg=f"trial {trial}")

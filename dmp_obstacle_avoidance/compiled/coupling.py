@@ -21,13 +21,14 @@ import math
 from numba import njit
 
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_VELOCITY, closest_point, ray_point, signed_distance
+from dmp_obstacle_avoidance.compiled.neural import MI_LAYERS, add_neural_term
 from dmp_obstacle_avoidance.coupling.features import DEGENERATE
 
 MI_NK, MI_NB, MI_NK3, MI_CENTER, MI_NEAREST, MI_CLOSEST, MI_NSURF, MI_RADIAL3, MI_SQUARED, \
     MI_PI_MINUS, MI_TAU_SCALED, MI_RELATIVE = range(12)
-MI_WIDTH = 12
+MI_WIDTH = 19    # and compiled.neural's MI_LAYERS, MI_SIZE0.. (a neural row has MI_LAYERS > 0)
 MF_GOAL_SCALE, MF_AXIS = 0, 1
-MF_WIDTH = 4
+MF_WIDTH = 9     # and compiled.neural's MF_*
 
 
 
@@ -191,12 +192,23 @@ def add_obstacle_features(m, model_options, model_scalars, distance_decays, angl
 
 @njit(cache=True)
 def coupling_raw(model_options, model_scalars, distance_decays, angle_decays, phi3_decays, model_weights,
-                 obstacle_codes, obstacle_rows, surface_points, n_obs, y, yd, goal, has_goal, tau,
-                 influence_radius, influence_band, phi, scratch, out):
-    """``sum_m W_m phi_m(obstacles routed to m)`` into ``out`` (3,)."""
+                 network, activations, obstacle_codes, obstacle_rows, surface_points, n_obs, y, yd, goal, has_goal,
+                 tau, influence_radius, influence_band, phi, scratch, out):
+    """``sum_m W_m phi_m(obstacles routed to m)`` into ``out`` (3,); a neural row
+    (``MI_LAYERS > 0``) adds ``compiled.neural.add_neural_term`` per obstacle instead."""
     out[0], out[1], out[2] = 0.0, 0.0, 0.0
     n_models = model_options.shape[0]
     for m in range(n_models):
+        if model_options[m, MI_LAYERS] > 0:
+            for i in range(n_obs):
+                if obstacle_codes[i, 1] != m:
+                    continue
+                weight = influence_weight(obstacle_rows[i], y, influence_radius, influence_band)
+                if weight != 0.0:
+                    add_neural_term(m, model_options, model_scalars, network, obstacle_codes[i, 0], obstacle_rows[i],
+                                    y, yd, goal, has_goal, tau, model_options[m, MI_RELATIVE] == 1, weight,
+                                    activations, scratch, out)
+            continue
         used = False
         phi[:] = 0.0
         for i in range(n_obs):

@@ -205,6 +205,23 @@ def ray_length(kind, row, w):
 
 
 @njit(cache=True)
+def support(kind, row, n):
+    """The body's half-extent along the world unit direction ``n`` (``Obstacle.support``)."""
+    m0 = row[OB_ROTATION] * n[0] + row[OB_ROTATION + 3] * n[1] + row[OB_ROTATION + 6] * n[2]
+    m1 = row[OB_ROTATION + 1] * n[0] + row[OB_ROTATION + 4] * n[1] + row[OB_ROTATION + 7] * n[2]
+    m2 = row[OB_ROTATION + 2] * n[0] + row[OB_ROTATION + 5] * n[1] + row[OB_ROTATION + 8] * n[2]
+    if kind == SPHERE:
+        h = row[OB_SIZE]
+    elif kind == ELLIPSOID:
+        h = math.sqrt((m0 * row[OB_SIZE]) ** 2 + (m1 * row[OB_SIZE + 1]) ** 2 + (m2 * row[OB_SIZE + 2]) ** 2)
+    elif kind == BOX:
+        h = abs(m0) * row[OB_SIZE] + abs(m1) * row[OB_SIZE + 1] + abs(m2) * row[OB_SIZE + 2]
+    else:  # CYLINDER
+        h = row[OB_SIZE] * math.hypot(m0, m1) + row[OB_SIZE + 1] * abs(m2)
+    return h + row[OB_ROUND]
+
+
+@njit(cache=True)
 def signed_distance(kind, row, p):
     q = np.empty(3)
     to_local(row, p, q)

@@ -2,7 +2,8 @@
 
 Rebuilt only when the obstacle set, the coupling or a parameter changes; a
 tick only writes dt and the state. Couplings that are not linear feature
-models (``CouplingModel``, ``ShapeRoutedCoupling``) cannot be packed:
+models or neural ones (``CouplingModel``, ``NeuralCouplingModel``, and
+``ShapeRoutedCoupling`` over them) cannot be packed:
 ``pack_coupling`` returns ``None`` and the controller uses the numpy tick.
 """
 from __future__ import annotations
@@ -16,7 +17,9 @@ from dmp_obstacle_avoidance.compiled.geometry import (KIND_CODES, OB_BOUND, OB_C
                                                       OB_VELOCITY, OB_WIDTH)
 from dmp_obstacle_avoidance.compiled.tick import (DP_ALPHA_GOAL, DP_ALPHA_X, DP_ALPHA_Z, DP_AMPLITUDE, DP_BETA_Z,
                                                   DP_SUBSTEPS, DP_WIDTH)
+from dmp_obstacle_avoidance.compiled.neural import MAX_LAYERS, MF_CURVATURE_MAX, MF_INFLUENCE, MF_UP, MI_LAYERS, MI_SIZE0
 from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
+from dmp_obstacle_avoidance.coupling.neural import N_INPUTS, NeuralCouplingModel
 from dmp_obstacle_avoidance.geometry.shapes import SHAPES, Box, Cylinder, Ellipsoid, Sphere
 
 
@@ -37,6 +40,14 @@ class PackedDMP:
         self.psi = np.zeros(len(self.centers))
 
 
+def _network_row(network) -> np.ndarray:
+    """A ``coupling.neural.Network`` flat, in ``compiled.neural``'s layout."""
+    parts = [network.input_mean, network.input_scale]
+    for w, b in zip(network.weights, network.biases):
+        parts += [w.reshape(-1), b]
+    return np.concatenate(parts)
+
+
 class PackedCoupling:
     """Models (one row each) and the shape -> model routing of a coupling."""
 
@@ -44,10 +55,16 @@ class PackedCoupling:
         self.models = models
         self.routing = routing          # kind code -> model row
         self.safety = safety
-        n_k = max(len(m.basis.config.k) for m in models)
-        n_b = max(len(m.basis.config.beta) for m in models)
-        n_k3 = max(max(len(m.basis.config.phi3_k), 1) for m in models)
-        n_reg = max(m.basis.n_regressors for m in models)
+        linear = [m for m in models if isinstance(m, CouplingModel)]
+        neural = [m for m in models if isinstance(m, NeuralCouplingModel)]
+        n_k = max([len(m.basis.config.k) for m in linear], default=1)
+        n_b = max([len(m.basis.config.beta) for m in linear], default=1)
+        n_k3 = max([max(len(m.basis.config.phi3_k), 1) for m in linear], default=1)
+        n_reg = max([m.basis.n_regressors for m in linear], default=1)
+        networks = [_network_row(m.network) if isinstance(m, NeuralCouplingModel) else np.zeros(1) for m in models]
+        self.network = np.zeros((len(models), max(len(n) for n in networks)))
+        widest = max([max(m.network.hidden + [N_INPUTS]) for m in neural], default=1)
+        self.activations = np.zeros((2, widest))
         M = len(models)
         self.model_options = np.zeros((M, MI_WIDTH), np.int64)
         self.model_scalars = np.zeros((M, MF_WIDTH))
@@ -57,6 +74,9 @@ class PackedCoupling:
         self.model_weights = np.zeros((M, 3, n_reg))
         self.n_surface = np.zeros(M, np.int64)
         for r, model in enumerate(models):
+            if isinstance(model, NeuralCouplingModel):
+                self._pack_neural(r, model, networks[r])
+                continue
             c = model.basis.config
             row = self.model_options[r]
             row[MI_NK], row[MI_NB], row[MI_NK3] = len(c.k), len(c.beta), len(c.phi3_k)
@@ -77,15 +97,30 @@ class PackedCoupling:
         self.phi = np.zeros(n_reg)
         self.max_surface = int(self.n_surface.max())
 
+    def _pack_neural(self, r, model, flat):
+        c, network = model.config, model.network
+        if len(network.weights) > MAX_LAYERS:
+            raise ValueError(f"the compiled tick runs networks of up to {MAX_LAYERS - 1} hidden layers")
+        row = self.model_options[r]
+        row[MI_LAYERS] = len(network.weights)
+        sizes = [N_INPUTS] + [w.shape[1] for w in network.weights]
+        row[MI_SIZE0:MI_SIZE0 + len(sizes)] = sizes
+        row[MI_RELATIVE] = int(c.relative_velocity)
+        self.model_scalars[r, MF_GOAL_SCALE] = c.goal_distance_scale
+        self.model_scalars[r, MF_INFLUENCE] = c.influence
+        self.model_scalars[r, MF_CURVATURE_MAX] = c.curvature_max
+        self.model_scalars[r, MF_UP:MF_UP + 3] = c.up_axis
+        self.network[r, :len(flat)] = flat
+
 
 def pack_coupling(coupling):
-    """A ``PackedCoupling`` for a linear model or a shape-routed set, else ``None``."""
-    if isinstance(coupling, CouplingModel):
+    """A ``PackedCoupling`` for a linear or neural model or a shape-routed set of them, else ``None``."""
+    if isinstance(coupling, (CouplingModel, NeuralCouplingModel)):
         return PackedCoupling([coupling], {code: 0 for code in KIND_CODES.values()}, coupling.safety)
     if isinstance(coupling, ShapeRoutedCoupling):
         models, rows = [], {}
         for model in list(coupling.models.values()) + [coupling.fallback]:
-            if not isinstance(model, CouplingModel):
+            if not isinstance(model, (CouplingModel, NeuralCouplingModel)):
                 return None
             if id(model) not in rows:
                 rows[id(model)] = len(models)

@@ -138,7 +138,8 @@ class CompiledTick:
         packed = controller.link_rows
         flags = moving_tick(d.weights, d.centers, d.widths, d.params, st, self.setpoint, self.measured, self.cfg,
                             c.model_options, c.model_scalars, c.distance_decays, c.angle_decays, c.phi3_decays,
-                            c.model_weights, o.obstacle_codes, o.obstacle_rows, o.surface_points, o.n,
+                            c.model_weights, c.network, c.activations, o.obstacle_codes, o.obstacle_rows,
+                            o.surface_points, o.n,
                             self.out, c.phi, self.scratch, d.psi,
                             link_rows if n_links else self._no_links, n_links, packed.kinds, packed.obstacle_rows,
                             self._link_normals, self._link_bounds, self._link_capsules, self._link_points,
@@ -167,7 +168,7 @@ class CompiledTick:
         d, c = self.dmp, self.coupling
         moving_tick(d.weights, d.centers, d.widths, d.params, state, setpoint, measured, cfg,
                     c.model_options, c.model_scalars, c.distance_decays, c.angle_decays, c.phi3_decays, c.model_weights,
-                    packed.obstacle_codes, packed.obstacle_rows, packed.surface_points, packed.n,
+                    c.network, c.activations, packed.obstacle_codes, packed.obstacle_rows, packed.surface_points, packed.n,
                     np.zeros(3), c.phi, np.zeros(16), d.psi, *self._warm_up_links(packed))
 
     def _warm_up_links(self, packed):

@@ -129,8 +129,8 @@ def safety_filter(c, yd, max_norm, project):
 
 @njit(cache=True)
 def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
-                model_options, model_scalars, distance_decays, angle_decays, phi3_decays, model_weights, obstacle_codes,
-                obstacle_rows, surface_points, n_obs, coupling, phi, scratch, psi,
+                model_options, model_scalars, distance_decays, angle_decays, phi3_decays, model_weights, network,
+                activations, obstacle_codes, obstacle_rows, surface_points, n_obs, coupling, phi, scratch, psi,
                 link_rows, n_links, link_kinds, link_obstacles, link_normals, link_bounds, link_capsules, link_points,
                 link_of_row, braked):
     dt = cfg[CF_DT]
@@ -145,7 +145,7 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
     n_coupled = min(n_obs, int(cfg[CF_COUPLING_OBSTACLES]))
     if n_coupled > 0:
         coupling_raw(model_options, model_scalars, distance_decays, angle_decays, phi3_decays, model_weights,
-                     obstacle_codes, obstacle_rows, surface_points, n_coupled, y, yd,
+                     network, activations, obstacle_codes, obstacle_rows, surface_points, n_coupled, y, yd,
                      state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3], True, state[ST_TAU],
                      cfg[CF_INFLUENCE_RADIUS], cfg[CF_INFLUENCE_BAND], phi, scratch, coupling)
         flags |= safety_filter(coupling, yd, cfg[CF_COUPLING_MAX], cfg[CF_PROJECT] != 0.0)

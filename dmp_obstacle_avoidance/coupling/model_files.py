@@ -11,8 +11,10 @@ from pathlib import Path
 from typing import NamedTuple, Optional, Tuple
 
 from dmp_obstacle_avoidance.common.paths import config_path
-from dmp_obstacle_avoidance.coupling.model_format import FORMAT, VERSION, ModelFileError  # noqa: F401 (re-export)
+from dmp_obstacle_avoidance.coupling import model_format
+from dmp_obstacle_avoidance.coupling.model_format import ModelFileError
 from dmp_obstacle_avoidance.coupling.models import CouplingModel, ShapeRoutedCoupling
+from dmp_obstacle_avoidance.coupling.neural import NeuralCouplingModel
 from dmp_obstacle_avoidance.coupling.safety import CouplingSafety
 from dmp_obstacle_avoidance.dmp import DMP
 
@@ -21,9 +23,20 @@ def save_model(path, dmp: DMP, model: CouplingModel, metadata: Optional[dict] = 
     return model.save(path, dmp=dmp, metadata=metadata)
 
 
-def load_model_file(path, safety: Optional[CouplingSafety] = None) -> Tuple[DMP, CouplingModel]:
-    """``(dmp, coupling model)``; ``safety`` overrides the filter stored with the model."""
-    model = CouplingModel.load(path, safety)
+FAMILY_CLASSES = {"linear": CouplingModel, "neural": NeuralCouplingModel}
+
+
+def load_model_file(path, safety: Optional[CouplingSafety] = None, family: str = "auto") -> Tuple[DMP, object]:
+    """``(dmp, coupling model)`` of either family; ``safety`` overrides the filter stored with
+    the model. ``family`` ``linear`` or ``neural`` refuses a file of the other one
+    (``ModelFileError``); ``auto`` takes what the file holds."""
+    contents = model_format.read(path)
+    if family not in ("auto",) + tuple(FAMILY_CLASSES):
+        raise ValueError(f"family must be auto, linear or neural, got {family!r}")
+    if family != "auto" and contents.family != family:
+        raise ModelFileError(f"{contents.path}: a {contents.family} model file, and a {family} model was asked for")
+    model = FAMILY_CLASSES[contents.family].from_file_contents(contents, safety)
+    model.dmp = contents.dmp
     return model.dmp, model
 
 
@@ -48,7 +61,7 @@ class LoadedModel(NamedTuple):
 
 
 def load_model(model_file: str, use_default: bool, safety: Optional[CouplingSafety],
-               fallback: Optional[CouplingModel] = None) -> LoadedModel:
+               fallback: Optional[CouplingModel] = None, family: str = "auto") -> LoadedModel:
     """The learnt model a controller is configured with: an explicit
     ``model_file`` (must load), else the default model when ``use_default``,
     else none (``LoadedModel(None, None, "hand-tuned")``: the caller builds the
@@ -61,8 +74,8 @@ def load_model(model_file: str, use_default: bool, safety: Optional[CouplingSafe
         path, what = default_model_path(), "default learnt model"
     else:
         return LoadedModel(None, None, "hand-tuned")
-    dmp, model = load_model_file(path, safety)
-    description = f"{what} {path}"
+    dmp, model = load_model_file(path, safety, family)
+    description = f"{model.family} {what} {path}"
     if fallback is not None:
         routed = route_by_shape(model, fallback, safety)
         if routed is not model:

@@ -1,5 +1,10 @@
 """The model file format: a DMP and a coupling model's arrays in one ``.npz``.
 
+Two families: ``linear`` (``weights``, ``feature_scale`` and the feature
+basis's config in ``basis``; files without a ``family`` entry are linear) and
+``neural`` (the network's arrays as ``network.<name>`` and the
+``NeuralConfig`` in ``basis``).
+
 Plain arrays and numbers only, read with ``allow_pickle=False``; nested
 configs are stored as JSON text. Every problem (missing file, not an npz,
 truncated, missing keys, wrong format or version) raises ``ModelFileError``
@@ -20,6 +25,7 @@ from dmp_obstacle_avoidance.dmp import DMP
 
 FORMAT = "dmp_obstacle_avoidance.model"
 VERSION = 1
+FAMILIES = ("linear", "neural")
 
 
 class ModelFileError(ValueError):
@@ -32,22 +38,35 @@ class ModelContents:
 
     path: Path
     dmp: DMP
-    weights: np.ndarray
-    feature_scale: np.ndarray
-    basis: dict
+    family: str
+    weights: Optional[np.ndarray]        # linear
+    feature_scale: Optional[np.ndarray]  # linear
+    basis: dict                          # the feature basis's or the network's config
     safety: Optional[dict]
     metadata: dict
+    arrays: dict                         # neural: the network's arrays, by name
 
 
-def write(path, dmp: DMP, weights, feature_scale, safety: dict, basis: dict, metadata: dict) -> Path:
+def _write(path, dmp: DMP, family: str, arrays: dict, safety: dict, basis: dict, metadata: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     dmp_data = {f"dmp.{k}": np.asarray(v) for k, v in dmp.to_dict().items()}
-    np.savez(path, format=np.asarray(FORMAT), version=np.asarray(VERSION),
-             weights=np.asarray(weights, float), feature_scale=np.asarray(feature_scale, float),
+    np.savez(path, format=np.asarray(FORMAT), version=np.asarray(VERSION), family=np.asarray(family),
              safety=np.asarray(json.dumps(safety)), basis=np.asarray(json.dumps(basis)),
-             metadata=np.asarray(json.dumps(metadata, default=float)), **dmp_data)
+             metadata=np.asarray(json.dumps(metadata, default=float)), **arrays, **dmp_data)
     return path
+
+
+def write(path, dmp: DMP, weights, feature_scale, safety: dict, basis: dict, metadata: dict) -> Path:
+    """A linear model's file."""
+    return _write(path, dmp, "linear", {"weights": np.asarray(weights, float),
+                                        "feature_scale": np.asarray(feature_scale, float)}, safety, basis, metadata)
+
+
+def write_neural(path, dmp: DMP, network: dict, config: dict, safety: dict, metadata: dict) -> Path:
+    """A neural model's file: ``network`` its arrays by name, ``config`` its ``NeuralConfig``."""
+    arrays = {f"network.{name}": np.asarray(value, float) for name, value in network.items()}
+    return _write(path, dmp, "neural", arrays, safety, config, metadata)
 
 
 def read(path) -> ModelContents:
@@ -64,13 +83,21 @@ def read(path) -> ModelContents:
             raise ModelFileError(f"{path}: not a {FORMAT} file (format {arrays['format']!s})")
         if int(arrays["version"]) != VERSION:
             raise ModelFileError(f"{path}: model file version {int(arrays['version'])}, this code reads {VERSION}")
+        family = str(arrays["family"]) if "family" in arrays else "linear"
+        if family not in FAMILIES:
+            raise ModelFileError(f"{path}: unknown model family {family!r} (this code reads {', '.join(FAMILIES)})")
+        network = {k[len("network."):]: v for k, v in arrays.items() if k.startswith("network.")}
+        if family == "neural" and not network:
+            raise ModelFileError(f"{path}: a neural model file without network arrays")
         return ModelContents(
             path=path,
             dmp=DMP.from_dict({k[4:]: v for k, v in arrays.items() if k.startswith("dmp.")}),
-            weights=arrays["weights"], feature_scale=arrays["feature_scale"],
+            family=family,
+            weights=arrays["weights"] if family == "linear" else None,
+            feature_scale=arrays["feature_scale"] if family == "linear" else None,
             basis=json.loads(str(arrays["basis"])),
             safety=json.loads(str(arrays["safety"])) if "safety" in arrays else None,
-            metadata=json.loads(str(arrays["metadata"])))
+            metadata=json.loads(str(arrays["metadata"])), arrays=network)
     except KeyError as exc:
         raise ModelFileError(f"{path}: model file is missing {exc}") from None
     except ModelFileError:

@@ -44,6 +44,8 @@ class CouplingModel(FilteredCoupling):
     before the weights (the standardisation a fit used); default ones.
     """
 
+    family = "linear"
+
     def __init__(self, basis: FeatureBasis, weights, feature_scale=None,
                  safety: Optional[CouplingSafety] = None, metadata: Optional[dict] = None):
         self.basis = basis
@@ -85,6 +87,8 @@ class CouplingModel(FilteredCoupling):
     def from_file_contents(cls, contents: "model_format.ModelContents",
                            safety: Optional[CouplingSafety] = None) -> "CouplingModel":
         """The model of a file read by ``model_format.read``; ``safety`` overrides the stored filter."""
+        if contents.family != cls.family:
+            raise model_format.ModelFileError(f"{contents.path}: a {contents.family} model file, not a {cls.family} one")
         try:
             basis = FeatureBasis.from_config(contents.basis)
             if safety is None and contents.safety is not None:

@@ -114,6 +114,10 @@ class Obstacle:
     def _corner_directions(self) -> np.ndarray:
         return _DIAGONALS / np.sqrt(3.0)
 
+    def _local_support(self, m: np.ndarray) -> np.ndarray:
+        """``max_q q . m`` over the shape, for local unit directions ``m`` (...,3)."""
+        raise NotImplementedError
+
     @property
     def _core_bounding_radius(self) -> float:
         raise NotImplementedError
@@ -143,6 +147,11 @@ class Obstacle:
         # p on the centre: the ray is undefined, take the local +x axis
         w = np.where(norm > 1e-12, q / np.maximum(norm, 1e-300), np.array([1.0, 0.0, 0.0]))
         return self.to_world(w * self._ray_length(w)[..., None])
+
+    def support(self, n):
+        """The body's half-extent along world unit directions ``n`` (...,3): its support
+        function ``max_q (q - center) . n``, rounding included."""
+        return self._local_support(np.asarray(n, float) @ self.rotation) + self.rounding
 
     def closest_point(self, p):
         """The nearest point of the shape (of its core when ``rounded``: the direction from it
@@ -262,6 +271,9 @@ class Ellipsoid(Obstacle):
     def _ray_length(self, w):
         return 1.0 / np.sqrt(np.sum((w / self.semi_axes) ** 2, axis=-1))
 
+    def _local_support(self, m):
+        return np.sqrt(np.sum((m * self.semi_axes) ** 2, axis=-1))
+
     def _local_closest(self, q):
         """Closest point on the ellipsoid (Eberly 2013, "Distance from a point to
         an ellipse, an ellipsoid, or a hyperellipsoid").
@@ -359,6 +371,9 @@ class Box(Obstacle):
     def _corner_directions(self):
         return _DIAGONALS * self.half
 
+    def _local_support(self, m):
+        return np.sum(np.abs(m) * self.half, axis=-1)
+
     def _ray_length(self, w):
         with np.errstate(divide="ignore"):
             lengths = np.where(np.abs(w) > 1e-15, self.half / np.abs(w), np.inf)
@@ -406,6 +421,9 @@ class Cylinder(Obstacle):
         top = np.column_stack([rim, np.full(4, self.height / 2)])
         bottom = np.column_stack([rim * c + rim[[1, 2, 3, 0]] * c, np.full(4, -self.height / 2)])
         return np.vstack([top, bottom])
+
+    def _local_support(self, m):
+        return self.radius * np.hypot(m[..., 0], m[..., 1]) + (self.height / 2.0) * np.abs(m[..., 2])
 
     def _ray_length(self, w):
         radial = np.hypot(w[..., 0], w[..., 1])
