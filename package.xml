@@ -29,6 +29,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-sklearn</exec_depend>
   <!-- pinocchio, coal and pybullet: rosdep keys ros-jazzy-pinocchio / ros-jazzy-coal / python3-pybullet-pip -->
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>coal</exec_depend>

@@ -259,6 +259,7 @@ def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, meth
     basis = basis or FeatureBasis.default()
     safety = safety or CouplingSafety(max_norm=200.0, project_orthogonal=True)
     say = progress or (lambda message: None)
+    demo_set.require_avoidance()
     dmp = baseline_dmp(demo_set)
     data = training_data(dmp, basis, demo_set.with_obstacles(), structure)
     fit_options["structure"] = structure

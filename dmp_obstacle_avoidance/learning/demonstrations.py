@@ -26,7 +26,7 @@ from typing import List, Optional
 
 import numpy as np
 
-from dmp_obstacle_avoidance.geometry.shapes import Obstacle, obstacle_from_dict
+from dmp_obstacle_avoidance.geometry.shapes import Obstacle, min_signed_distance, obstacle_from_dict
 
 MIN_SAMPLES = 20
 
@@ -65,6 +65,19 @@ class DemoSet:
 
     def with_obstacles(self) -> List[Trial]:
         return [tr for tr in self.trials if tr.kind == "obstacle"]
+
+    def colliding(self) -> List[Trial]:
+        """The obstacle trials whose recorded hand passes through one of their obstacles."""
+        return [tr for tr in self.with_obstacles() if float(min_signed_distance(tr.obstacles, tr.y).min()) <= 0.0]
+
+    def require_avoidance(self) -> None:
+        """Refuse (``DemonstrationError``) a set whose obstacle trials all pass through their
+        obstacles: such demonstrations hold no avoidance to learn."""
+        trials, hits = self.with_obstacles(), self.colliding()
+        if trials and len(hits) == len(trials):
+            where = self.root if self.root is not None else "the demonstration set"
+            raise DemonstrationError(f"{where}: every obstacle trial ({len(trials)}) passes through its obstacle "
+                                     f"(first: {hits[0].file}); there is no avoidance to learn from")
 
     def select_shapes(self, shapes) -> "DemoSet":
         """The baseline trials and the obstacle trials whose (first) obstacle has one

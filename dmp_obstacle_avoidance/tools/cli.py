@@ -168,8 +168,10 @@ def cmd_generate_demos(args) -> int:
 def cmd_learn(args) -> int:
     import time
     from dmp_obstacle_avoidance.learning.coupling_fit import learn_coupling
+    from dmp_obstacle_avoidance.learning.neural_fit import learn_neural_coupling
     from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
     from dmp_obstacle_avoidance.coupling.features import FeatureBasis
+    from dmp_obstacle_avoidance.coupling.neural import NeuralConfig
     from dmp_obstacle_avoidance.coupling.model_files import save_model
     values = _parameter_values(args.params)  # before learning: a bad file is refused at once
     demo_set = load_demo_set(args.demos).select_shapes(args.shapes)
@@ -177,16 +179,25 @@ def cmd_learn(args) -> int:
     if args.held_out_every > 0:  # the trials `dmp-oa evaluate` scores are kept out of training
         demo_set, held = demo_set.split(args.held_out_every)
         print(f"Holding out {len(held.trials)} obstacle trials (every {args.held_out_every}th) for evaluation")
-    basis = FeatureBasis.from_config(args.basis) if args.basis else FeatureBasis.default()
     start = time.perf_counter()
-    print(f"Learning ({args.method}, {args.structure}, {args.corrective} corrective iterations) "
-          f"from {args.demos}:")
-    dmp, model, reports, _ = learn_coupling(demo_set, basis, method=args.method, structure=args.structure,
-                                            corrective_iterations=args.corrective, prior=args.prior,
-                                            progress=_progress)
-    print(f"{'axis':<5} {'w_min':>10} {'w_max':>10} {'MSE':>9} {'active':>7}")
-    for axis, r in zip("xyz", reports):
-        print(f"{axis:<5} {r.w_min:>10.3g} {r.w_max:>10.3g} {r.mse:>9.3g} {r.active:>7d}")
+    if args.model == "neural":
+        if args.basis:
+            raise CliError("--basis is the linear model's feature basis; the neural model has none")
+        print(f"Learning (neural, hidden layers {args.hidden}, {args.corrective} corrective iterations) "
+              f"from {args.demos}:")
+        dmp, model, report = learn_neural_coupling(demo_set, NeuralConfig(hidden=args.hidden),
+                                                   corrective_iterations=args.corrective, progress=_progress)
+        print(f"weighted curvature MSE {report['training_mse']:.3g} 1/m^2 on {report['samples']} samples")
+    else:
+        basis = FeatureBasis.from_config(args.basis) if args.basis else FeatureBasis.default()
+        print(f"Learning ({args.method}, {args.structure}, {args.corrective} corrective iterations) "
+              f"from {args.demos}:")
+        dmp, model, reports, _ = learn_coupling(demo_set, basis, method=args.method, structure=args.structure,
+                                                corrective_iterations=args.corrective, prior=args.prior,
+                                                progress=_progress)
+        print(f"{'axis':<5} {'w_min':>10} {'w_max':>10} {'MSE':>9} {'active':>7}")
+        for axis, r in zip("xyz", reports):
+            print(f"{axis:<5} {r.w_min:>10.3g} {r.w_max:>10.3g} {r.mse:>9.3g} {r.active:>7d}")
     out = Path(args.out)
     candidate = out.with_name(out.name + ".candidate.npz")
     save_model(candidate, dmp, model, {"demos": str(args.demos), "shapes": args.shapes or "all",
@@ -211,11 +222,16 @@ def _check_held_out(model_path: Path, name: str, trials, values: dict, allow_col
     if not trials:
         print("No held-out trials: the model is not checked by unrolling (--held-out-every 0)")
         return True
+    from dataclasses import replace
     choice, config = _controller_from(values, model_path)
+    alone = summarise(unroll_trials(trials, choice.coupling, choice.dmp, replace(config, barrier=False)))
+    print(f"Held-out trials, the learnt term alone (barrier off): {alone['collisions']} of {alone['trials']} "
+          f"collide, minimum clearance {1000 * alone['min_clearance']:.1f} mm; NMSE per axis median "
+          f"{_rounded(alone['nmse_median'])}")
     runs = unroll_trials(trials, choice.coupling, choice.dmp, with_barrier(config), progress=_progress)
     figures = summarise(runs)
-    print(f"Held-out trials through the controller (barrier on): {figures['collisions']} of {len(runs)} collide, "
-          f"{figures['goal_misses']} miss the goal by 1 cm or more; NMSE per axis median "
+    print(f"Held-out trials through the controller (barrier on, the executed path): {figures['collisions']} of "
+          f"{len(runs)} collide, {figures['goal_misses']} miss the goal by 1 cm or more; NMSE per axis median "
           f"{_rounded(figures['nmse_median'])}, worst {_rounded(figures['nmse_max'])}")
     colliding = [r for r in runs if r.collides]
     for run in colliding:
@@ -453,6 +469,10 @@ def build_parser() -> argparse.ArgumentParser:
     learn = sub.add_parser("learn", help="learn a coupling model from a demonstration set")
     learn.add_argument("demos")
     learn.add_argument("--out", required=True)
+    learn.add_argument("--model", choices=["linear", "neural"], default="linear",
+                       help="linear: the thesis' feature basis (ch. 5); neural: a network on obstacle features in a "
+                            "local frame (Rai et al. 2017), trained with scikit-learn")
+    learn.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="neural: hidden layer sizes")
     learn.add_argument("--method", choices=["ridge", "ard", "ard_em", "bounded"], default="ridge",
                        help="ard: sequential evidence maximisation (Tipping & Faul 2003); ard_em: the EM "
                             "updates of eq. 5.12 (scikit-learn's); bounded: ARD selection + ridge refit")
