@@ -8,6 +8,7 @@ dmp_controller:
     backend: compiled                       # compiled | numpy, restart-only
     model_file: ""                          # restart-only
     use_learnt_model: true                  # restart-only
+    model_family: auto                      # auto | linear | neural, restart-only
     untrained_shapes: hand_tuned            # hand_tuned | model, restart-only
     movement_duration: 2.0                  # s, [0.1, 3600], live
     default_goal: [0.5, 0.3, 0.5]           # m, [-2, 2], live

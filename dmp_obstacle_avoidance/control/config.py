@@ -29,6 +29,8 @@ CONTROLLER = parameter_table(
       choices=("compiled", "numpy"), group="controller"),
     P("model_file", "", "learnt coupling model (.npz); empty = the default model (use_learnt_model)", group="coupling"),
     P("use_learnt_model", True, "model_file empty: the default learnt model; false: hand-tuned only", group="coupling"),
+    P("model_family", "auto", "the learnt model's family: auto (what the file holds) | linear | neural; a file of "
+      "the other family is refused", choices=("auto", "linear", "neural"), group="coupling"),
     P("untrained_shapes", "hand_tuned", "obstacles of shapes the model was not trained on: hand_tuned | model",
       choices=("hand_tuned", "model"), group="coupling"),
     P("movement_duration", 2.0, "tau of a new movement", "s", (0.1, 3600.0), live=True, group="controller"),

@@ -92,10 +92,10 @@ class DmpControllerNode(Node):
         v = self.values
         self.executor_kind = v["executor"]
         self.frame_id = v["frame_id"]
-        choice = build_coupling(CouplingParameters.from_mapping(v))
+        choice = build_coupling(CouplingParameters.from_mapping(v), fall_back=True)
         for warning in choice.warnings:
             self.get_logger().warning(warning)
-        source = choice.description
+        source = self.coupling_description = choice.description
         try:
             self.controller = ReactiveController(dmp=choice.dmp, coupling=choice.coupling,
                                                  config=controller_config(v))
@@ -336,7 +336,8 @@ class DmpControllerNode(Node):
         status.level = DiagnosticStatus.WARN if c.reason.is_warning else DiagnosticStatus.OK
         status.message = f"{c.mode}: {c.reason}"
         values = {
-            "mode": c.mode, "reason": c.reason, "stale_ee_state": str(stale).lower(),
+            "mode": c.mode, "reason": c.reason, "coupling_source": self.coupling_description,
+            "stale_ee_state": str(stale).lower(),
             "at_rest": str(c.at_rest).lower(), "movement": str(c.movement_index), "pauses": str(c.pauses),
             "phase": f"{sp.phase:.4f}" if sp is not None else "nan",
             "active_obstacles": str(len(c.registry.obstacles())),
