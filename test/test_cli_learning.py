@@ -29,7 +29,7 @@ def test_learning_workflow(tmp_path, demos):
     assert r.returncode == 0, r.stderr
     assert "corrective iteration 3/3" in r.stdout and "shared" in r.stdout and "Holding out 2 obstacle trials" in r.stdout
     # the model is written only after its held-out trials went through the controller without a collision
-    assert "Held-out trials through the controller (barrier on): 0 of 2 collide" in r.stdout
+    assert "Held-out trials through the controller (barrier on, the executed path): 0 of 2 collide" in r.stdout
     assert model.is_file() and not list(tmp_path.glob("*.candidate.npz"))
     r = dmp_oa("evaluate", model, demos, "--out", report)
     assert r.returncode == 0, r.stderr
@@ -114,3 +114,27 @@ def test_learn_refuses_a_model_whose_held_out_trials_collide_through_the_control
     bad.write_text("dmp_controller:\n  ros__parameters:\n    max_acceleration: -1.0\n")
     assert cli_main(["learn", str(demos), "--out", str(tmp_path / "other.npz"), "--params", str(bad)]) == 2
     assert "max_acceleration" in capsys.readouterr().err
+
+
+def test_learning_the_neural_term_and_evaluating_it(tmp_path, demos):
+    """``learn --model neural`` writes a neural model file after the held-out check, which
+    prints the learnt term alone beside the executed path; ``evaluate`` reports on it; the
+    linear model's options are refused with the neural one and the other way round."""
+    model, report = tmp_path / "neural.npz", tmp_path / "report"
+    r = dmp_oa("learn", demos, "--out", model, "--model", "neural", "--hidden", 16, 16, "--corrective", 1)
+    assert r.returncode == 0, r.stderr
+    assert "Learning (neural, hidden layers [16, 16], 1 corrective iterations through the dmp)" in r.stdout
+    assert "corrective iteration 1/1" in r.stdout
+    assert "Held-out trials, the learnt term alone (barrier off):" in r.stdout
+    assert "Held-out trials through the controller (barrier on, the executed path): 0 of 2 collide" in r.stdout
+    from dmp_obstacle_avoidance.coupling.model_files import load_model_file
+    from dmp_obstacle_avoidance.coupling.neural import NeuralCouplingModel
+    _, learnt = load_model_file(model)
+    assert isinstance(learnt, NeuralCouplingModel) and learnt.network.hidden == [16, 16]
+    r = dmp_oa("evaluate", model, demos, "--out", report)
+    assert r.returncode == 0, r.stderr
+    assert "Linear fits on the default's feature basis" in (report / "report.md").read_text()
+    r = dmp_oa("learn", demos, "--out", model, "--model", "neural", "--basis", "b.yaml")
+    assert r.returncode == 2 and "the neural model has none" in r.stderr
+    r = dmp_oa("learn", demos, "--out", model, "--corrective-through", "controller")
+    assert r.returncode == 2 and "neural model's" in r.stderr

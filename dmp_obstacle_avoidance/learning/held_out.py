@@ -74,6 +74,18 @@ def unroll_trials(trials: Sequence[Trial], coupling, dmp, config: Optional[Contr
     return out
 
 
+def executed_states(config: Optional[ControllerConfig] = None, every: int = 4):
+    """For ``learn_neural_coupling(executed=...)``: a training trial run the way the model will
+    run, through ``ReactiveController.tick`` with ``config`` (default: the shipped one, barrier and
+    arm points on); ``(t, Y, YD)`` of every ``every``-th setpoint, ``None`` if it went non-finite."""
+    def run(dmp, model, tt):
+        result = rollout_scene(trial_scene(tt.trial, tt.y), model, dmp, config)
+        if not np.all(np.isfinite(result.y)):
+            return None
+        return result.t[::every], result.y[::every], result.yd[::every]
+    return run
+
+
 def with_barrier(config: Optional[ControllerConfig]) -> ControllerConfig:
     """``config`` (default: the shipped one) with the collision barrier on."""
     return replace(config or ControllerConfig(), barrier=True)

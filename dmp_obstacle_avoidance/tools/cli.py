@@ -180,13 +180,23 @@ def cmd_learn(args) -> int:
         demo_set, held = demo_set.split(args.held_out_every)
         print(f"Holding out {len(held.trials)} obstacle trials (every {args.held_out_every}th) for evaluation")
     start = time.perf_counter()
+    # the term is learnt on the obstacles as this controller shows them to it: grown by its inflation
+    inflation = float(values["obstacle_inflation"])
+    print(f"Obstacles grown by the controller's obstacle_inflation, {inflation:g} m, as its coupling term sees them")
+    if args.model == "linear" and args.corrective_through != "dmp":
+        raise CliError("--corrective-through controller is the neural model's (--model neural)")
     if args.model == "neural":
         if args.basis:
             raise CliError("--basis is the linear model's feature basis; the neural model has none")
-        print(f"Learning (neural, hidden layers {args.hidden}, {args.corrective} corrective iterations) "
-              f"from {args.demos}:")
+        print(f"Learning (neural, hidden layers {args.hidden}, {args.corrective} corrective iterations "
+              f"through the {args.corrective_through}) from {args.demos}:")
+        executed = None
+        if args.corrective_through == "controller":
+            from dmp_obstacle_avoidance.learning.held_out import executed_states
+            executed = executed_states(_controller_from(values)[1])
         dmp, model, report = learn_neural_coupling(demo_set, NeuralConfig(hidden=args.hidden),
-                                                   corrective_iterations=args.corrective, progress=_progress)
+                                                   corrective_iterations=args.corrective, progress=_progress,
+                                                   executed=executed, obstacle_inflation=inflation)
         print(f"weighted curvature MSE {report['training_mse']:.3g} 1/m^2 on {report['samples']} samples")
     else:
         basis = FeatureBasis.from_config(args.basis) if args.basis else FeatureBasis.default()
@@ -194,7 +204,7 @@ def cmd_learn(args) -> int:
               f"from {args.demos}:")
         dmp, model, reports, _ = learn_coupling(demo_set, basis, method=args.method, structure=args.structure,
                                                 corrective_iterations=args.corrective, prior=args.prior,
-                                                progress=_progress)
+                                                progress=_progress, obstacle_inflation=inflation)
         print(f"{'axis':<5} {'w_min':>10} {'w_max':>10} {'MSE':>9} {'active':>7}")
         for axis, r in zip("xyz", reports):
             print(f"{axis:<5} {r.w_min:>10.3g} {r.w_max:>10.3g} {r.mse:>9.3g} {r.active:>7d}")
@@ -473,6 +483,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="linear: the thesis' feature basis (ch. 5); neural: a network on obstacle features in a "
                             "local frame (Rai et al. 2017), trained with scikit-learn")
     learn.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="neural: hidden layer sizes")
+    learn.add_argument("--corrective-through", choices=["dmp", "controller"], default="dmp",
+                       help="neural: unroll the corrective iterations through the DMP alone, or through the "
+                            "controller of --params as it executes (barrier, arm points, limits; slower)")
     learn.add_argument("--method", choices=["ridge", "ard", "ard_em", "bounded"], default="ridge",
                        help="ard: sequential evidence maximisation (Tipping & Faul 2003); ard_em: the EM "
                             "updates of eq. 5.12 (scikit-learn's); bounded: ARD selection + ridge refit")

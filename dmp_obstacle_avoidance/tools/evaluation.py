@@ -18,6 +18,8 @@ import numpy as np
 
 from dmp_obstacle_avoidance.learning.coupling_fit import (NormalEquations, baseline_dmp, coupling_targets, evaluate_trial, fit_weights,
                                 training_data)
+from dmp_obstacle_avoidance.compiled.coupling_term import CompiledCouplingTerm
+from dmp_obstacle_avoidance.coupling.features import FeatureBasis
 from dmp_obstacle_avoidance.coupling.unroll import unroll
 from dmp_obstacle_avoidance.learning.demonstrations import DemonstrationError, DemoSet, load_demo_set
 from dmp_obstacle_avoidance.coupling.model_files import load_model_file
@@ -98,8 +100,10 @@ def write_report(model_path, demos, out, shapes=None, progress=None, held_out_ev
              f"Demonstrations: `{demos}` ({len(demo_set.trials)} trials; every {held_out_every}th obstacle trial "
              f"held out: {len(held.trials)})  ", f"Model metadata: {model.describe()}", ""]
 
-    rows = table_7_1(train, model.basis, progress, held_out=held)
+    basis = getattr(model, "basis", None) or FeatureBasis.default()  # a neural model has no basis: the default's
+    rows = table_7_1(train, basis, progress, held_out=held)
     lines += ["## Table 7.1 analogue (fits on the demonstrated states)", "",
+              f"Linear fits on the {'model' if hasattr(model, 'basis') else 'default'}'s feature basis.", "",
               "ARD: sequential evidence maximisation (Tipping & Faul 2003), converged when, after a noise "
               "update, no action raises the log evidence by 1e-3 nats per sample; bounded: ridge on "
               "ARD's selection.", "",
@@ -110,7 +114,8 @@ def write_report(model_path, demos, out, shapes=None, progress=None, held_out_ev
 
     if progress:
         progress(f"unrolling {len(held.trials)} held-out trials")
-    results = [(trial, evaluate_trial(dmp, model, trial)) for trial in held.trials]
+    term = CompiledCouplingTerm(model)  # the kernel's arithmetic: a neural model's numpy step costs 1 ms
+    results = [(trial, evaluate_trial(dmp, term, trial)) for trial in held.trials]
     lines += ["", "## Held-out trials, unrolled", "",
               "| trial | shape | NMSE x | NMSE y | NMSE z | min clearance [mm] | goal error [mm] | diverged |",
               "|---|---|---|---|---|---|---|---|"]
@@ -168,7 +173,7 @@ def write_report(model_path, demos, out, shapes=None, progress=None, held_out_ev
     from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
     for factor in (0.6, 0.8, 1.0, 1.3, 1.6):
         tau = factor * trial.duration
-        traj = unroll(dmp, model, start, goal, tau, obstacles, dt=0.002)
+        traj = unroll(dmp, term, start, goal, tau, obstacles, dt=0.002)
         ax.plot(*traj.y.T, lw=1.2, label=f"tau {tau:.2f} s")
         lines.append(f"| {tau:.2f} | {1000 * min_signed_distance(obstacles, traj.y).min():.1f} | "
                      f"{1000 * np.linalg.norm(traj.y[-1] - goal):.2f} |")
