@@ -67,7 +67,12 @@ def default_model_rebuild():
         path = build_default_model(Path(tmp) / "model.npz", Path(tmp) / "demos")
         seconds = time.perf_counter() - start
         _, rebuilt = load_model_file(path)
-    emit("default_model_rebuild", seconds=round(seconds, 1), numpy=np.__version__,
+    if hasattr(shipped, "network"):  # the neural default: its network's arrays
+        ours, theirs = (np.concatenate([a.reshape(-1) for a in m.network.arrays().values()]) for m in (rebuilt, shipped))
+        emit("default_model_rebuild", seconds=round(seconds, 1), numpy=np.__version__, family="neural",
+             weight_difference_relative=float(np.linalg.norm(ours - theirs) / np.linalg.norm(theirs)))
+        return
+    emit("default_model_rebuild", seconds=round(seconds, 1), numpy=np.__version__, family="linear",
          weight_difference_relative=float(np.linalg.norm(rebuilt.weights - shipped.weights)
                                           / np.linalg.norm(shipped.weights)),
          feature_scale_difference_relative=float(np.abs(rebuilt.feature_scale / shipped.feature_scale - 1).max()))

@@ -9,6 +9,7 @@ from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, 
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
 from dmp_obstacle_avoidance.coupling import CouplingModel, ShapeRoutedCoupling
 from dmp_obstacle_avoidance.coupling.model_files import ModelFileError, default_model_path
+from dmp_obstacle_avoidance.coupling.neural import NeuralCouplingModel
 from dmp_obstacle_avoidance.geometry.shapes import Cylinder, Sphere
 from dmp_obstacle_avoidance.common.parameters import defaults as parameter_defaults
 from dmp_obstacle_avoidance.ros.parameter_tables import CONTROLLER
@@ -46,7 +47,7 @@ def test_hand_tuned_only_and_an_untrained_shape_policy():
     assert choice.dmp is None and isinstance(choice.coupling, CouplingModel)
     assert choice.coupling.metadata["gamma"] == [100.0, 200.0, 3.0] and choice.description.startswith("hand-tuned")
     learnt_everywhere = build_coupling(CouplingParameters(untrained_shapes="model"))
-    assert isinstance(learnt_everywhere.coupling, CouplingModel)  # no routing: the model for every shape
+    assert isinstance(learnt_everywhere.coupling, NeuralCouplingModel)  # no routing: the model for every shape
 
 
 def test_an_explicit_file_must_load(tmp_path):

@@ -11,6 +11,7 @@ import pytest
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety, ShapeRoutedCoupling
+from dmp_obstacle_avoidance.coupling.neural import NeuralCouplingModel
 from dmp_obstacle_avoidance.learning.default_model import DEMO_OPTIONS, HELD_OUT_EVERY, LEARN_OPTIONS
 from dmp_obstacle_avoidance.learning.held_out import summarise, unroll_trials
 from dmp_obstacle_avoidance.learning.workspace_demos import generate_workspace_trials
@@ -34,13 +35,14 @@ def sphere_and_box_model(shipped):
 
 def test_shipped_model_says_what_it_was_learnt_from(shipped):
     _, model = shipped
+    assert isinstance(model, NeuralCouplingModel) and LEARN_OPTIONS["model"] == "neural"
     assert model.metadata["trained_shapes"] == sorted(DEMO_OPTIONS["shapes"]) == ["box", "cylinder", "ellipsoid", "sphere"]
-    assert model.metadata["method"] == LEARN_OPTIONS["method"] == "ridge"
-    assert model.metadata["structure"] == "shared" and model.metadata["corrective_iterations"] == 3
-    assert model.metadata["n_trials"] == 192 and model.basis.n_regressors == 615
-    # shared: one gamma per vector feature, the same on every axis (eq. 5.1b's form)
-    raw = model.weights / model.feature_scale
-    assert np.allclose(raw[0, 0::3], raw[1, 1::3]) and np.allclose(raw[0, 0::3], raw[2, 2::3])
+    assert model.metadata["method"] == "mlp" and model.network.hidden == LEARN_OPTIONS["hidden"] == [64, 64]
+    assert model.metadata["corrective_iterations"] == LEARN_OPTIONS["corrective_iterations"] == 3
+    assert model.metadata["n_trials"] == 192
+    # learnt on the obstacles as the shipped controller shows them to its coupling term
+    assert model.metadata["obstacle_inflation"] == LEARN_OPTIONS["obstacle_inflation"] == \
+        ControllerConfig().obstacle_inflation
 
 
 def test_shipped_model_on_its_held_out_trials_through_the_controller(shipped):

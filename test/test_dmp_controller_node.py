@@ -530,17 +530,17 @@ def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_pa
 
 
 def test_a_refused_model_file_falls_back_to_hand_tuned_and_says_so(client, tmp_path):
-    """A linear model file where model_family asks for a neural one, and a model file with its
-    weights removed: each node starts with the hand-tuned term, logs why, says so in status
-    (coupling_source) and still follows a goal with finite setpoints."""
+    """The shipped (neural) model file where model_family asks for a linear one, and a model file
+    with a layer's weights removed: each node starts with the hand-tuned term, logs why, says so
+    in status (coupling_source) and still follows a goal with finite setpoints."""
     from dmp_obstacle_avoidance.coupling.model_files import default_model_path
     with np.load(default_model_path(), allow_pickle=False) as data:
-        arrays = {k: data[k] for k in data.files if k != "weights"}
+        arrays = {k: data[k] for k in data.files if k != "network.layer1.weights"}
     stripped = tmp_path / "no_weights.npz"
     np.savez(stripped, **arrays)
-    cases = [(["-p", f"model_file:={default_model_path()}", "-p", "model_family:=neural"],
-              "a linear model file, and a neural model was asked for"),
-             (["-p", f"model_file:={stripped}"], "missing 'weights'")]
+    cases = [(["-p", f"model_file:={default_model_path()}", "-p", "model_family:=linear"],
+              "a neural model file, and a linear model was asked for"),
+             (["-p", f"model_file:={stripped}"], "layer1.weights")]
     for i, (extra, reason) in enumerate(cases):
         args = ["dmp_controller", "--ros-args", "--params-file", CONFIG, "-p", "rate_hz:=250.0", *extra]
         log = tmp_path / f"c{i}.log"

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
+from dmp_obstacle_avoidance.coupling import CouplingModel
 from dmp_obstacle_avoidance.coupling.model_files import ModelFileError, default_model_path, load_model_file
 from dmp_obstacle_avoidance.coupling.neural import (N_INPUTS, N_OUTPUTS, Network, NeuralConfig, NeuralCouplingModel,
                                                     obstacle_inputs)
@@ -79,8 +80,9 @@ def test_model_file_round_trip_and_family_refusals(tmp_path):
     np.testing.assert_array_equal(loaded.raw(y, yd, [ob], [0.7, 0, 0.5], 1.5), model.raw(y, yd, [ob], [0.7, 0, 0.5], 1.5))
     with pytest.raises(ModelFileError, match="a neural model file, and a linear model was asked for"):
         load_model_file(path, family="linear")
+    linear = CouplingModel.hand_tuned().save(tmp_path / "linear.npz", dmp=dmp)
     with pytest.raises(ModelFileError, match="a linear model file, and a neural model was asked for"):
-        load_model_file(default_model_path(), family="neural")
+        load_model_file(linear, family="neural")
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files if k != "network.layer1.biases"}
     np.savez(tmp_path / "broken.npz", **arrays)
@@ -89,12 +91,13 @@ def test_model_file_round_trip_and_family_refusals(tmp_path):
 
 
 def test_a_running_controller_falls_back_to_hand_tuned_when_the_model_is_refused(tmp_path):
-    wrong = CouplingParameters(model_file=str(default_model_path()), model_family="neural")
+    assert isinstance(load_model_file(default_model_path())[1], NeuralCouplingModel)  # the shipped default
+    wrong = CouplingParameters(model_file=str(default_model_path()), model_family="linear")
     with pytest.raises(ModelFileError):
         build_coupling(wrong)
     choice = build_coupling(wrong, fall_back=True)
     assert choice.dmp is None and choice.coupling.metadata["method"] == "hand_tuned"
-    assert "model refused" in choice.description and any("neural model was asked for" in w for w in choice.warnings)
+    assert "model refused" in choice.description and any("linear model was asked for" in w for w in choice.warnings)
     with pytest.raises(ModelFileError, match="no such model file"):  # a wrong path is a configuration error
         build_coupling(CouplingParameters(model_file=str(tmp_path / "missing.npz")), fall_back=True)
 

@@ -250,8 +250,12 @@ def corrective_samples(dmp: DMP, model: CouplingModel, tt: TrialTargets, gain: f
 def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, method: str = "ridge",
                    safety: Optional[CouplingSafety] = None, corrective_iterations: int = 2,
                    corrective_gain: float = 100.0, progress: Optional[Callable[[str], None]] = None,
-                   structure: str = "per_axis", prior: str = "none", **fit_options):
+                   structure: str = "per_axis", prior: str = "none", obstacle_inflation: float = 0.0,
+                   **fit_options):
     """Baseline DMP + coupling model from a demonstration set.
+
+    ``obstacle_inflation``: learn on the obstacles grown by it, as a controller with that
+    ``obstacle_inflation`` shows them to its coupling term (``DemoSet.grown``).
 
     ``safety`` defaults to the clamp plus the orthogonal projection: unrolled
     without it, learnt weights (which mix feature components across axes)
@@ -261,6 +265,7 @@ def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, meth
     say = progress or (lambda message: None)
     demo_set.require_avoidance()
     dmp = baseline_dmp(demo_set)
+    demo_set = demo_set.grown(obstacle_inflation)
     data = training_data(dmp, basis, demo_set.with_obstacles(), structure)
     fit_options["structure"] = structure
     if prior == "hand_tuned" and method == "ridge":
@@ -287,7 +292,7 @@ def learn_coupling(demo_set: DemoSet, basis: Optional[FeatureBasis] = None, meth
             added += len(C)
         say(f"corrective iteration {iteration + 1}/{corrective_iterations}: {added} unrolled states added")
         weights, reports = fit_weights(equations, method, progress=progress, **fit_options)
-    metadata = {"method": method, "structure": structure, "prior": prior if "prior" in fit_options else "none", "n_samples": int(equations.n), "n_trials": len(data.targets),
+    metadata = {"method": method, "structure": structure, "obstacle_inflation": float(obstacle_inflation), "prior": prior if "prior" in fit_options else "none", "n_samples": int(equations.n), "n_trials": len(data.targets),
                 "corrective_iterations": int(corrective_iterations),
                 "trained_shapes": sorted({o.kind for tt in data.targets for o in tt.trial.obstacles}),
                 "training_mse": [r.mse for r in reports], "active": [r.active for r in reports],

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import List, Optional
 
@@ -86,6 +86,14 @@ class DemoSet:
             return self
         kept = [tr for tr in self.with_obstacles() if tr.obstacles[0].kind in shapes]
         return DemoSet(self.baseline() + kept, self.root)
+
+    def grown(self, margin: float) -> "DemoSet":
+        """The set with every obstacle grown by ``margin`` (``Obstacle.inflated``): the obstacles
+        as a controller with ``obstacle_inflation = margin`` shows them to its coupling term."""
+        if margin == 0.0:
+            return self
+        trials = [replace(tr, obstacles=[ob.inflated(margin) for ob in tr.obstacles]) for tr in self.trials]
+        return DemoSet(trials, self.root)
 
     def split(self, held_out_every: int = 5):
         """(train, held-out): every n-th obstacle trial held out; baselines all train."""

@@ -21,6 +21,7 @@ and does not say which obstacle asked for what.
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 from typing import Callable, List, Optional
 
 import numpy as np
@@ -103,24 +104,29 @@ class NetworkFit:
 def learn_neural_coupling(demo_set: DemoSet, config: Optional[NeuralConfig] = None,
                           safety: Optional[CouplingSafety] = None, corrective_iterations: int = 3,
                           corrective_gain: float = 100.0, progress: Optional[Callable[[str], None]] = None,
-                          seed: int = 0, epochs: int = 30, later_epochs: int = 10, executed=None):
+                          seed: int = 0, epochs: int = 30, later_epochs: int = 10, executed=None,
+                          obstacle_inflation: float = 0.0):
     """Baseline DMP + neural coupling model from a demonstration set: ``(dmp, model, report)``.
 
-    ``executed``: a callable ``(dmp, model, trial_targets) -> (Y, YD) or None``
+    ``executed``: a callable ``(dmp, model, trial_targets) -> (t, Y, YD) or None``
     that unrolls a model the way it will run (``held_out.executed_states``);
-    ``None`` unrolls it through the DMP alone."""
+    ``None`` unrolls it through the DMP alone. ``obstacle_inflation``: learn on the obstacles
+    grown by it, as the controller shows them to its coupling term (``DemoSet.grown``); the
+    executed unroll gets the trial's own obstacles, which that controller grows itself."""
     config = (config or NeuralConfig()).validate()
     safety = safety or CouplingSafety(max_norm=200.0, project_orthogonal=True)
     say = progress or (lambda message: None)
     demo_set.require_avoidance()
     dmp = baseline_dmp(demo_set)
     trials = demo_set.with_obstacles()
+    seen = dict(zip(map(id, trials), demo_set.grown(obstacle_inflation).with_obstacles()))
     single = [tr for tr in trials if len(tr.obstacles) == 1]
     if not single:
         raise DemonstrationError("no obstacle trials with one obstacle to learn the neural term from")
     if len(single) < len(trials):
         say(f"{len(trials) - len(single)} trials with several obstacles left out (the neural term learns one at a time)")
-    targets = [coupling_targets(dmp, tr) for tr in single]
+    targets = [coupling_targets(dmp, seen[id(tr)]) for tr in single]
+    own = {id(tt): tr for tt, tr in zip(targets, single)}
     samples = Samples()
     n = sum(samples.add(config, tt.y, tt.yd, tt.target, tt) for tt in targets)
     say(f"{len(targets)} obstacle trials, {n} samples, {N_INPUTS} inputs, hidden layers {config.hidden}")
@@ -134,7 +140,7 @@ def learn_neural_coupling(demo_set: DemoSet, config: Optional[NeuralConfig] = No
         added = 0
         for tt in targets:
             if executed is not None:
-                states = executed(dmp, model, tt)
+                states = executed(dmp, model, replace(tt, trial=own[id(tt)]))
                 if states is None:
                     continue
                 Y, YD, C = _labelled(tt, *states, corrective_gain)
@@ -150,7 +156,7 @@ def learn_neural_coupling(demo_set: DemoSet, config: Optional[NeuralConfig] = No
     metadata = {"family": "neural", "method": "mlp", "n_trials": len(targets), "corrective_iterations":
                 int(corrective_iterations), "executed_corrections": executed is not None,
                 "trained_shapes": sorted({tr.obstacles[0].kind for tr in single}),
-                "training_mse": mse, "demo_fit_mse": demo_mse, "seed": int(seed), "epochs": int(epochs),
+                "training_mse": mse, "demo_fit_mse": demo_mse, "obstacle_inflation": float(obstacle_inflation), "seed": int(seed), "epochs": int(epochs),
                 "version": 1}
     model = NeuralCouplingModel(config, fit.network(), safety, metadata)
     model.dmp = dmp
