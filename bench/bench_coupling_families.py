@@ -1,0 +1,97 @@
+"""The coupling term's families on held-out demonstrations (JSON lines).
+
+For a demonstration set (default: the default workspace set, every 5th obstacle trial
+held out; ``--demos fig7_3``: ``dmp-oa generate-demos --layout fig7_3 --mixed-modes --subjects 1``,
+a second demonstrator), learn the linear model (``default_model.LINEAR_OPTIONS``) and the
+neural one (the default model's ``LEARN_OPTIONS``), each on the obstacles grown by the
+controller's inflation and on the true ones, then unroll every held-out trial, and
+every 4th training trial, through ``ReactiveController.tick`` (``learning.held_out``):
+
+* the learnt term alone (barrier off): trials touched that the demonstration kept clear,
+  the share whose minimum clearance is at least half the demonstrated one, NMSE;
+* through the shipped controller (barrier and arm points on): NMSE of the executed path;
+* beside them, the hand-tuned eq. 5.1b term and the barrier with no coupling.
+
+    .venv/bin/python bench/bench_coupling_families.py [--demos workspace|fig7_3]
+"""
+import argparse
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from _common import emit
+
+from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters
+from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.coupling import CouplingModel
+from dmp_obstacle_avoidance.dmp import derivatives
+from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
+from dmp_obstacle_avoidance.learning.default_model import (DEMO_OPTIONS, LEARN_OPTIONS, LINEAR_OPTIONS, default_demos_dir,
+                                                           learn_default)
+from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
+from dmp_obstacle_avoidance.learning.held_out import unroll_trials
+
+
+#: no coupling: every gain zero (``coupling=None`` would give the controller's hand-tuned default)
+BARRIER_ONLY = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
+
+
+def demo_set(which: str):
+    if which == "workspace":
+        folder = default_demos_dir()
+        if not (folder / "manifest.yaml").is_file():
+            from dmp_obstacle_avoidance.learning.workspace_demos import generate_workspace_demo_set
+            generate_workspace_demo_set(folder, **DEMO_OPTIONS)
+        return load_demo_set(folder)
+    from dmp_obstacle_avoidance.learning.generator import generate_demo_set
+    folder = Path(tempfile.mkdtemp()) / "fig7_3"
+    return load_demo_set(generate_demo_set(folder, seed=0, n_subjects=1, mixed_modes=True))
+
+
+def figures(trials, coupling, dmp, config):
+    runs = unroll_trials(trials, coupling, dmp, config)
+    demo = np.array([float(min_signed_distance(r.trial.obstacles, derivatives(r.trial.t, r.trial.y)[0]).min())
+                     for r in runs])
+    clearance = np.array([r.min_clearance for r in runs])
+    kept_clear = demo > 0
+    nmse = np.array([r.nmse for r in runs])
+    return {"trials": len(runs), "touched_of_kept_clear": int(np.sum((clearance <= 0) & kept_clear)),
+            "kept_clear": int(kept_clear.sum()),
+            "half_clearance_share": round(float(np.mean(clearance[kept_clear] >= 0.5 * demo[kept_clear])), 3),
+            "clearance_median_mm": round(1000 * float(np.median(clearance)), 1),
+            "demo_clearance_median_mm": round(1000 * float(np.median(demo)), 1),
+            "nmse_median": [round(float(v), 4) for v in np.median(nmse, axis=0)],
+            "goal_misses": int(sum(r.goal_error >= 0.01 for r in runs))}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--demos", choices=["workspace", "fig7_3"], default="workspace")
+    args = parser.parse_args()
+    train, held = demo_set(args.demos).split(5)
+    models = {}
+    variants = {"linear": LINEAR_OPTIONS, "neural": LEARN_OPTIONS,
+                "linear, true obstacles": {**LINEAR_OPTIONS, "obstacle_inflation": 0.0},
+                "neural, true obstacles": {**LEARN_OPTIONS, "obstacle_inflation": 0.0}}
+    for name, options in variants.items():
+        begin = time.perf_counter()
+        dmp, model = learn_default(train, options=options)
+        models[name] = (model, time.perf_counter() - begin)
+    shipped = ControllerConfig()
+    alone = replace(shipped, barrier=False)
+    hand = CouplingParameters().hand_tuned()
+    sets = {"held_out": held.with_obstacles(), "training_every_4th": train.with_obstacles()[::4]}
+    for name, (model, seconds) in models.items():
+        for split, trials in sets.items():
+            emit("coupling_family", demos=args.demos, model=name, trials_from=split, learn_seconds=round(seconds, 1),
+                 alone=figures(trials, model, dmp, alone), shipped=figures(trials, model, dmp, shipped))
+    emit("coupling_family", demos=args.demos, model="hand_tuned", trials_from="held_out",
+         alone=figures(sets["held_out"], hand, dmp, alone), shipped=figures(sets["held_out"], hand, dmp, shipped))
+    emit("coupling_family", demos=args.demos, model="barrier_only", trials_from="held_out", alone=None,
+         shipped=figures(sets["held_out"], BARRIER_ONLY, dmp, shipped))
+
+
+if __name__ == "__main__":
+    main()
