@@ -10,8 +10,9 @@ squares of ``C_t`` itself.
 The optimiser is scikit-learn's ``MLPRegressor`` (Adam; ``tanh`` hidden
 layers, a linear output). The corrective iterations are the linear model's
 (DAgger): the current model is unrolled on the training scenes -- through the
-DMP alone, or through the shipped controller (``executed=True``: barrier, arm
-points, limits, as ``dmp-oa rollout`` runs it) -- and the states it visits are
+DMP alone, or through the shipped controller (``executed`` =
+``held_out.executed_states()``: barrier, arm points, limits, as ``dmp-oa
+rollout`` runs it) -- and the states it visits are
 labelled with the coupling that steers back to the demonstration; the network
 is then trained further on all the data.
 
