@@ -147,3 +147,23 @@ def test_learning_a_neural_term_reduces_its_error_and_runs_in_the_compiled_tick(
                if tr.kind == "obstacle" else tr for tr in small_set.trials]
     with pytest.raises(DemonstrationError, match="every obstacle trial .* passes through its obstacle"):
         learn_neural_coupling(DemoSet(through, small_set.root), corrective_iterations=0)
+
+
+@pytest.mark.parametrize("family", ["neural", "linear"])
+def test_the_compiled_term_the_unrolls_use_is_the_models(family):
+    """``CompiledCouplingTerm`` (the corrective iterations' and evaluate's callable) gives the
+    model's own filtered term, obstacles swapped between calls included."""
+    from dmp_obstacle_avoidance.compiled.coupling_term import CompiledCouplingTerm
+    from dmp_obstacle_avoidance.coupling import CouplingSafety
+    model = random_model(curvature_max=5.0) if family == "neural" else CouplingModel.hand_tuned(gamma=(900.0, 700.0, 30.0))
+    model.safety = CouplingSafety(max_norm=50.0, project_orthogonal=True)
+    term = CompiledCouplingTerm(model)
+    rng = np.random.default_rng(2)
+    scenes = [[Sphere([0.5, 0.0, 0.5], 0.05)], [Box([0.5, 0.05, 0.45], [0.1, 0.06, 0.08]),
+                                                Cylinder([0.4, -0.1, 0.5], 0.03, 0.2, velocity=[0.0, 0.1, 0.0])]]
+    for i in range(60):
+        obstacles = scenes[i % 2]
+        y, yd = rng.uniform([0.3, -0.2, 0.35], [0.7, 0.2, 0.6]), rng.normal(size=3) * 0.4
+        goal, tau = rng.uniform([0.3, -0.2, 0.35], [0.7, 0.2, 0.6]), rng.uniform(0.5, 3.0)
+        expected = model(0.0, y, yd, obstacles, goal=goal, tau=tau)
+        np.testing.assert_allclose(term(0.0, y, yd, obstacles, goal=goal, tau=tau), expected, atol=1e-9 * max(1.0, np.abs(expected).max()))

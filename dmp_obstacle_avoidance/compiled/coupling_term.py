@@ -21,9 +21,12 @@ class CompiledCouplingTerm:
         self._scratch, self._out = np.zeros(16), np.zeros(3)
 
     def _packed_obstacles(self, obstacles) -> PackedObstacles:
-        key = tuple(id(ob) for ob in obstacles)
-        if self._obstacles[0] != key:
-            self._obstacles = (key, PackedObstacles(list(obstacles), self.packed))
+        """The rows of ``obstacles``, packed once while the same objects come back (they are
+        kept, so their ids cannot be reused by new ones)."""
+        held, packed = self._obstacles
+        if held is None or len(held) != len(obstacles) or any(a is not b for a, b in zip(held, obstacles)):
+            held = tuple(obstacles)
+            self._obstacles = (held, PackedObstacles(list(held), self.packed))
         return self._obstacles[1]
 
     def raw(self, y, yd, obstacles, goal=None, tau: float = 1.0) -> np.ndarray:
