@@ -28,6 +28,7 @@ from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.coupling import CouplingModel
 from dmp_obstacle_avoidance.dmp import derivatives
 from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
+from dmp_obstacle_avoidance.learning.coupling_fit import baseline_dmp, coupling_targets
 from dmp_obstacle_avoidance.learning.default_model import (DEMO_OPTIONS, LEARN_OPTIONS, LINEAR_OPTIONS, default_demos_dir,
                                                            learn_default)
 from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
@@ -66,11 +67,30 @@ def figures(trials, coupling, dmp, config):
             "goal_misses": int(sum(r.goal_error >= 0.01 for r in runs))}
 
 
+def target_shares(demos: str, train):
+    """How much of the coupling targets' energy lies along the demonstrated motion (what an
+    orthogonal term cannot give), over all training trials, per shape and in all."""
+    dmp = baseline_dmp(train)
+    along, total = {}, {}
+    for trial in train.with_obstacles():
+        tt = coupling_targets(dmp, trial)
+        direction = tt.yd / np.maximum(np.linalg.norm(tt.yd, axis=1), 1e-9)[:, None]
+        kind = trial.obstacles[0].kind
+        along[kind] = along.get(kind, 0.0) + float(np.sum(np.einsum("ij,ij->i", tt.target, direction) ** 2))
+        total[kind] = total.get(kind, 0.0) + float(np.sum(tt.target ** 2))
+    emit("coupling_target_along_motion", demos=demos, share=round(sum(along.values()) / sum(total.values()), 3),
+         by_shape={k: round(along[k] / total[k], 3) for k in sorted(total)})
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--demos", choices=["workspace", "fig7_3"], default="workspace")
+    parser.add_argument("--targets-only", action="store_true", help="only the targets' share along the motion")
     args = parser.parse_args()
     train, held = demo_set(args.demos).split(5)
+    target_shares(args.demos, train)
+    if args.targets_only:
+        return
     models = {}
     variants = {"linear": LINEAR_OPTIONS, "neural": LEARN_OPTIONS,
                 "linear, true obstacles": {**LINEAR_OPTIONS, "obstacle_inflation": 0.0},

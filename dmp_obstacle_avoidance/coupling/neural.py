@@ -23,8 +23,9 @@ away (``f`` falls smoothly from 1 at the surface to 0 at ``influence``) and
 at an obstacle on the goal (``w_goal`` as the linear basis's, eq. 5.1c).
 Its part along the motion is what the safety filter's orthogonal projection
 (the thesis' convergence condition, ch. 6) removes where it is asked to;
-demonstrators speed up on a detour (a quarter of the targets' energy on the
-default set is along the motion), so without it the path lags theirs. A
+demonstrators speed up on a detour (31 % of the targets' energy on the default
+set is along the motion, ``bench/bench_coupling_families.py``), so without it
+the path lags theirs. A
 path of curvature ``kappa`` at speed ``|u|`` needs ``|u|^2 kappa`` across it;
 in the DMP's units (``C_t`` acts as ``C_t / tau^2``) that is ``(tau |u|)^2
 kappa``, so one network serves every movement duration. Several obstacles
