@@ -155,10 +155,12 @@ def test_follows_dmp_reacts_to_obstacle_and_delete_restores(client, tmp_path):
         jumps = np.linalg.norm(np.diff(accel, axis=0), axis=1)
         assert jumps[2:].max() > max(20 * jumps[:2].max(), 0.5), jumps
         assert client.status_value("active_obstacles") == "1"
-        # C_t steers the hand away from the sphere, across its path: the sphere's centre is 1 cm above
-        # the path, so down (the default model passes an obstacle the shorter way, as its demonstrators did)
+        # C_t steers the hand across its path (orthogonal to the motion along y), and not under the
+        # sphere, whose centre is 1 cm above the path: the default model's demonstrators pass an
+        # obstacle over it or around it, never under (learning/workspace_demos.py); here it goes round
         coupling = np.array([float(v) for v in client.status_value("coupling").split(",")])
-        assert coupling[2] < -0.9 * np.linalg.norm(coupling), coupling
+        size = np.linalg.norm(coupling)
+        assert abs(coupling[1]) < 0.1 * size and coupling[2] > -0.2 * size, coupling
         assert np.linalg.norm(coupling) == pytest.approx(float(client.status_value("coupling_norm")), rel=1e-4)
         client.pub_obstacles.publish(MarkerArray(markers=[sphere_marker(ahead, 0.03, action=Marker.DELETE)]))
         assert client.wait(lambda: client.status_value("active_obstacles") == "0"
