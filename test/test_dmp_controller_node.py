@@ -531,10 +531,11 @@ def test_point_clouds_become_obstacles_and_bad_clouds_are_refused(client, tmp_pa
     assert "Traceback" not in log
 
 
-def test_a_refused_model_file_falls_back_to_hand_tuned_and_says_so(client, tmp_path):
+def test_a_refused_model_file_falls_back_to_hand_tuned_and_says_so(tmp_path):
     """The shipped (neural) model file where model_family asks for a linear one, and a model file
     with a layer's weights removed: each node starts with the hand-tuned term, logs why, says so
-    in status (coupling_source) and still follows a goal with finite setpoints."""
+    in status (coupling_source) and still follows a goal with finite setpoints. Each case has its
+    own domain and client, so nothing the first node sent late can be read as the second's."""
     from dmp_obstacle_avoidance.coupling.model_files import default_model_path
     with np.load(default_model_path(), allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files if k != "network.layer1.weights"}
@@ -544,20 +545,25 @@ def test_a_refused_model_file_falls_back_to_hand_tuned_and_says_so(client, tmp_p
               "a neural model file, and a linear model was asked for"),
              (["-p", f"model_file:={stripped}"], "layer1.weights")]
     for i, (extra, reason) in enumerate(cases):
+        domain = unique_domain()
+        client = Client(domain)
         args = ["dmp_controller", "--ros-args", "--params-file", CONFIG, "-p", "rate_hz:=250.0", *extra]
         log = tmp_path / f"c{i}.log"
-        with node_process(args, client.domain, log):
-            assert client.wait(lambda: client.statuses and client.pub_goal.get_subscription_count() > 0, 60.0)
-            source = client.status_value("coupling_source")
-            assert source.startswith("hand-tuned") and "model refused" in source and reason in source, source
-            goal = PoseStamped()
-            goal.header.frame_id = "world"
-            goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = map(float, GOAL)
-            count = len(client.setpoints)
-            client.pub_goal.publish(goal)
-            assert client.wait(lambda: len(client.setpoints) > count + 50, 20.0)
-            positions = np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y,
-                                   p.transforms[0].translation.z] for _, m in client.setpoints[count:] for p in m.points])
-            assert np.all(np.isfinite(positions)) and np.linalg.norm(positions[-1] - START) > 1e-4
+        try:
+            with node_process(args, domain, log):
+                assert client.wait(lambda: client.statuses and client.pub_goal.get_subscription_count() > 0, 60.0)
+                source = client.status_value("coupling_source")
+                assert source.startswith("hand-tuned") and "model refused" in source and reason in source, source
+                goal = PoseStamped()
+                goal.header.frame_id = "world"
+                goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = map(float, GOAL)
+                count = len(client.setpoints)
+                client.pub_goal.publish(goal)
+                assert client.wait(lambda: len(client.setpoints) > count + 50, 20.0)
+                positions = np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y,
+                                       p.transforms[0].translation.z]
+                                      for _, m in client.setpoints[count:] for p in m.points])
+                assert np.all(np.isfinite(positions)) and np.linalg.norm(positions[-1] - START) > 1e-4
+        finally:
+            client.close()
         assert "model refused" in log.read_text() and reason in log.read_text()
-        client.statuses.clear()
