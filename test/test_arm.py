@@ -8,8 +8,9 @@ import pytest
 
 from dmp_obstacle_avoidance.arm.capsules import capsules_over_reach, link_capsules, link_points, points_outside
 from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q, FLANGE_TOOL_OFFSET
-from dmp_obstacle_avoidance.arm.kinematics import ArmModel
+from dmp_obstacle_avoidance.arm.kinematics import ArmModel, rotation_error
 from dmp_obstacle_avoidance.arm.measured_arm import MAP_DAMPING, MeasuredArm, measured_arm
+from dmp_obstacle_avoidance.arm.self_motion import self_motion_postures
 from dmp_obstacle_avoidance.arm.tracker import KinematicArm
 from dmp_obstacle_avoidance.common.barrier_constants import LINK_REACH, LR_CAPSULE, LR_MAP, LR_POINT, LR_RADIUS
 from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES
@@ -146,6 +147,33 @@ def test_the_ik_runs_on_its_own_and_keeps_the_links_clear_in_its_null_space(iiwa
     iiwa.forward(kinematic.q)
     assert float(sphere.signed_distance(iiwa.data.oMi[4].translation)) > before + 0.02
     assert np.linalg.norm(iiwa.ee_position(kinematic.q) - target) < 2e-3
+
+
+def test_the_self_motion_holds_the_pose_swivels_the_elbow_and_stays_on_its_branch(iiwa):
+    """``self_motion_postures``: every posture has the end effector where ``q0`` has it (position and
+    orientation), within the joint limits, one step from the next; the elbow sweeps round the
+    shoulder-wrist line by tens of centimetres; the elbow joint keeps its sign (one branch)."""
+    kinematic = KinematicArm(iiwa)
+    assert kinematic.place_at(np.array([0.5, 0.1, 0.4])) < 1e-3
+    q0 = kinematic.q.copy()
+    reference = iiwa.forward(q0)
+    position, rotation = reference.translation.copy(), reference.rotation.copy()
+    postures = self_motion_postures(iiwa, q0, step=0.03)
+    assert len(postures) > 50 and any(np.allclose(q, q0) for q in postures)
+    elbows = []
+    for q in postures:
+        placement = iiwa.forward(q)
+        assert np.linalg.norm(placement.translation - position) < 1e-5
+        assert rotation_error(rotation, placement.rotation) < 1e-4
+        assert np.all(q >= iiwa.lower + 0.05) and np.all(q <= iiwa.upper - 0.05)
+        elbows.append(iiwa.data.oMi[4].translation.copy())
+    steps = np.linalg.norm(np.diff(postures, axis=0), axis=1)
+    assert steps.max() < 0.06  # continuous: no jump to another branch
+    assert np.ptp(np.array(elbows), axis=0).max() > 0.3
+    assert np.all(np.sign(postures[:, 3]) == np.sign(q0[3]))
+    six = ArmModel(urdf_xml=six_joint_urdf(), end_effector="l6")
+    q6 = np.array([0.3, 0.6, 0.9, 0.2, 0.7, 0.1])
+    np.testing.assert_array_equal(self_motion_postures(six, q6), q6[None, :])  # no null space
 
 
 def test_a_six_joint_arm_from_a_generated_urdf_gets_its_kinematics_and_link_rows():

@@ -120,6 +120,21 @@ def test_a_goal_under_a_sphere_is_stopped_short_of_without_contact(loop):
     assert np.all(np.isfinite(run.y))
 
 
+def test_the_self_motion_at_a_goal_swivels_the_elbow_out_of_a_sphere_the_own_posture_is_in(loop):
+    """A sphere where the IK's own posture at the goal has its elbow: along the self-motion
+    (``arm.self_motion``, the postures a null-space motion reaches with the tool held) the elbow
+    swivels out of it, so the clearance along it is positive where the own posture's is not."""
+    from dmp_obstacle_avoidance.sim.goal_feasibility import arm_clearance_along_self_motion, arm_clearance_over_window
+    sim, goal = loop.simulator, np.array([0.5, 0.15, 0.35])
+    sim.place_at(goal)
+    elbow, _ = elbow_and_wrist(sim.arm, sim.ik.q_ref)
+    sphere = Sphere(elbow + np.array([0.0, 0.0, 0.08]), 0.06)
+    scene = Scene(START, goal, 2.0, [TimedObstacle(sphere, 0.0)], name="sphere_at_the_elbow")
+    own = arm_clearance_over_window(sim, scene)
+    along = arm_clearance_along_self_motion(sim, scene)
+    assert own < 0.0 < along, (own, along)
+
+
 def test_joint_limits_are_never_exceeded(loop):
     """The shipped scenarios and a few random scenes (not the tuning seed), every millisecond."""
     dmp = None

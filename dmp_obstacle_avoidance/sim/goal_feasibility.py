@@ -16,6 +16,7 @@ import numpy as np
 import pybullet as pb
 
 from dmp_obstacle_avoidance.arm.kinematics import quaternion_xyzw, rotation_error, rotation_from_xyzw, yawed
+from dmp_obstacle_avoidance.arm.self_motion import self_motion_postures
 
 
 class ArmAtGoal(NamedTuple):
@@ -86,6 +87,21 @@ def arm_clearance_over_window(sim, scene) -> float:
         sim.set_obstacles({"goal": ob})
         best = max(best, float(sim.world.closest_link(0.2)[0]))
     sim.set_obstacles({})
+    return best
+
+
+def arm_clearance_along_self_motion(sim, scene, step: float = 0.03) -> float:
+    """The real arm at the goal in the IK's own posture and in every posture of its self-motion
+    from there (``arm.self_motion``: the elbow swivelled, the tool's pose held, up to the joint
+    limits): the largest link clearance over those postures and the settling window. These are the
+    postures a null-space motion can reach from the IK's own; ``arm_clearance_at_goal_any_posture``
+    also finds the other branches (elbow, shoulder or wrist flipped), which it cannot."""
+    sim.place_at(np.asarray(scene.goal, float))
+    best = -np.inf
+    for q in self_motion_postures(sim.arm, sim.ik.q_ref, step=step, limit_margin=sim.ik.gains.limit_margin):
+        sim.world.reset(q)
+        best = max(best, arm_clearance_over_window(sim, scene))
+    sim.place_at(np.asarray(scene.goal, float))
     return best
 
 
