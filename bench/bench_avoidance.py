@@ -51,7 +51,11 @@ each fair scene's goal at all with the tool pointing down
 swivels and tool yaws). Where every posture has a link more than the goal
 tolerance inside the obstacle throughout the settling window, no controller that
 keeps the arm clear can succeed: ``success_upper_bound_arm_clear`` is the share of
-the others, and ``avoidance_arm_feasible`` repeats the figures over them.
+the others, and ``avoidance_arm_feasible`` repeats the figures over them. Some of those
+postures are on another branch of the arm's inverse kinematics (elbow, shoulder or wrist
+flipped), which a null-space motion cannot reach: ``avoidance_arm_feasible_on_branch``
+repeats the figures over the scenes where a posture of the IK's own self-motion at the goal
+(``arm_clearance_along_self_motion``) is within the same tolerance.
 
 Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--jobs 2]``
 (the controller defaults were tuned on ``random_scenes.TUNING_SEED`` only).
@@ -99,7 +103,8 @@ from dmp_obstacle_avoidance.control.random_scenes import SHAPES, TUNING_SEED, cl
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel, steering_term
 from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model_file
-from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_at_goal, arm_clearance_at_goal_any_posture,
+from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_along_self_motion, arm_clearance_at_goal,
+                                                          arm_clearance_at_goal_any_posture,
                                                          flange_blocked_at_goal, goal_out_of_reach, wrist_reach)
 
 CONFIGS = ("shipped default controller", "shipped, controlled point only", "learnt alone", "hand-tuned alone",
@@ -207,7 +212,9 @@ def _init_arm():
 
 def run_arm_at_goal(item):
     rs_index, rs = item
-    return rs_index, arm_clearance_at_goal_any_posture(_STATE["arm"].simulator, rs.scene, seed=rs_index)
+    sim = _STATE["arm"].simulator
+    return rs_index, (arm_clearance_at_goal_any_posture(sim, rs.scene, seed=rs_index),
+                      arm_clearance_along_self_motion(sim, rs.scene))
 
 
 def run_scene_sim(item):
@@ -366,21 +373,27 @@ def main():
          seconds=round(time.monotonic() - started, 1))
     # what the point's judge does not see: can the real arm hold that goal at all?
     with multiprocessing.Pool(args.jobs, initializer=_init_arm) as pool:
-        arm = dict(pool.imap_unordered(run_arm_at_goal, [(r.index, scenes[r.index]) for r in fair], chunksize=4))
+        at_goal = dict(pool.imap_unordered(run_arm_at_goal, [(r.index, scenes[r.index]) for r in fair], chunksize=4))
+    arm = {index: any_posture for index, (any_posture, _) in at_goal.items()}
+    on_branch = {index: along >= -0.01 for index, (_, along) in at_goal.items()}
     for r in fair:
         for row in r.rows.values():
             row["arm_feasible"] = arm[r.index].best >= -0.01
+            row["arm_feasible_on_branch"] = on_branch[r.index]
     feasible = sum(arm[r.index].best >= -0.01 for r in fair)
     emit("avoidance_arm_ceiling", seed=args.seed, fair=len(fair),
          arm_inside_at_goal_own_posture=sum(arm[r.index].own < 0.0 for r in fair),
          arm_blocked_at_goal_own_posture=sum(arm[r.index].own < -0.01 for r in fair),
          arm_blocked_at_goal_any_posture=len(fair) - feasible,
+         arm_blocked_at_goal_along_the_self_motion=sum(not on_branch[r.index] for r in fair),
          success_upper_bound_arm_clear=round(feasible / max(len(fair), 1), 4),
          seconds=round(time.monotonic() - started, 1))
     for name in CONFIGS:
         emit("avoidance", configuration=name, seed=args.seed, **summary([r.rows[name] for r in fair]))
         emit("avoidance_arm_feasible", configuration=name, seed=args.seed,
              **summary([r.rows[name] for r in fair if r.rows[name]["arm_feasible"]]))
+        emit("avoidance_arm_feasible_on_branch", configuration=name, seed=args.seed,
+             **summary([r.rows[name] for r in fair if r.rows[name]["arm_feasible_on_branch"]]))
         emit("avoidance_goal_free", configuration=name, seed=args.seed,
              **summary([r.rows[name] for r in fair if r.rows[name]["goal_free"]]))
         emit("avoidance_arm_goal_free", configuration=name, seed=args.seed,
