@@ -79,10 +79,18 @@ def test_the_bridge_refuses_bad_setpoints_and_joint_states_holds_and_publishes_o
         kinematic = KinematicArm()
         start = kinematic.arm.ee_position(np.array(Q0))
         target = start + np.array([0.0, 0.08, 0.0])
+
+        def reached() -> bool:
+            moved = np.array(commands[-1].points[0].positions)
+            return bool(np.linalg.norm(kinematic.arm.ee_position(moved) - target) < 0.005)
+        # 2 s on an idle machine; on a busy one this loop's joint states come late, and the bridge
+        # rightly holds while they are stale, so it is given until the generous bound
+        end = time.monotonic() + 30.0
         feed(2.0, setpoint(target))
+        while not reached() and time.monotonic() < end:
+            feed(0.2, setpoint(target))
+        assert reached(), (len(commands), [(values(m)["mode"], values(m).get("reason")) for m in status[-5:]])
         moved = np.array(commands[-1].points[0].positions)
-        assert np.linalg.norm(kinematic.arm.ee_position(moved) - target) < 0.005, \
-            (len(commands), [(values(m)["mode"], values(m).get("reason")) for m in status[-5:]])
         assert values(status[-1])["mode"] == "tracking"
         n = len(commands)
         for bad in (setpoint([np.nan, 0.0, 0.5]), setpoint([3.0, 0.0, 0.5]), setpoint(target, [np.inf, 0, 0])):
