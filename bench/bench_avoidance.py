@@ -49,9 +49,11 @@ arm (PyBullet's link shapes, the shipped simulator's IK) whether it can hold
 each fair scene's goal at all with the tool pointing down
 (``arm_clearance_at_goal_any_posture``: its own posture, then sampled elbow
 swivels and tool yaws). Where every posture has a link more than the goal
-tolerance inside the obstacle throughout the settling window, no controller that
-keeps the arm clear can succeed: ``success_upper_bound_arm_clear`` is the share of
-the others, and ``avoidance_arm_feasible`` repeats the figures over them. Some of those
+tolerance inside the obstacle throughout the settling window, or where the obstacle
+appears with a link of the modelled arm inside it (``obstacle_appears_on_the_arm``, PyBullet's
+link shapes in the shipped controller's arm posture at that time, which every configuration
+shares), no controller that keeps the arm clear can succeed: ``success_upper_bound_arm_clear``
+is the share of the others, and ``avoidance_arm_feasible`` repeats the figures over them. Some of those
 postures are on another branch of the arm's inverse kinematics (elbow, shoulder or wrist
 flipped), which a null-space motion cannot reach: ``avoidance_arm_feasible_on_branch``
 repeats the figures over the scenes where a posture of the IK's own self-motion at the goal
@@ -164,8 +166,12 @@ def run_scene(item):
     margin = ControllerConfig().barrier_margin
     inflation = ControllerConfig().obstacle_inflation + margin
     rows = {}
+    arm_at_appearance = None
     for name, (coupling, config) in configs.items():
         run = rollout_scene(rs.scene, coupling, dmp, config)
+        if arm_at_appearance is None and run.q is not None:
+            # before the obstacle appears every configuration moves alike: the modelled arm's posture then
+            arm_at_appearance = run.q[min(int(np.searchsorted(run.t, timed.appear)), len(run.q) - 1)]
         finite = bool(np.all(np.isfinite(run.y)))
         clearance = float(clearance_along(timed, run.t, run.y).min()) if finite else -np.inf
         goal_error = float(np.linalg.norm(run.y[-1] - rs.scene.goal)) if finite else np.inf
@@ -182,6 +188,7 @@ def run_scene(item):
     arm_goal_free = goal_free and arm_model_clearance_at_goal(rs.scene, later, dmp=dmp) >= 0.0
     for row in rows.values():
         row["goal_free"], row["arm_goal_free"] = goal_free, arm_goal_free
+        row["arm_at_appearance"] = arm_at_appearance
     return SceneResult(rs_index, rs.shape, rs.fair, bounds, rows)
 
 
@@ -211,10 +218,19 @@ def _init_arm():
 
 
 def run_arm_at_goal(item):
-    rs_index, rs = item
+    """The real arm's clearance at the goal (any posture; along the IK's own self-motion) and, in
+    the modelled arm's posture ``q`` when the obstacle appears, its links' clearance then."""
+    rs_index, rs, q = item
     sim = _STATE["arm"].simulator
+    at_appearance = np.inf
+    if q is not None:
+        timed = rs.scene.obstacles[0]
+        sim.world.reset(q)
+        sim.set_obstacles({"appearing": timed.at(timed.appear)})
+        at_appearance = float(sim.world.closest_link(0.2)[0])
+        sim.set_obstacles({})
     return rs_index, (arm_clearance_at_goal_any_posture(sim, rs.scene, seed=rs_index),
-                      arm_clearance_along_self_motion(sim, rs.scene))
+                      arm_clearance_along_self_motion(sim, rs.scene), at_appearance)
 
 
 def run_scene_sim(item):
@@ -373,18 +389,24 @@ def main():
          seconds=round(time.monotonic() - started, 1))
     # what the point's judge does not see: can the real arm hold that goal at all?
     with multiprocessing.Pool(args.jobs, initializer=_init_arm) as pool:
-        at_goal = dict(pool.imap_unordered(run_arm_at_goal, [(r.index, scenes[r.index]) for r in fair], chunksize=4))
-    arm = {index: any_posture for index, (any_posture, _) in at_goal.items()}
-    on_branch = {index: along >= -0.01 for index, (_, along) in at_goal.items()}
+        items = [(r.index, scenes[r.index], next(iter(r.rows.values()))["arm_at_appearance"]) for r in fair]
+        at_goal = dict(pool.imap_unordered(run_arm_at_goal, items, chunksize=4))
+    arm = {index: any_posture for index, (any_posture, _, _) in at_goal.items()}
+    # an obstacle that appears on the arm is touched by every controller (as --sim's contact_at_appearance)
+    on_arm = {index: appearing <= 0.0 for index, (_, _, appearing) in at_goal.items()}
+    feasible_at = {index: arm[index].best >= -0.01 and not on_arm[index] for index in arm}
+    on_branch = {index: along >= -0.01 and not on_arm[index] for index, (_, along, _) in at_goal.items()}
     for r in fair:
         for row in r.rows.values():
-            row["arm_feasible"] = arm[r.index].best >= -0.01
+            row["arm_feasible"] = feasible_at[r.index]
             row["arm_feasible_on_branch"] = on_branch[r.index]
-    feasible = sum(arm[r.index].best >= -0.01 for r in fair)
+    feasible = sum(feasible_at[r.index] for r in fair)
     emit("avoidance_arm_ceiling", seed=args.seed, fair=len(fair),
          arm_inside_at_goal_own_posture=sum(arm[r.index].own < 0.0 for r in fair),
          arm_blocked_at_goal_own_posture=sum(arm[r.index].own < -0.01 for r in fair),
-         arm_blocked_at_goal_any_posture=len(fair) - feasible,
+         arm_blocked_at_goal_any_posture=sum(arm[r.index].best < -0.01 for r in fair),
+         obstacle_appears_on_the_arm=sum(on_arm[r.index] for r in fair),
+         arm_infeasible=len(fair) - feasible,
          arm_blocked_at_goal_along_the_self_motion=sum(not on_branch[r.index] for r in fair),
          success_upper_bound_arm_clear=round(feasible / max(len(fair), 1), 4),
          seconds=round(time.monotonic() - started, 1))

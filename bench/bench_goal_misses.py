@@ -3,7 +3,9 @@ there (JSON lines).
 
 ``bench_avoidance.py`` counts the fair scenes where the shipped controller (arm modelled,
 ``dmp-oa rollout``'s path) ends more than 1 cm from its goal without a contact. For each
-such scene this prints the limits that acted, and the real arm's largest link clearance
+such scene this prints the limits that acted; the real arm's link clearance when the
+obstacle appears, in the modelled arm's posture then (inside: the scene is infeasible for
+every controller, as ``avoidance_arm_ceiling`` counts it); and the real arm's largest link clearance
 at rest at the goal with the tool pointing down (``sim.goal_feasibility``, PyBullet's link
 shapes): its IK's own posture; the best of sampled elbow swivels *and* tool yaws (the
 feasibility test of ``avoidance_arm_ceiling``); the best of sampled start postures with the
@@ -78,6 +80,12 @@ def main():
         if error < 0.01:
             continue
         misses += 1
+        # where the obstacle appears, with the modelled arm's posture then: inside, no controller avoids it
+        timed = rs.scene.obstacles[0]
+        sim.world.reset(run.q[min(int(np.searchsorted(run.t, timed.appear)), len(run.q) - 1)])
+        sim.set_obstacles({"appearing": timed.at(timed.appear)})
+        appearing = float(sim.world.closest_link(0.2)[0])
+        sim.set_obstacles({})
         at_goal = arm_clearance_at_goal_any_posture(sim, rs.scene, seed=index)
         held, posture = best_posture_yaw_held(sim, rs.scene, seed=index)
         sim.place_at(rs.scene.goal)
@@ -85,13 +93,14 @@ def main():
         flipped = [f"q{j + 1}" for j in BRANCH_JOINTS
                    if posture is not None and np.sign(posture[j]) != np.sign(own[j])]
         along = arm_clearance_along_self_motion(sim, rs.scene)
-        feasible = at_goal.best >= -0.01
+        feasible = at_goal.best >= -0.01 and appearing > 0.0
         feasible_misses += feasible
         yaw_only += feasible and held < -0.01
         off_branch += feasible and along < margin <= held and bool(flipped)
         blocked_along += feasible and along < margin
         emit("goal_miss", seed=args.seed, scene=index, shape=rs.shape, goal_error_mm=round(1000 * error, 1),
              limits={k: v for k, v in run.limit_counts.items() if v}, arm_feasible=bool(feasible),
+             arm_clearance_at_appearance_mm=round(1000 * appearing, 1),
              own_posture_clearance_mm=round(1000 * at_goal.own, 1),
              best_any_yaw_clearance_mm=round(1000 * at_goal.best, 1),
              best_yaw_held_clearance_mm=round(1000 * held, 1), best_yaw_held_flips=flipped,
