@@ -105,8 +105,8 @@ from dmp_obstacle_avoidance.control.random_scenes import SHAPES, TUNING_SEED, cl
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel, steering_term
 from dmp_obstacle_avoidance.coupling.model_files import default_model_path, load_model_file
-from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_along_self_motion, arm_clearance_at_goal,
-                                                          arm_clearance_at_goal_any_posture,
+from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_along_self_motion, arm_clearance_at_appearance,
+                                                          arm_clearance_at_goal, arm_clearance_at_goal_any_posture,
                                                          flange_blocked_at_goal, goal_out_of_reach, wrist_reach)
 
 CONFIGS = ("shipped default controller", "shipped, controlled point only", "learnt alone", "hand-tuned alone",
@@ -121,6 +121,7 @@ class SceneResult(NamedTuple):
     fair: bool
     bounds: Optional[PointBounds]
     rows: dict
+    arm_run: Optional[tuple] = None  # (t, q) of the first configuration that models the arm
 
 
 class Pastor:
@@ -166,12 +167,11 @@ def run_scene(item):
     margin = ControllerConfig().barrier_margin
     inflation = ControllerConfig().obstacle_inflation + margin
     rows = {}
-    arm_at_appearance = None
+    arm_run = None
     for name, (coupling, config) in configs.items():
         run = rollout_scene(rs.scene, coupling, dmp, config)
-        if arm_at_appearance is None and run.q is not None:
-            # before the obstacle appears every configuration moves alike: the modelled arm's posture then
-            arm_at_appearance = run.q[min(int(np.searchsorted(run.t, timed.appear)), len(run.q) - 1)]
+        if arm_run is None and run.q is not None:
+            arm_run = (run.t, run.q)
         finite = bool(np.all(np.isfinite(run.y)))
         clearance = float(clearance_along(timed, run.t, run.y).min()) if finite else -np.inf
         goal_error = float(np.linalg.norm(run.y[-1] - rs.scene.goal)) if finite else np.inf
@@ -188,8 +188,7 @@ def run_scene(item):
     arm_goal_free = goal_free and arm_model_clearance_at_goal(rs.scene, later, dmp=dmp) >= 0.0
     for row in rows.values():
         row["goal_free"], row["arm_goal_free"] = goal_free, arm_goal_free
-        row["arm_at_appearance"] = arm_at_appearance
-    return SceneResult(rs_index, rs.shape, rs.fair, bounds, rows)
+    return SceneResult(rs_index, rs.shape, rs.fair, bounds, rows, arm_run)
 
 
 SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "null-space link avoidance off (link rows on)")
@@ -219,16 +218,11 @@ def _init_arm():
 
 def run_arm_at_goal(item):
     """The real arm's clearance at the goal (any posture; along the IK's own self-motion) and, in
-    the modelled arm's posture ``q`` when the obstacle appears, its links' clearance then."""
-    rs_index, rs, q = item
+    the modelled arm's posture when the obstacle appears (``arm_run``, a run's ``(t, q)``), its
+    links' clearance then."""
+    rs_index, rs, arm_run = item
     sim = _STATE["arm"].simulator
-    at_appearance = np.inf
-    if q is not None:
-        timed = rs.scene.obstacles[0]
-        sim.world.reset(q)
-        sim.set_obstacles({"appearing": timed.at(timed.appear)})
-        at_appearance = float(sim.world.closest_link(0.2)[0])
-        sim.set_obstacles({})
+    at_appearance = np.inf if arm_run is None else arm_clearance_at_appearance(sim, rs.scene, *arm_run)
     return rs_index, (arm_clearance_at_goal_any_posture(sim, rs.scene, seed=rs_index),
                       arm_clearance_along_self_motion(sim, rs.scene), at_appearance)
 
@@ -389,7 +383,7 @@ def main():
          seconds=round(time.monotonic() - started, 1))
     # what the point's judge does not see: can the real arm hold that goal at all?
     with multiprocessing.Pool(args.jobs, initializer=_init_arm) as pool:
-        items = [(r.index, scenes[r.index], next(iter(r.rows.values()))["arm_at_appearance"]) for r in fair]
+        items = [(r.index, scenes[r.index], r.arm_run) for r in fair]
         at_goal = dict(pool.imap_unordered(run_arm_at_goal, items, chunksize=4))
     arm = {index: any_posture for index, (any_posture, _, _) in at_goal.items()}
     # an obstacle that appears on the arm is touched by every controller (as --sim's contact_at_appearance)

@@ -28,7 +28,7 @@ from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel
-from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_along_self_motion,
+from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_along_self_motion, arm_clearance_at_appearance,
                                                           arm_clearance_at_goal_any_posture, arm_clearance_over_window)
 
 SWIVEL_SAMPLES = 30
@@ -80,12 +80,7 @@ def main():
         if error < 0.01:
             continue
         misses += 1
-        # where the obstacle appears, with the modelled arm's posture then: inside, no controller avoids it
-        timed = rs.scene.obstacles[0]
-        sim.world.reset(run.q[min(int(np.searchsorted(run.t, timed.appear)), len(run.q) - 1)])
-        sim.set_obstacles({"appearing": timed.at(timed.appear)})
-        appearing = float(sim.world.closest_link(0.2)[0])
-        sim.set_obstacles({})
+        appearing = arm_clearance_at_appearance(sim, rs.scene, run.t, run.q)
         at_goal = arm_clearance_at_goal_any_posture(sim, rs.scene, seed=index)
         held, posture = best_posture_yaw_held(sim, rs.scene, seed=index)
         sim.place_at(rs.scene.goal)

@@ -135,6 +135,27 @@ def test_the_self_motion_at_a_goal_swivels_the_elbow_out_of_a_sphere_the_own_pos
     assert own < 0.0 < along, (own, along)
 
 
+def test_an_obstacle_appearing_on_the_elbow_is_inside_the_arm_at_its_appearance(loop):
+    """``arm_clearance_at_appearance`` takes the run's posture at the obstacle's appearance: a
+    sphere appearing at 0.5 s round where the elbow is then reads negative, the same sphere
+    appearing where the elbow was at the start, after the arm has moved on, does not."""
+    from dmp_obstacle_avoidance.sim.goal_feasibility import arm_clearance_at_appearance
+    sim = loop.simulator
+    t = np.array([0.0, 0.5, 1.0])
+    sim.place_at(START)
+    q_start = sim.ik.q_ref.copy()
+    sim.place_at(GOAL)
+    q_goal = sim.ik.q_ref.copy()
+    q = np.array([q_start, q_goal, q_goal])
+    elbow_at_goal, _ = elbow_and_wrist(sim.arm, q_goal)
+    on_elbow = Scene(START, GOAL, 1.0, [TimedObstacle(Sphere(elbow_at_goal, 0.05), 0.5)], name="on_the_elbow")
+    assert arm_clearance_at_appearance(sim, on_elbow, t, q) < 0.0
+    elbow_at_start, _ = elbow_and_wrist(sim.arm, q_start)
+    left_behind = Scene(START, GOAL, 1.0, [TimedObstacle(Sphere(elbow_at_start, 0.05), 0.5)], name="left_behind")
+    assert np.linalg.norm(elbow_at_start - elbow_at_goal) > 0.15
+    assert arm_clearance_at_appearance(sim, left_behind, t, q) > 0.0
+
+
 def test_joint_limits_are_never_exceeded(loop):
     """The shipped scenarios and a few random scenes (not the tuning seed), every millisecond."""
     dmp = None
