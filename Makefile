@@ -4,8 +4,11 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-# one process: the tests that start nodes keep the cores to themselves. `make test PYTEST_ARGS="-n auto
-# --dist loadfile"` runs a pytest-xdist worker per core (each with its own ROS domains; docs/performance.md)
+# `make test` runs the suite in two parts: first the tests that compute in simulated time, a pytest-xdist
+# worker per core; then those that start ROS nodes or worker pools of their own (marker `exclusive`,
+# test/conftest.py) in one process, with the cores to themselves (docs/performance.md). Both parts run; it
+# fails if either fails.
+# `make test PYTEST_ARGS=...` runs pytest once with those arguments instead.
 PYTEST_ARGS ?=
 
 .PHONY: all demo test bench model venv clean
@@ -33,7 +36,14 @@ model: $(STAMP)
 	$(VENV)/bin/dmp-oa make-model
 
 test: $(STAMP)
+ifeq ($(strip $(PYTEST_ARGS)),)
+	@$(PY) -m pytest -m "not exclusive" -n auto --dist loadfile; shared=$$?; \
+	  $(PY) -m pytest -m exclusive; exclusive=$$?; \
+	  echo "make test: the part on a worker per core exited $$shared, the part with the cores to itself $$exclusive"; \
+	  [ $$shared -eq 0 ] || exit $$shared; exit $$exclusive
+else
 	$(PY) -m pytest $(PYTEST_ARGS)
+endif
 
 BENCH_STAMP := $(VENV)/.bench-installed
 $(BENCH_STAMP): $(STAMP) requirements-bench.txt

@@ -7,6 +7,11 @@ Every test is in one tier, a marker (``pytest -m core``, ``-m ros``, ``-m system
   closed loop with physics, the command line or the three nodes (a module in ``SYSTEM``,
   or a test marked ``@pytest.mark.system``);
 * ``core``: the rest, one component on a few inputs (minutes: ``pytest -m core``).
+
+Across the tiers, ``exclusive`` marks the modules whose tests start ROS nodes (``ROS`` and the
+system tests of the running nodes) or a pool of worker processes of their own (``EXCLUSIVE``):
+``make test`` runs them in one process, with the cores to themselves, after the others, which
+compute in simulated time, have run a pytest-xdist worker per core.
 """
 import numpy as np
 import pytest
@@ -15,13 +20,16 @@ TIERS = ("core", "ros", "system")
 ROS = {"test_dmp_controller_node", "test_iiwa_sim_node", "test_arm_bridge_node", "test_obstacle_scenario_node", "test_package_layout"}
 SYSTEM = {"test_whole_system", "test_cli_demo", "test_cli", "test_cli_learning", "test_closed_loop", "test_rollout",
           "test_default_model", "test_bench_bounds"}
+EXCLUSIVE = ROS | {"test_whole_system", "test_cli_demo", "test_rollout"}
 
 
 def pytest_collection_modifyitems(items):
     for item in items:
+        module = item.module.__name__.rpartition(".")[2]
+        if module in EXCLUSIVE:
+            item.add_marker("exclusive")
         if any(item.get_closest_marker(tier) for tier in TIERS):
             continue
-        module = item.module.__name__.rpartition(".")[2]
         item.add_marker("ros" if module in ROS else "system" if module in SYSTEM else "core")
 
 
