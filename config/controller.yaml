@@ -24,8 +24,8 @@ dmp_controller:
     max_jerk: 1000.0                        # m/s^3, [0, 1e+06], live
     barrier: true                           # live
     barrier_margin: 0.005                   # m, [0, 0.5], live
-    barrier_k0: 100.0                       # 1/s^2, [0, 100000], live
-    barrier_k1: 20.0                        # 1/s, [0, 1000], live
+    barrier_k0: 225.0                       # 1/s^2, [0, 100000], live
+    barrier_k1: 30.0                        # 1/s, [0, 1000], live
     barrier_slide: 1.0                      # [0, 10], live
     barrier_curvature: true                 # live
     barrier_slowdown: 1.0                   # [1, 10], live

@@ -391,11 +391,11 @@ def test_controller_backends_agree_with_the_barrier(slowdown):
     """With the barrier's slow-down too: the same time scale, so the same phase, in both ticks."""
     rng = np.random.default_rng(1)
     ob = random_obstacle(rng, "sphere", center=np.array([0.5, 0.0, 0.52]))
-    # 2 s: the sphere appears at 0.3 s on the path, and the barrier binds for over 100 ticks (below)
+    # 2 s: the sphere appears at 0.3 s on the path, and the barrier binds for over 50 ticks (below)
     runs = _run_pair(_models()["routed"], lambda i: {("s", 0): ob} if i == 300 else {}, seconds=2.0, barrier=True,
                      **slowdown)
     a, b = runs
-    assert sum(bool(x[4] & 128) for x in a) > 100  # the barrier bound for a while
+    assert sum(bool(x[4] & 128) for x in a) > 50  # the barrier bound for a while
     # once the barrier binds, 1e-12 differences in C_t are amplified along its switching: 1e-8 m. A
     # slow-down graded by the barrier's correction feeds that correction back into tau every tick,
     # which amplifies them further (measured: 3e-8 m, 4e-7 m/s, phase 2e-8)

@@ -58,8 +58,8 @@ from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 class BarrierConfig:
     enabled: bool = True
     margin: float = 0.005      # m beyond the inflated surface
-    k0: float = 100.0          # 1/s^2 (lambda^2)
-    k1: float = 20.0           # 1/s   (2 lambda)
+    k0: float = 225.0          # 1/s^2 (lambda^2)
+    k1: float = 30.0           # 1/s   (2 lambda)
     slide: float = 1.0         # the blocked push turned into tangential acceleration (0 = pure projection)
     curvature: bool = True     # keep the u^T (Hess d) u term of h'' (exact), not only n . a (sufficient)
 

@@ -52,9 +52,9 @@ CONTROLLER = parameter_table(
       "obstacle whatever the coupling does (control/barrier.py)", live=True, group="controller"),
     P("barrier_margin", 0.005, "distance the barrier keeps beyond the inflated surface", "m", (0.0, 0.5),
       live=True, group="controller"),
-    P("barrier_k0", 100.0, "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (lambda^2)", "1/s^2", (0.0, 1e5),
+    P("barrier_k0", 225.0, "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (lambda^2)", "1/s^2", (0.0, 1e5),
       live=True, group="controller"),
-    P("barrier_k1", 20.0, "barrier gain k1 (2 lambda)", "1/s", (0.0, 1e3), live=True, group="controller"),
+    P("barrier_k1", 30.0, "barrier gain k1 (2 lambda)", "1/s", (0.0, 1e3), live=True, group="controller"),
     P("barrier_slide", 1.0, "share of the push the barrier blocks that becomes sliding along the obstacle "
       "(towards the goal; no deadlock behind an obstacle); 0 = the plain projection", "", (0.0, 10.0), live=True, group="controller"),
     P("barrier_curvature", True, "the barrier's condition keeps the curvature term u^T (Hess d) u of h'' (exact "
