@@ -292,8 +292,13 @@ def test_bad_configuration_exits_with_reason(tmp_path):
              (["--ros-args", "-p", "model_file:=/nonexistent.npz"], "no such model file"),
              (["--ros-args", "-p", "end_effector_frame:=nowhere"], "no frame 'nowhere'"),
              (["--ros-args", "-p", "robot_description:=<robot name='x'><link"], "robot_description")]
-    for args, reason in cases:
-        result = subprocess.run([exe, *args], env=ros_env(unique_domain()), capture_output=True, text=True, timeout=60)
+    from concurrent.futures import ThreadPoolExecutor
+
+    def start(args):  # each on a domain of its own, exiting on its error: two at a time, one per core
+        return subprocess.run([exe, *args], env=ros_env(unique_domain()), capture_output=True, text=True, timeout=60)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        results = list(pool.map(start, [args for args, _ in cases]))
+    for (args, reason), result in zip(cases, results):
         assert result.returncode == 2, (args, result.stderr)
         assert "configuration error" in result.stderr and reason in result.stderr, result.stderr
         assert "Traceback" not in result.stderr
