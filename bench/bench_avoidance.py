@@ -71,7 +71,9 @@ controller from the measured joint states, link avoidance in the IK's null
 space), whole-arm avoidance off (the controlled point alone avoids) and the
 IK's link avoidance alone off (the controller's link rows still on), to tell
 what each part buys. Figures as offline plus the minimum arm clearance, the
-link that came closest (per failure), the contacts per link, the peak
+link that came closest (per failure), the contacts per link, the runs that end
+with a link in contact (``ended_in_contact``) and the longest time any run spent
+in contact (``longest_contact_s``), the peak
 acceleration of the measured end effector (``SimulatedRun.peak_measured_acceleration``)
 beside the setpoint's, and the speed (simulated over wall time). ``arm_fair`` repeats them over the scenes where the arm itself
 was at least 3 cm from the obstacle when it appeared (an obstacle that appears
@@ -246,6 +248,8 @@ def run_scene_sim(item):
                       "closest_link": run.closest_link, "contact_link": run.contact_link,
                       "limits_kept": run.joint_limits_kept,
                       "arm_clearance_at_appearance": float(run.clearance[appear]),
+                      "ended_in_contact": bool(run.clearance[-1] <= 0.0),
+                      "contact_seconds": float(np.sum(run.clearance <= 0.0) * np.median(np.diff(run.t))),
                       "speed": float(run.t[-1] / wall)}
     shipped = _STATE["sim"][SIM_CONFIGS[0]][0].simulator
     goal_clearance = arm_clearance_at_goal(shipped, rs.scene)
@@ -280,6 +284,8 @@ def summary_sim(rows):
                contacts_by_link=contacts,
                peak_measured_acc_median=round(float(np.median(measured)), 2),
                peak_measured_acc_p90=round(float(np.percentile(measured, 90)), 2),
+               ended_in_contact=sum(r["ended_in_contact"] for r in rows),
+               longest_contact_s=round(max(r["contact_seconds"] for r in rows), 3),
                joint_limits_exceeded=sum(not r["limits_kept"] for r in rows),
                joint_limits_exceeded_without_contact=sum(not r["limits_kept"] and not r["contact"] for r in rows),
                speed_x_real_time_median=round(float(np.median([r["speed"] for r in rows])), 1))
