@@ -192,7 +192,7 @@ def test_with_the_curvature_term_the_point_follows_a_sphere_round(backend):
     """Head-on past a 6 cm sphere (start, centre and goal on one line). The condition with the
     curvature term is h'' itself, so the point may curve round the grown sphere as its surface
     curves away: its path is within 5 % of the shortest way round (tangent, arc, tangent;
-    measured 3.7 %) and it passes within 1 cm of the 5 cm it keeps. With ``n . a`` alone (a
+    measured 3.5 %) and it passes within 1 cm of the 5 cm it keeps. With ``n . a`` alone (a
     sufficient condition) every curve towards the sphere is refused, the point leaves along
     each tangent and the path is longer and farther out (measured: 7.2 % longer than the shortest,
     never nearer than 6.1 cm). (The barrier's slow-down, off by default, stays off to see the term
