@@ -20,8 +20,8 @@ it, which lets the point curve round the obstacle at the clearance it keeps.
 Dropping it (``curvature=False``) leaves ``n_i . a >= -k1 h_i' - k0 h_i``,
 sufficient but conservative: it refuses every curve towards the obstacle, so
 a point sliding past leaves along the tangent and the DMP has to pull it back
-(on the tuning scenes the median detour was 20 % of the path, against 14 %
-with the term). The term takes the point's velocity to be ``yd``: the
+(on the tuning scenes, with the earlier gains k0 100, k1 20, the median
+detour was 20 % of the path, against 14 % with the term). The term takes the point's velocity to be ``yd``: the
 controller keeps it for the controlled point and the tool points (rigid
 offsets along the held tool axis). The links' rows (``link_conditions``) have
 no curvature term: their points move with ``M yd``, not ``yd``. With ``k1 = 2 lambda,
