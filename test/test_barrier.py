@@ -75,20 +75,11 @@ def real_arm():
     sim.close()
 
 
-@pytest.fixture
-def real_arm_clearance(real_arm):
-    def clearance(q, obstacle):
-        real_arm.world.reset(q)
-        real_arm.set_obstacles({"obstacle": obstacle})
-        return float(real_arm.world.closest_link(0.2)[0])
-    return clearance
-
-
 @pytest.mark.parametrize("obstacle", [Sphere([0.5, 0.0, 0.45], 0.06),
                                       Box([0.5, 0.0, 0.45], [0.1, 0.08, 0.12]),
                                       Cylinder([0.5, 0.0, 0.45], 0.04, 0.3)], ids=lambda o: o.kind)
 @pytest.mark.parametrize("coupling", ["default", "none"])
-def test_no_deadlock_with_the_goal_straight_behind(obstacle, coupling, real_arm_clearance):
+def test_no_deadlock_with_the_goal_straight_behind(obstacle, coupling, real_arm):
     """Start, obstacle centre and goal on one line (head-on): the point goes around and arrives, with
     the modelled arm's links' rows on (they keep the flange, which is wider than the point's own
     clearance, clear too: PyBullet's link shapes in the run's postures)."""
@@ -98,7 +89,8 @@ def test_no_deadlock_with_the_goal_straight_behind(obstacle, coupling, real_arm_
     clearance = float(clearance_along(scene.obstacles[0], run.t, run.y).min())
     config = ControllerConfig()
     assert clearance > config.point_clearance + config.barrier_margin - 1e-3  # the point kept its own clearance
-    link_clearance = min(real_arm_clearance(q, obstacle) for q in run.q[::10])
+    from dmp_obstacle_avoidance.sim.goal_feasibility import arm_clearance_in_posture
+    link_clearance = min(arm_clearance_in_posture(real_arm, q, obstacle) for q in run.q[::10])
     assert 0.0 < link_clearance < clearance  # the flange is wider than the point, and its rows kept it clear
     assert np.linalg.norm(run.y[-1] - scene.goal) < 0.01 and np.isfinite(run.reached_at)
 

@@ -90,16 +90,23 @@ def arm_clearance_over_window(sim, scene) -> float:
     return best
 
 
+def arm_clearance_in_posture(sim, q, obstacle, max_distance=0.2) -> float:
+    """The real arm's link clearance to ``obstacle`` with its joints at ``q`` (PyBullet's link
+    shapes; ``max_distance`` when farther)."""
+    sim.world.reset(q)
+    sim.set_obstacles({"obstacle": obstacle})
+    clearance = float(sim.world.closest_link(max_distance)[0])
+    sim.set_obstacles({})
+    return clearance
+
+
 def arm_clearance_at_appearance(sim, scene, t, q) -> float:
     """The real arm's link clearance to the obstacle as it appears, in the posture a run had then
     (``q`` at times ``t``; before the obstacle appears every controller moves alike). Negative: it
     appears with a link inside it, which no controller can avoid."""
     timed = scene.obstacles[0]
-    sim.world.reset(q[min(int(np.searchsorted(t, timed.appear)), len(q) - 1)])
-    sim.set_obstacles({"appearing": timed.at(timed.appear)})
-    clearance = float(sim.world.closest_link(0.2)[0])
-    sim.set_obstacles({})
-    return clearance
+    return arm_clearance_in_posture(sim, q[min(int(np.searchsorted(t, timed.appear)), len(q) - 1)],
+                                    timed.at(timed.appear))
 
 
 def arm_clearance_along_self_motion(sim, scene, step: float = 0.03) -> float:
