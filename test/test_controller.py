@@ -85,6 +85,33 @@ def test_stop_decelerates_within_the_limit_then_holds():
     assert np.allclose(run(c, 0.2, t0=1.4)[-1].position, held)
 
 
+def test_a_paused_setpoint_gives_way_to_an_obstacle_moving_at_it():
+    """Paused (the end-effector state stale): the DMP is frozen, but a sphere coming at 0.15 m/s
+    (re-sent each tick, as a tracked or marker obstacle is) pushes the braked setpoint aside within
+    the barrier, inside the acceleration limit; the same brake without the barrier lets it run into
+    the held setpoint (the test can fail)."""
+    def paused_under_sphere(barrier):
+        c = fresh(barrier=barrier)
+        c.set_goal(GOAL)
+        run(c, 0.5)
+        velocity = np.array([0.0, 0.0, -0.15])
+        sphere = Sphere(c.position + [0.0, 0.0, 0.12], 0.05, velocity=velocity)
+
+        def move_sphere(now, sp):
+            c.upsert_obstacle(("scene", 0), sphere.moved(center=sphere.center + velocity * (now - 0.5)), now)
+        sps = run(c, 1.0, t0=0.5, ideal_arm=False, on_tick=move_sphere)  # the last state came at 0.5 s
+        gaps = [float(sphere.moved(center=sphere.center + velocity * (i + 1) * 0.001).signed_distance(sp.position))
+                for i, sp in enumerate(sps)]
+        return c, sps, gaps
+    c, sps, gaps = paused_under_sphere(True)
+    assert c.mode == "paused" and c.limit_counts.get("barrier", 0) > 0
+    assert min(gaps) > 0.0
+    assert max(np.linalg.norm(sp.acceleration) for sp in sps) <= c.config.max_acceleration + 1e-9
+    assert all(np.all(np.isfinite(sp.position)) for sp in sps)
+    _, _, unguarded = paused_under_sphere(False)
+    assert min(unguarded) < 0.0
+
+
 def test_stale_measurement_pauses_within_100_ms_and_resumes_the_same_movement():
     c = fresh()
     c.set_goal(GOAL)

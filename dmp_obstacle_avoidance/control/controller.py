@@ -10,7 +10,8 @@ held position: before any goal, after a movement, after a stop), ``moving``
 ``stop()``; the movement is dropped), ``paused`` (the end-effector state is
 stale: the DMP is frozen -- phase and transformation system, as eq. 3.2's
 phase stopping does for a lagging arm -- and the setpoint brakes to rest at
-``max_acceleration``, within 67 ms from 0.5 m/s; fresh states resume the
+``max_acceleration``, within 67 ms from 0.5 m/s, inside the collision barrier
+(a moving obstacle pushes the braked setpoint aside); fresh states resume the
 *same* movement from the held setpoint with its phase and goal).
 
 The arm is measured (``update_joint_state``): its links' capsules, from the
@@ -33,11 +34,12 @@ import numpy as np
 from dmp_obstacle_avoidance.arm.measured_arm import measured_arm
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.common.vectors import is_finite_vector3
+from dmp_obstacle_avoidance.control.barrier import filter_acceleration, link_conditions
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters
 from dmp_obstacle_avoidance.control.link_rows import LinkRows
 from dmp_obstacle_avoidance.control.modes import Mode, Reason
-from dmp_obstacle_avoidance.control.moving_step import MOVING_STEP
+from dmp_obstacle_avoidance.control.moving_step import MOVING_STEP, barrier_config
 from dmp_obstacle_avoidance.control.obstacle_layout import ObstacleLayout
 from dmp_obstacle_avoidance.control.obstacle_set import ObstacleSet
 from dmp_obstacle_avoidance.control.setpoint import Setpoint
@@ -410,11 +412,12 @@ class ReactiveController:
             elif flags & _GOAL_REACHED:
                 self._hold(self.position, Reason.GOAL_REACHED)
         else:
+            barrier_flags = 0
             if self.mode in (Mode.STOPPING, Mode.PAUSED) and dt > 0:
-                self._decelerate(dt, c.max_acceleration)
+                barrier_flags = self._decelerate(dt, c.max_acceleration)
             elif self.mode == Mode.HOLDING and stale != (self.reason == Reason.STALE):
                 self.reason = Reason.STALE if stale else Reason.HOLDING
-            flags = self.apply_limits()
+            flags = barrier_flags | self.apply_limits()
         for name in LimitFlag.names(flags):
             self.limit_counts[name] = self.limit_counts.get(name, 0) + 1
         if coupling is None:
@@ -440,21 +443,56 @@ class ReactiveController:
         """The setpoint is not moving (holding, waiting, or paused and braked)."""
         return not self.velocity.any()
 
-    def _decelerate(self, dt, deceleration):
+    def _decelerate(self, dt, deceleration) -> int:
+        """Brake the setpoint to rest at ``deceleration`` (a pause or a stop), within the collision
+        barrier: the DMP is frozen, the obstacles are not, and a moving obstacle must not find a
+        sitting arm (the brake is projected onto the same conditions as a moving tick's command,
+        without the slide: nothing is to be reached). Returns ``LimitFlag`` bits of the barrier."""
         speed = float(np.sqrt(self.velocity @ self.velocity))
         if speed == 0.0:
-            self.acceleration = np.zeros(3)
+            brake = np.zeros(3)
         elif speed <= deceleration * dt:
-            self.acceleration = -self.velocity / dt
+            brake = -self.velocity / dt
+        else:
+            brake = -self.velocity * (deceleration / speed)
+        guarded, flags = self._barrier_on_brake(brake)
+        if flags:
+            velocity = self.velocity + guarded * dt
+            self.position = self.position + 0.5 * (self.velocity + velocity) * dt
+            self.velocity, self.acceleration = velocity, guarded
+            return flags
+        self.acceleration = brake
+        if speed == 0.0:
+            pass
+        elif speed <= deceleration * dt:  # at rest this tick, exactly
             self.position = self.position + 0.5 * self.velocity * dt
             self.velocity = np.zeros(3)
         else:
-            self.acceleration = -self.velocity * (deceleration / speed)
-            new_velocity = self.velocity + self.acceleration * dt
-            self.position = self.position + 0.5 * (self.velocity + new_velocity) * dt
-            self.velocity = new_velocity
+            velocity = self.velocity + brake * dt
+            self.position = self.position + 0.5 * (self.velocity + velocity) * dt
+            self.velocity = velocity
         if self.mode == Mode.STOPPING and speed <= deceleration * dt:
             self._hold(self.position, self.reason)
+        return 0
+
+    def _barrier_on_brake(self, brake):
+        """``(acceleration, LimitFlag bits)``: ``brake`` through the barrier (``moving_step``'s
+        conditions at the setpoint), bits 0 where no condition binds."""
+        c = self._config
+        if not c.barrier:
+            return brake, 0
+        layout = self.obstacle_layout()
+        self.obstacles()  # brings obstacle_set.barrier_objects up to date with the layout
+        objects, link_rows = self.obstacle_set.barrier_objects, self.current_link_rows()
+        if not objects and not len(link_rows):
+            return brake, 0
+        config = barrier_config(c)
+        links = link_conditions(link_rows, layout.considered, self.position, self.velocity, config)
+        guarded, flags, braked = filter_acceleration(brake, self.position, self.velocity, objects, config,
+                                                     c.max_acceleration, curvature_rows=layout.curvature_rows,
+                                                     links=links)
+        self.record_brake(braked)
+        return guarded, int(flags)
 
     def apply_limits(self) -> int:
         """Workspace box and finiteness of the setpoint; returns ``LimitFlag`` bits."""
