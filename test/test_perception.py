@@ -161,6 +161,47 @@ def test_the_rendered_depth_lies_on_the_bodies_with_the_documented_noise(camera_
         sim.set_obstacles({})
 
 
+def test_the_camera_process_renders_the_posture_and_obstacles_it_is_sent_as_the_simulators_world_does():
+    """``CameraProcess`` (the simulator's camera in a process of its own): the frame of a posture
+    and an obstacle equals the same camera's in the simulator's own world, point for point (the
+    same seeded noise), with the stamp it was asked for; while a frame renders, the next request
+    is refused and counted; a closed renderer's process is gone."""
+    import time
+    from dmp_obstacle_avoidance.sim.camera_process import CameraProcess
+    from dmp_obstacle_avoidance.sim.depth_camera import DepthCamera, DepthCameraConfig
+    from dmp_obstacle_avoidance.sim.simulator import ArmSimulator, SimConfig
+    sim = ArmSimulator(SimConfig())
+    try:
+        q = sim.world.joint_state()[0] + np.array([0.3, 0.2, -0.1, -0.3, 0.2, 0.1, 0.0])
+        box = Box([0.5, 0.15, 0.35], [0.1, 0.08, 0.12])
+        sim.world.reset(q)
+        sim.set_obstacles({("scene", 0): box})
+        local = DepthCamera(sim.world.client, DepthCameraConfig()).points().reshape(-1, 3)
+        local = local[np.isfinite(local).all(axis=1)]
+        renderer = CameraProcess(DepthCameraConfig(), sim.world.joint_state()[0])
+        try:
+            assert renderer.request(q, {("scene", 0): box}, 12.5)
+            assert not renderer.request(q, {}, 13.0) and renderer.dropped == 1
+            deadline = time.monotonic() + 60.0
+            frame = None
+            while frame is None and time.monotonic() < deadline:
+                frame = renderer.poll()
+                time.sleep(0.002)
+            assert frame is not None
+            stamp, points = frame
+            assert stamp == 12.5 and points.dtype == np.float32
+            assert points.shape == local.shape and np.array_equal(points, local)
+            assert renderer.request(q, {}, 13.0)  # the next frame: the box gone, fewer returns
+            while (frame := renderer.poll()) is None:
+                time.sleep(0.002)
+            assert len(frame[1]) < len(points)
+        finally:
+            renderer.close()
+        assert not renderer.alive
+    finally:
+        sim.close()
+
+
 @pytest.mark.parametrize("target", [[0.55, -0.30, 0.45], [0.50, 0.0, 0.62], [0.55, 0.30, 0.45], [0.40, -0.2, 0.30]])
 def test_a_cloud_of_the_arm_alone_gives_no_obstacle_after_the_self_filter(camera_world, target):
     sim, camera, _ = camera_world

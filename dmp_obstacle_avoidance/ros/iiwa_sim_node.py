@@ -36,7 +36,7 @@ from dmp_obstacle_avoidance.ros.point_clouds import xyz_cloud
 from dmp_obstacle_avoidance.sim.simulator import ArmSimulator
 from dmp_obstacle_avoidance.ros.conversions import apply_marker_array, duration_seconds, frame_matches
 from dmp_obstacle_avoidance.ros.refusals import Refusals
-from dmp_obstacle_avoidance.ros.params import declare_all
+from dmp_obstacle_avoidance.ros.params import ConfigError, declare_all
 from dmp_obstacle_avoidance.ros.runtime import Publications, run_node
 
 SPEC = IIWA_SIM  # the parameter table (parameter_tables.py): descriptors, defaults, live or restart-only
@@ -70,9 +70,13 @@ class IiwaSimNode(Node):
         self.create_subscription(MarkerArray, "obstacles", self._on_obstacles, reliable)
         self.create_subscription(MarkerArray, "world_obstacles", self._on_obstacles, reliable)
         self.camera = None
-        if values["camera"]:
-            from dmp_obstacle_avoidance.sim.depth_camera import DepthCamera
-            self.camera = DepthCamera(self.sim.world.client, camera_config(values))
+        if values["camera"]:  # rendered in a process of its own: a render must not delay the physics
+            from dmp_obstacle_avoidance.sim.camera_process import CameraProcess, CameraStartError
+            try:
+                self.camera = CameraProcess(camera_config(values), self.sim.world.joint_state()[0])
+            except CameraStartError as exc:  # camera: true cannot be honoured
+                self.sim.close()
+                raise ConfigError(f"camera: {exc}") from None
             self.pub_points = self.create_publisher(PointCloud2, "points", qos_profile_sensor_data)
         self._next_frame = 0.0
         self.frames = 0
@@ -113,6 +117,8 @@ class IiwaSimNode(Node):
             f"{values['command_timeout']} s, end effector at {np.round(self.sim.state().ee_position, 3).tolist()}")
 
     def close(self):
+        if self.camera is not None:
+            self.camera.close()
         self.sim.close()
 
     # ------------------------------------------------------------ inputs
@@ -213,9 +219,8 @@ class IiwaSimNode(Node):
         if v["joint_states_rate_hz"] > 0 and now >= self._next_joints:
             self._next_joints = now + 1.0 / v["joint_states_rate_hz"]
             self._publish_joints()
-        if self.camera is not None and now >= self._next_frame:
-            self._next_frame = now + 1.0 / v["camera_rate_hz"]
-            self._publish_points()
+        if self.camera is not None:
+            self._camera(now)
         if now >= self._next_clearance:
             self._next_clearance = now + 1.0 / v["clearance_rate_hz"]
             clearance, contacts, self._closest_link = self.sim.world.closest_link(v["clearance_max_distance"])
@@ -240,18 +245,34 @@ class IiwaSimNode(Node):
                   # whole-arm avoidance: the links' push in the null space acts, and their clearance (capsules)
                   "link_avoidance_active": str(self.sim.link_repulsion.active).lower(),
                   "link_clearance": f"{self.sim.link_repulsion.closest:.4f}",
-                  "camera_frames": str(self.frames), "closest_link": self._closest_link}
+                  "camera_frames": str(self.frames),
+                  "camera_renderer": ("running" if self.camera.alive else "exited") if self.camera else "off",
+                  "closest_link": self._closest_link}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.publications.publish(self.pub_status, status)
 
-    def _publish_points(self):
+    def _camera(self, now: float):
+        """Publish a rendered frame when one is back; ask for the next at ``camera_rate_hz``
+        (simulated time), in the posture and among the obstacles of this instant."""
+        rendered = self.camera.poll()
+        if rendered is not None:
+            stamp, points = rendered
+            self._publish_points(stamp, points)
+        if now >= self._next_frame:
+            q, _ = self.sim.world.joint_state()
+            obstacles = {key: body[1] for key, body in self.sim.world.bodies.items()}
+            # stamped with the posture's time, on the joint states' clock: the self-filter matches the two
+            if self.camera.request(q, obstacles, self.get_clock().now().nanoseconds * 1e-9):
+                self._next_frame = now + 1.0 / self.values["camera_rate_hz"]
+
+    def _publish_points(self, stamp: float, points):
         # The pixels with a return only (unorganised, dense), as depth drivers publish by default: a
         # 160 x 120 organised cloud is 230 kB, past Linux's default socket buffer (212 kB), which a
         # best-effort reader then loses whole when it is slow; the returns are a sixth of it here.
-        # Stamped with the render's time, on the joint states' clock: the self-filter matches the two.
-        points = self.camera.points().reshape(-1, 3)
-        msg = xyz_cloud(points[np.isfinite(points).all(axis=1)], self.values["camera_frame_id"],
-                        self.get_clock().now().to_msg())
+        from builtin_interfaces.msg import Time
+        seconds = int(stamp)
+        msg = xyz_cloud(points, self.values["camera_frame_id"],
+                        Time(sec=seconds, nanosec=min(int(round((stamp - seconds) * 1e9)), 999_999_999)))
         self.publications.publish(self.pub_points, msg)
         self.frames += 1
 
