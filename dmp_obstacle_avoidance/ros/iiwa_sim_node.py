@@ -258,7 +258,7 @@ class IiwaSimNode(Node):
         if rendered is not None:
             stamp, points = rendered
             self._publish_points(stamp, points)
-        if now >= self._next_frame:
+        if now >= self._next_frame and self.camera.alive:  # a dead renderer shows in the status
             q, _ = self.sim.world.joint_state()
             obstacles = {key: body[1] for key, body in self.sim.world.bodies.items()}
             # stamped with the posture's time, on the joint states' clock: the self-filter matches the two
