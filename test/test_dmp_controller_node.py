@@ -89,6 +89,10 @@ def position(msg):
     return np.array([t.x, t.y, t.z])
 
 
+def stamp_seconds(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
 def velocity(msg):
     v = msg.points[0].velocities[0].linear
     return np.array([v.x, v.y, v.z])
@@ -262,12 +266,21 @@ def test_parameters_services_and_stale_state(client, tmp_path):
         assert client.wait(lambda: max(speeds(), default=0.0) > 0.19, 10.0), max(speeds(), default=0.0)
         client.spin(0.3)
         assert max(speeds()) <= 0.2 + 1e-9  # the new limit acted on the next ticks, and holds
-        # the ee_state publisher stops: the setpoint brakes to rest and holds, and says so
+        # the ee_state publisher stops: the setpoint brakes to rest and holds, and says so. Judged on
+        # the setpoints the node stamped after the feed stopped (its clock is this machine's): on a
+        # starved host this client's feed can stall before, pausing and resuming the movement, and
+        # that pause's setpoints at rest may still be queued here.
         client.feeding = False
-        assert client.wait(lambda: np.linalg.norm(velocity(client.setpoints[-1][1])) == 0.0, 5.0)
-        at_rest = len(client.setpoints)
+        stopped = time.time()
+
+        def since_stop():
+            return [(stamp_seconds(m), float(np.linalg.norm(velocity(m)))) for _, m in client.setpoints
+                    if stamp_seconds(m) > stopped]
+        assert client.wait(lambda: any(speed == 0.0 for _, speed in since_stop()), 5.0)
+        rest = next(t for t, speed in since_stop() if speed == 0.0)
         client.spin(0.3)
-        assert all(np.linalg.norm(velocity(m)) == 0.0 for _, m in client.setpoints[at_rest - 1:])
+        held = [(round(t - stopped, 4), speed) for t, speed in since_stop() if t >= rest]
+        assert len(held) > 50 and all(speed == 0.0 for _, speed in held), [x for x in held if x[1]][:10]
         assert client.status_value("stale_ee_state") == "true"
         assert client.statuses[-1].level == DiagnosticStatus.WARN
         # the feed returns: the movement resumes towards the default goal
