@@ -114,8 +114,11 @@ def test_bad_parameters_exit_with_reason(tmp_path):
 @pytest.mark.skipif(os.geteuid() != 0, reason="a negative niceness needs root or CAP_SYS_NICE")
 def test_nodes_request_the_configured_cpu_priority(ros, tmp_path):
     domain, node, executor, tmp = ros
-    for exe, config in (("iiwa_sim", CONFIG), ("dmp_controller", str(ROOT / "config" / "controller.yaml"))):
-        with node_process([exe, "--ros-args", "--params-file", config], domain, tmp_path / f"{exe}.log") as proc:
+    runs = (("iiwa_sim", CONFIG, []), ("iiwa_sim", CONFIG, ["-p", "camera:=true"]),
+            ("dmp_controller", str(ROOT / "config" / "controller.yaml"), []))
+    for exe, config, extra in runs:
+        with node_process([exe, "--ros-args", "--params-file", config, *extra], domain,
+                          tmp_path / f"{exe}.log") as proc:
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline and os.getpriority(os.PRIO_PROCESS, proc.pid) != -10:
                 time.sleep(0.1)
@@ -123,3 +126,8 @@ def test_nodes_request_the_configured_cpu_priority(ros, tmp_path):
             # every thread, the middleware's too (a niceness is per thread on Linux)
             threads = [int(tid) for tid in os.listdir(f"/proc/{proc.pid}/task")]
             assert len(threads) > 3 and all(os.getpriority(os.PRIO_PROCESS, tid) == -10 for tid in threads)
+            # and the processes that work for it: the camera's renderer
+            with open(f"/proc/{proc.pid}/task/{proc.pid}/children") as listing:
+                children = [int(pid) for pid in listing.read().split()]
+            assert len(children) == (1 if extra else 0)
+            assert all(os.getpriority(os.PRIO_PROCESS, pid) == -10 for pid in children)

@@ -116,6 +116,10 @@ class IiwaSimNode(Node):
             f"iiwa_sim ready: {values['physics_rate_hz']:.0f} Hz physics, command timeout "
             f"{values['command_timeout']} s, end effector at {np.round(self.sim.state().ee_position, 3).tolist()}")
 
+    def helper_pids(self):
+        """The processes that work for this node (the camera's renderer): they run at its ``cpu_nice``."""
+        return [self.camera.pid] if self.camera is not None else []
+
     def close(self):
         if self.camera is not None:
             self.camera.close()
@@ -247,6 +251,7 @@ class IiwaSimNode(Node):
                   "link_clearance": f"{self.sim.link_repulsion.closest:.4f}",
                   "camera_frames": str(self.frames),
                   "camera_renderer": ("running" if self.camera.alive else "exited") if self.camera else "off",
+                  "camera_latency_ms": f"{1e3 * self.camera.latency:.1f}" if self.camera else "nan",
                   "closest_link": self._closest_link}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.publications.publish(self.pub_status, status)

@@ -39,7 +39,9 @@ def _request_priority(node):
 
     On Linux a niceness belongs to a thread: the middleware's threads (Fast DDS
     receive and event threads) exist already when the node is built, so each of
-    the process's threads gets it; threads started later inherit it."""
+    the process's threads gets it; threads started later inherit it. The node's
+    helper processes (``helper_pids()``, e.g. iiwa_sim's camera renderer, started
+    while the node was built) get it too."""
     if not node.has_parameter("cpu_nice"):
         return
     nice = int(node.get_parameter("cpu_nice").value)
@@ -47,8 +49,9 @@ def _request_priority(node):
         threads = [int(tid) for tid in os.listdir("/proc/self/task")]
     except OSError:
         threads = [0]
+    helpers = list(node.helper_pids()) if hasattr(node, "helper_pids") else []
     try:
-        for tid in threads:
+        for tid in helpers + threads:  # the helpers first: the main thread at cpu_nice means all are
             os.setpriority(os.PRIO_PROCESS, tid, nice)
     except OSError as exc:
         node.get_logger().warn(f"cpu_nice {nice} refused ({exc.strerror}): running at niceness "

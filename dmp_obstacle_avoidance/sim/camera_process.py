@@ -22,14 +22,13 @@ import select
 import struct
 import subprocess
 import sys
+import time
 from typing import Dict, Hashable, Optional, Tuple
 
 import numpy as np
 
 from dmp_obstacle_avoidance.sim.depth_camera import DepthCameraConfig
 
-#: The child's nice increment over the simulator's: physics and ee_state come first.
-RENDER_NICE = 5
 _LENGTH = struct.Struct("<I")
 _REPLY = struct.Struct("<dI")   # stamp, number of points
 READY = b"ready\n"              # the child's first word: its world is loaded
@@ -62,10 +61,6 @@ def serve(config: dict, q_init: list, requests=None, replies=None):
     camera = DepthCamera(world.client, DepthCameraConfig(**config))
     replies.write(READY)
     replies.flush()
-    try:  # rendering yields to the physics and ee_state from here on
-        os.nice(RENDER_NICE)
-    except OSError:
-        pass
     try:
         while True:
             try:
@@ -93,12 +88,13 @@ class CameraProcess:
                                          stdout=subprocess.PIPE)
         self.pending = False
         self.dropped = 0   # frames asked for while the previous one was still rendering
+        self.latency = float("nan")  # s from the last frame's request to its points (wall clock)
+        self._asked = 0.0
         self._buffer = b""
         self._wait_ready(START_TIMEOUT)
 
     def _wait_ready(self, timeout: float):
         """Block until the child has its world (the simulator's start waits for its camera)."""
-        import time
         deadline = time.monotonic() + timeout
         stdout = self._process.stdout
         while len(self._buffer) < len(READY):
@@ -117,6 +113,10 @@ class CameraProcess:
         self._buffer = b""
 
     @property
+    def pid(self) -> int:
+        return self._process.pid
+
+    @property
     def alive(self) -> bool:
         return self._process.poll() is None
 
@@ -133,7 +133,7 @@ class CameraProcess:
             self._process.stdin.flush()
         except (BrokenPipeError, OSError, ValueError):
             return False
-        self.pending = True
+        self.pending, self._asked = True, time.monotonic()
         return True
 
     def poll(self) -> Optional[Tuple[float, np.ndarray]]:
@@ -153,6 +153,7 @@ class CameraProcess:
                 if len(self._buffer) >= end:
                     points = np.frombuffer(self._buffer[_REPLY.size:end], np.float32).reshape(-1, 3).copy()
                     self._buffer, self.pending = self._buffer[end:], False
+                    self.latency = time.monotonic() - self._asked
                     return stamp, points
         return None
 
