@@ -35,6 +35,8 @@ dmp_controller:
     workspace_max: [0.9, 0.9, 1.2]          # m, [-5, 5], live
     ee_timeout: 0.05                        # s, [0.001, 10], live
     obstacle_timeout: 0.0                   # s, [0, 3600], live
+    obstacle_prediction_period: 0.02        # s, [0, 1], live
+    obstacle_prediction_horizon: 0.3        # s, [0, 5], live
     retarget_radius: 0.1                    # m, [0, 10], live
     obstacle_inflation: 0.04                # m, [0, 0.5], live
     point_clearance: 0.01                   # m, [0, 0.5], live

@@ -74,6 +74,27 @@ def test_registry_estimates_velocity_and_ignores_jumps():
     assert np.allclose(reg.obstacles()[0].velocity, 0)
 
 
+def test_a_moving_obstacle_is_carried_at_its_velocity_between_messages():
+    """``predict``: a moving entry not heard of for a period is where its velocity has carried it
+    (at most the horizon ahead), again every period; a static one stays; a new message replaces
+    the carried pose; period 0 is off."""
+    reg = ObstacleRegistry()
+    reg.upsert("moving", Sphere([0.5, 0.0, 0.4], 0.05, velocity=[-0.15, 0.0, 0.0]), 1.0)
+    reg.upsert("static", Box([0.3, 0.3, 0.3], [0.1, 0.1, 0.1]), 1.0)
+    version = reg.version
+    assert not reg.predict(1.01, 0.02, 0.3) and reg.version == version  # not a period old yet
+    assert reg.predict(1.05, 0.02, 0.3) and reg.version == version + 1
+    moved = reg.as_dict()
+    assert np.allclose(moved["moving"].center, [0.5 - 0.15 * 0.05, 0.0, 0.4])
+    assert np.allclose(moved["moving"].velocity, [-0.15, 0.0, 0.0]) and moved["static"] is reg.obstacles()[1]
+    assert not reg.predict(1.06, 0.02, 0.3)  # within the period of the last carry
+    reg.predict(3.0, 0.02, 0.3)  # an old message: carried no farther than the horizon
+    assert np.allclose(reg.as_dict()["moving"].center, [0.5 - 0.15 * 0.3, 0.0, 0.4])
+    reg.upsert("moving", Sphere([0.4, 0.0, 0.4], 0.05, velocity=[-0.15, 0.0, 0.0]), 3.0)
+    assert np.allclose(reg.as_dict()["moving"].center, [0.4, 0.0, 0.4])
+    assert not reg.predict(3.5, 0.0, 0.3) and np.allclose(reg.as_dict()["moving"].center, [0.4, 0.0, 0.4])
+
+
 def test_a_re_sent_unchanged_marker_rebuilds_nothing_and_a_changed_one_does():
     from types import SimpleNamespace as NS
     from dmp_obstacle_avoidance.ros.conversions import apply_marker_array

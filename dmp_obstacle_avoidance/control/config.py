@@ -76,6 +76,12 @@ CONTROLLER = parameter_table(
       "max_acceleration; the same movement resumes with fresh states)", "s", (0.001, 10.0), live=True, group="controller"),
     P("obstacle_timeout", 0.0, "drop obstacles not refreshed within this; 0 = keep", "s", (0.0, 3600.0),
       live=True, group="controller"),
+    P("obstacle_prediction_period", 0.02, "a moving obstacle (its velocity given or estimated) not heard of "
+      "for this long is carried at its velocity to now, and again every period: a sensor's frame period "
+      "does not come off the clearance; 0 = off (where it was last seen)", "s", (0.0, 1.0), live=True,
+      group="controller"),
+    P("obstacle_prediction_horizon", 0.3, "the farthest a moving obstacle is carried past its last message",
+      "s", (0.0, 5.0), live=True, group="controller"),
     P("retarget_radius", 0.1, "a new goal this close retargets the running movement; farther: a new movement",
       "m", (0.0, 10.0), live=True, group="controller"),
     P("obstacle_inflation", 0.04, "grow obstacles by the tool's radius: the coupling avoids a point "

@@ -379,6 +379,7 @@ class ReactiveController:
             return None
         dt = min(max(float(dt), 0.0), c.max_dt) if math.isfinite(dt) else 0.0
         self.registry.prune(now)
+        self.registry.predict(now, c.obstacle_prediction_period, c.obstacle_prediction_horizon)
         if self.mode == Mode.WAITING:
             self._hold(self.measured_position, Reason.HOLDING)
             if self._resume_goal is not None:

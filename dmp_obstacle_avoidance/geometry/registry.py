@@ -4,6 +4,12 @@ ADD/MODIFY replace an entry; DELETE removes one; DELETEALL clears a namespace
 or everything. An entry with a ``lifetime`` is dropped when not refreshed in
 time; with ``timeout > 0`` every entry is (for streaming sensors). Velocities
 can be estimated from successive poses when the source gives none.
+
+A moving obstacle is where it has moved to since it was last heard of:
+``predict`` carries each moving entry at its velocity from its arrival to now
+(constant velocity, at most ``horizon`` ahead), so a sensor's frame period
+does not come off the clearance; ``obstacles()`` gives the carried ones, the
+velocity estimate compares the received ones.
 """
 from __future__ import annotations
 
@@ -18,10 +24,17 @@ from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 
 @dataclass
 class _Entry:
-    obstacle: Obstacle
-    seen: float
+    obstacle: Obstacle                 # as received at ``arrived``
+    seen: float                        # last received or refreshed (its lifetime counts from here)
     lifetime: float
     signature: Optional[tuple] = None  # the raw message fields it was built from, when known
+    current: Optional[Obstacle] = None  # carried at its velocity by ``predict`` (else as received)
+    arrived: float = 0.0
+    predicted_at: float = -math.inf
+
+    def __post_init__(self):
+        self.current = self.obstacle if self.current is None else self.current
+        self.arrived = self.seen
 
 
 class ObstacleRegistry:
@@ -116,13 +129,31 @@ class ObstacleRegistry:
         self._next_expiry = min((self._expiry(e) for e in self._entries.values()), default=math.inf)
         return bool(expired)
 
+    def predict(self, now: float, period: float, horizon: float) -> bool:
+        """Carry each moving entry at its velocity from its arrival to ``now`` (at most ``horizon``
+        s ahead), once it is ``period`` old and then every ``period``; True if any moved (the
+        version changes). ``period`` or ``horizon`` 0: off."""
+        if period <= 0.0 or horizon <= 0.0:
+            return False
+        moved = False
+        for entry in self._entries.values():
+            ob = entry.obstacle
+            if not ob.velocity.any() or now - entry.arrived < period or now - entry.predicted_at < period:
+                continue
+            ahead = min(now - entry.arrived, horizon)
+            entry.current, entry.predicted_at = ob.moved(center=ob.center + ob.velocity * ahead), now
+            moved = True
+        if moved:
+            self.version += 1
+        return moved
+
     def _timeout_changed(self) -> bool:
         changed = self.timeout != self._pruned_timeout
         self._pruned_timeout = self.timeout
         return changed
 
     def as_dict(self) -> Dict[Hashable, Obstacle]:
-        return {k: e.obstacle for k, e in self._entries.items()}
+        return {k: e.current for k, e in self._entries.items()}
 
     def obstacles(self) -> List[Obstacle]:
-        return [e.obstacle for e in self._entries.values()]
+        return [e.current for e in self._entries.values()]
