@@ -45,6 +45,7 @@ class ObstacleRegistry:
         self.velocity_smoothing = float(velocity_smoothing)
         self.max_speed = float(max_speed)
         self._entries: Dict[Hashable, _Entry] = {}
+        self._moving: Dict[Hashable, _Entry] = {}  # the entries with a velocity (``predict``'s; may be stale)
         self.version = 0  # bumped on every change, so users can cache derived data
         self._pruned_timeout = self.timeout
         self._next_expiry = math.inf  # no entry can expire before this: prune is O(1) per tick until then
@@ -80,6 +81,10 @@ class ObstacleRegistry:
             previous.seen, previous.lifetime, previous.signature = now, float(lifetime), signature
             return
         entry = self._entries[key] = _Entry(obstacle, now, float(lifetime), signature)
+        if obstacle.velocity.any():
+            self._moving[key] = entry
+        else:
+            self._moving.pop(key, None)
         self._next_expiry = min(self._next_expiry, self._expiry(entry))
         self.version += 1
 
@@ -136,9 +141,12 @@ class ObstacleRegistry:
         if period <= 0.0 or horizon <= 0.0:
             return False
         moved = False
-        for entry in self._entries.values():
+        for key, entry in list(self._moving.items()):
+            if self._entries.get(key) is not entry:  # deleted, expired or cleared since
+                del self._moving[key]
+                continue
             ob = entry.obstacle
-            if not ob.velocity.any() or now - entry.arrived < period or now - entry.predicted_at < period:
+            if now - entry.arrived < period or now - entry.predicted_at < period:
                 continue
             ahead = min(now - entry.arrived, horizon)
             entry.current, entry.predicted_at = ob.moved(center=ob.center + ob.velocity * ahead), now
