@@ -182,19 +182,17 @@ def test_the_camera_process_renders_the_posture_and_obstacles_it_is_sent_as_the_
         try:
             assert renderer.request(q, {("scene", 0): box}, 12.5)
             assert not renderer.request(q, {}, 13.0) and renderer.dropped == 1
-            deadline = time.monotonic() + 60.0
-            frame = None
-            while frame is None and time.monotonic() < deadline:
-                frame = renderer.poll()
-                time.sleep(0.002)
-            assert frame is not None
-            stamp, points = frame
+            def next_frame():
+                deadline = time.monotonic() + 60.0
+                while (got := renderer.poll()) is None and time.monotonic() < deadline:
+                    time.sleep(0.002)
+                assert got is not None, "no frame within 60 s"
+                return got
+            stamp, points = next_frame()
             assert stamp == 12.5 and points.dtype == np.float32
             assert points.shape == local.shape and np.array_equal(points, local)
             assert renderer.request(q, {}, 13.0)  # the next frame: the box gone, fewer returns
-            while (frame := renderer.poll()) is None:
-                time.sleep(0.002)
-            assert len(frame[1]) < len(points)
+            assert len(next_frame()[1]) < len(points)
         finally:
             renderer.close()
         assert not renderer.alive

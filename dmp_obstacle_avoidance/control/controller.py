@@ -458,23 +458,15 @@ class ReactiveController:
             brake = -self.velocity * (deceleration / speed)
         guarded, flags = self._barrier_on_brake(brake)
         if flags:
-            velocity = self.velocity + guarded * dt
-            self.position = self.position + 0.5 * (self.velocity + velocity) * dt
-            self.velocity, self.acceleration = velocity, guarded
-            return flags
-        self.acceleration = brake
-        if speed == 0.0:
-            pass
-        elif speed <= deceleration * dt:  # at rest this tick, exactly
-            self.position = self.position + 0.5 * self.velocity * dt
-            self.velocity = np.zeros(3)
-        else:
-            velocity = self.velocity + brake * dt
-            self.position = self.position + 0.5 * (self.velocity + velocity) * dt
-            self.velocity = velocity
-        if self.mode == Mode.STOPPING and speed <= deceleration * dt:
+            velocity, self.acceleration = self.velocity + guarded * dt, guarded
+        else:  # at rest this tick exactly, or slower by the brake
+            velocity = np.zeros(3) if speed <= deceleration * dt else self.velocity + brake * dt
+            self.acceleration = brake
+        self.position = self.position + 0.5 * (self.velocity + velocity) * dt
+        self.velocity = velocity
+        if self.mode == Mode.STOPPING and not flags and speed <= deceleration * dt:
             self._hold(self.position, self.reason)
-        return 0
+        return flags
 
     def _barrier_on_brake(self, brake):
         """``(acceleration, LimitFlag bits)``: ``brake`` through the barrier (``moving_step``'s

@@ -14,7 +14,7 @@ velocity estimate compares the received ones.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Dict, Hashable, List, Optional
 
 import numpy as np
@@ -28,13 +28,12 @@ class _Entry:
     seen: float                        # last received or refreshed (its lifetime counts from here)
     lifetime: float
     signature: Optional[tuple] = None  # the raw message fields it was built from, when known
-    current: Optional[Obstacle] = None  # carried at its velocity by ``predict`` (else as received)
-    arrived: float = 0.0
-    predicted_at: float = -math.inf
+    current: Obstacle = field(init=False)       # carried at its velocity by ``predict`` (else as received)
+    arrived: float = field(init=False)          # when ``obstacle`` was received
+    predicted_at: float = field(init=False, default=-math.inf)
 
     def __post_init__(self):
-        self.current = self.obstacle if self.current is None else self.current
-        self.arrived = self.seen
+        self.current, self.arrived = self.obstacle, self.seen
 
 
 class ObstacleRegistry:

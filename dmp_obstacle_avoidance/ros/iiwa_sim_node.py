@@ -21,6 +21,7 @@ import sys
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -274,7 +275,6 @@ class IiwaSimNode(Node):
         # The pixels with a return only (unorganised, dense), as depth drivers publish by default: a
         # 160 x 120 organised cloud is 230 kB, past Linux's default socket buffer (212 kB), which a
         # best-effort reader then loses whole when it is slow; the returns are a sixth of it here.
-        from builtin_interfaces.msg import Time
         seconds = int(stamp)
         msg = xyz_cloud(points, self.values["camera_frame_id"],
                         Time(sec=seconds, nanosec=min(int(round((stamp - seconds) * 1e9)), 999_999_999)))

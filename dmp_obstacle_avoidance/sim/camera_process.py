@@ -1,7 +1,7 @@
 """The depth camera rendered in a process of its own, beside the simulator's loop.
 
-PyBullet holds Python's GIL through ``getCameraImage`` (8-9 ms for the default
-160 x 120 frame here, four times that on a slow host), so a render inside the
+PyBullet holds Python's GIL through ``getCameraImage`` (8-13 ms for the default
+160 x 120 frame here, longer on a slower host), so a render inside the
 simulator's loop delays its next physics steps and ``ee_state`` by as much: a
 controller that pauses on a state older than ``ee_timeout`` (50 ms) paused at
 camera frames on a busy machine. A real cell's camera driver is a process of
