@@ -24,6 +24,8 @@ dmp_controller:
     max_jerk: 1000.0                        # m/s^3, [0, 1e+06], live
     barrier: true                           # live
     barrier_margin: 0.005                   # m, [0, 0.5], live
+    barrier_goal_margin: 0.002              # m, [0, 0.5], live
+    barrier_goal_radius: 0.03               # m, [0, 0.5], live
     barrier_k0: 225.0                       # 1/s^2, [0, 100000], live
     barrier_k1: 30.0                        # 1/s, [0, 1000], live
     barrier_slide: 1.0                      # [0, 10], live

@@ -253,3 +253,35 @@ def test_the_barrier_slows_the_dmp_down_and_the_release_is_gentle(backend):
     acting = (graded.limit_flags & LimitFlag.BARRIER) != 0
     assert 1.0 < graded.time_scale[acting].min() < graded.time_scale[acting].max() <= 2.0
     assert peak[2.0] < float(np.linalg.norm(graded.ydd, axis=1).max()) < peak[1.0]
+
+
+def test_the_links_margin_falls_near_the_goal_alike_in_both_backends():
+    """``common.barrier_margin.link_margin``: ``barrier_margin`` from ``barrier_goal_radius`` out,
+    ``barrier_goal_margin`` within half of it, linear between; no goal (or the goal margin not
+    smaller) keeps the margin. The compiled tick's copy is the same function, and a link row's
+    bound moves by exactly ``k0`` times the margin it gives up."""
+    from dmp_obstacle_avoidance.common.barrier_constants import LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_WIDTH
+    from dmp_obstacle_avoidance.common.barrier_margin import link_margin
+    from dmp_obstacle_avoidance.compiled.tick import link_margin_step
+    from dmp_obstacle_avoidance.control.barrier import BarrierConfig, link_conditions
+    expected = {-1.0: 0.005, 0.0: 0.002, 0.015: 0.002, 0.0225: 0.0035, 0.03: 0.005, 0.2: 0.005}
+    for distance, margin in expected.items():
+        assert link_margin(0.005, 0.002, 0.03, distance) == pytest.approx(margin, abs=1e-12), distance
+    assert link_margin(0.005, 0.008, 0.03, 0.0) == 0.005 and link_margin(0.005, 0.002, 0.0, 0.0) == 0.005
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        args = rng.uniform([0.0, 0.0, 0.0, -0.05], [0.02, 0.02, 0.1, 0.1])
+        assert link_margin_step(*args) == link_margin(*args)
+    sphere = Sphere([0.5, 0.0, 0.5], 0.05)
+    row = np.zeros((1, LR_WIDTH))
+    row[0, LR_OBSTACLE], row[0, LR_RADIUS] = 0, 0.04
+    row[0, LR_POINT:LR_POINT + 3] = [0.5, 0.0, 0.5 + 0.05 + 0.04 + 0.01]  # 1 cm above the sphere
+    row[0, LR_MAP:LR_MAP + 9] = np.eye(3).reshape(-1)
+    y = np.array([0.5, 0.0, 0.3])
+    row[0, LR_EE:LR_EE + 3] = y
+    config = BarrierConfig(margin=0.005, k0=225.0, k1=30.0, goal_margin=0.002, goal_radius=0.03)
+    away = link_conditions(row, [sphere], y, np.zeros(3), config, goal=y + [0.0, 0.1, 0.0])[1]
+    at_goal = link_conditions(row, [sphere], y, np.zeros(3), config, goal=y)[1]
+    no_goal = link_conditions(row, [sphere], y, np.zeros(3), config)[1]
+    np.testing.assert_allclose(away, no_goal)
+    np.testing.assert_allclose(away - at_goal, 225.0 * 0.003, rtol=1e-9)

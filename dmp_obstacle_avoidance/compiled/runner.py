@@ -14,7 +14,8 @@ import numpy as np
 from dmp_obstacle_avoidance.common.barrier_constants import ACTIVATION, LR_MAP, LR_POINT, LR_RADIUS, LR_WIDTH
 from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
 from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_CURVATURE,
-                   CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN, CF_BARRIER_SLIDE, CF_BARRIER_SLOWDOWN,
+                   CF_BARRIER_GOAL_MARGIN, CF_BARRIER_GOAL_RADIUS, CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN,
+                   CF_BARRIER_SLIDE, CF_BARRIER_SLOWDOWN,
                    CF_BARRIER_SLOWDOWN_CORRECTION, CF_BARRIER_SLOWDOWN_RETURN, CF_MAX_JERK, CF_COUPLING_MAX,
                    CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
@@ -90,6 +91,8 @@ class CompiledTick:
             cfg[CF_MAX_JERK] = config.max_jerk
             cfg[CF_BARRIER] = float(config.barrier)
             cfg[CF_BARRIER_MARGIN] = config.barrier_margin
+            cfg[CF_BARRIER_GOAL_MARGIN] = config.barrier_goal_margin
+            cfg[CF_BARRIER_GOAL_RADIUS] = config.barrier_goal_radius
             cfg[CF_BARRIER_K0] = config.barrier_k0
             cfg[CF_BARRIER_K1] = config.barrier_k1
             cfg[CF_BARRIER_ACTIVATION] = ACTIVATION

@@ -24,6 +24,7 @@ import math
 
 from numba import njit
 
+from dmp_obstacle_avoidance.common.barrier_margin import link_margin
 from dmp_obstacle_avoidance.common.limits import SPEED_LIMIT_GAIN, LimitFlag
 from dmp_obstacle_avoidance.compiled.barrier import F_BARRIER, barrier_filter
 from dmp_obstacle_avoidance.compiled.coupling import coupling_raw
@@ -47,7 +48,8 @@ CF_COUPLING_OBSTACLES = 24  # the first this many obstacles are the coupling's
 CF_BARRIER_FIRST = 25       # the barrier's are the obstacles from this one on
 CF_BARRIER_CURVATURE = 26   # the first this many barrier rows keep the curvature term of h''
 CF_BARRIER_SLOWDOWN, CF_BARRIER_SLOWDOWN_RETURN, CF_BARRIER_SLOWDOWN_CORRECTION = 27, 28, 29
-CF_WIDTH = 30
+CF_BARRIER_GOAL_MARGIN, CF_BARRIER_GOAL_RADIUS = 30, 31
+CF_WIDTH = 32
 
 # LimitFlag's bits as plain ints: numba compiles a module global in as a constant
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE = (int(LimitFlag.ACCELERATION), int(LimitFlag.VELOCITY),
@@ -57,6 +59,8 @@ F_GOAL_REACHED, F_JERK = int(LimitFlag.GOAL_REACHED), int(LimitFlag.JERK)
 
 #: ``dmp.temporal_coupling.slowed_time_scale``, compiled: one definition for both ticks
 time_scale_step = njit(cache=True)(slowed_time_scale)
+#: ``common.barrier_margin.link_margin``, compiled: one definition for both ticks
+link_margin_step = njit(cache=True)(link_margin)
 
 
 @njit(cache=True)
@@ -180,8 +184,13 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
     if cfg[CF_BARRIER] != 0.0 and (n_obs > first or n_links > 0):
         nominal = scratch[6:9]
         nominal[:] = acc
+        goal = state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3]
+        goal_distance = math.sqrt((setpoint[0] - goal[0]) ** 2 + (setpoint[1] - goal[1]) ** 2
+                                  + (setpoint[2] - goal[2]) ** 2)
+        margin = link_margin_step(cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_GOAL_MARGIN], cfg[CF_BARRIER_GOAL_RADIUS],
+                                  goal_distance)
         m_links = link_conditions(link_rows, n_links, link_kinds, link_obstacles, setpoint[0:3], setpoint[3:6],
-                                  cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_K0], cfg[CF_BARRIER_K1],
+                                  margin, cfg[CF_BARRIER_K0], cfg[CF_BARRIER_K1],
                                   cfg[CF_BARRIER_ACTIVATION], link_normals, link_bounds, link_capsules, link_points,
                                   link_of_row, 0)
         barrier_flags = barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3],

@@ -51,6 +51,7 @@ import numpy as np
 from dmp_obstacle_avoidance.common.barrier_constants import (ACTIVATION, CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
                                                               GRADIENT_STEP, LR_CAPSULE, LR_EE, LR_MAP, LR_OBSTACLE,
                                                               LR_POINT, LR_RADIUS, LR_WIDTH, NORMAL_MIN, SWEEPS)
+from dmp_obstacle_avoidance.common.barrier_margin import link_margin
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 
@@ -62,6 +63,8 @@ class BarrierConfig:
     k1: float = 30.0           # 1/s   (2 lambda)
     slide: float = 1.0         # the blocked push turned into tangential acceleration (0 = pure projection)
     curvature: bool = True     # keep the u^T (Hess d) u term of h'' (exact), not only n . a (sufficient)
+    goal_margin: float = 0.002  # m: the links' margin near the goal (common.barrier_margin)
+    goal_radius: float = 0.03   # m: where the links' margin starts to fall towards goal_margin
 
 
 def distance_and_normal(obstacle: Obstacle, y: np.ndarray):
@@ -181,22 +184,24 @@ def escape_tangent(n, y, center, goal) -> np.ndarray:
     return np.zeros(3)  # unreachable: n cannot be parallel to both axes
 
 
-def link_conditions(link_rows, obstacles: Sequence[Obstacle], y, yd, config: BarrierConfig):
+def link_conditions(link_rows, obstacles: Sequence[Obstacle], y, yd, config: BarrierConfig, goal=None):
     """``(normals (m, 3), bounds (m,), capsules (m,), points (m, 3), centers (m, 3))``: the links'
     conditions ``(M^T n) . a >= b`` (``compiled.links``) for the rows ``link_rows`` (``LR_*``) on
     ``obstacles`` (their ``LR_OBSTACLE`` indices), with each row's witness point carried with the
-    setpoint ``y`` (``points``) and its obstacle's centre (where the row's slide goes round)."""
+    setpoint ``y`` (``points``) and its obstacle's centre (where the row's slide goes round). The
+    margin is ``common.barrier_margin.link_margin``'s for the setpoint's distance to ``goal``."""
     normals, bounds, capsules, points, centers = [], [], [], [], []
+    goal_distance = -1.0 if goal is None else float(np.linalg.norm(np.asarray(y, float) - np.asarray(goal, float)))
+    margin = link_margin(config.margin, config.goal_margin, config.goal_radius, goal_distance)
     for row in np.asarray(link_rows, float).reshape(-1, LR_WIDTH):
         ob = obstacles[int(row[LR_OBSTACLE])]
         M = row[LR_MAP:LR_MAP + 9].reshape(3, 3)
         p = row[LR_POINT:LR_POINT + 3] + M @ (y - row[LR_EE:LR_EE + 3])
         radius = float(row[LR_RADIUS])
-        if float(np.sqrt((p - ob.center) @ (p - ob.center))) - ob.bounding_radius - radius - config.margin \
-                > ACTIVATION:
+        if float(np.sqrt((p - ob.center) @ (p - ob.center))) - ob.bounding_radius - radius - margin > ACTIVATION:
             continue
         d, n = distance_and_normal(ob, p)
-        h = d - radius - config.margin
+        h = d - radius - margin
         if h > ACTIVATION:
             continue
         normals.append(M.T @ n)

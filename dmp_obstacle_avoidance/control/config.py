@@ -52,6 +52,12 @@ CONTROLLER = parameter_table(
       "obstacle whatever the coupling does (control/barrier.py)", live=True, group="controller"),
     P("barrier_margin", 0.005, "distance the barrier keeps beyond the inflated surface", "m", (0.0, 0.5),
       live=True, group="controller"),
+    P("barrier_goal_margin", 0.002, "the links' margin near the goal, where the arm is nearly at rest "
+      "(common/barrier_margin.py); barrier_margin or more = the same margin everywhere", "m", (0.0, 0.5),
+      live=True, group="controller"),
+    P("barrier_goal_radius", 0.03, "within this distance of the goal the links' margin falls linearly from "
+      "barrier_margin to barrier_goal_margin, reached at half of it; 0 = off", "m", (0.0, 0.5),
+      live=True, group="controller"),
     P("barrier_k0", 225.0, "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (lambda^2)", "1/s^2", (0.0, 1e5),
       live=True, group="controller"),
     P("barrier_k1", 30.0, "barrier gain k1 (2 lambda)", "1/s", (0.0, 1e3), live=True, group="controller"),

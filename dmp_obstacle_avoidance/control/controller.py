@@ -480,7 +480,8 @@ class ReactiveController:
         if not objects and not len(link_rows):
             return brake, 0
         config = barrier_config(c)
-        links = link_conditions(link_rows, layout.considered, self.position, self.velocity, config)
+        goal = None if self.state is None else self.state.goal_target
+        links = link_conditions(link_rows, layout.considered, self.position, self.velocity, config, goal=goal)
         guarded, flags, braked = filter_acceleration(brake, self.position, self.velocity, objects, config,
                                                      c.max_acceleration, curvature_rows=layout.curvature_rows,
                                                      links=links)

@@ -94,7 +94,8 @@ def moving_step(controller, dt: float) -> int:
     if c.barrier and (barrier_objects or len(link_rows)):
         nominal = acceleration
         config = barrier_config(c)
-        links = link_conditions(link_rows, layout.considered, controller.position, previous_velocity, config)
+        links = link_conditions(link_rows, layout.considered, controller.position, previous_velocity, config,
+                                goal=state.goal_target)
         acceleration, barrier_flags, braked = filter_acceleration(acceleration, controller.position,
                                                                   previous_velocity, barrier_objects, config,
                                                                   c.max_acceleration, goal=state.goal_target,
@@ -136,7 +137,8 @@ def moving_step(controller, dt: float) -> int:
 def barrier_config(c) -> BarrierConfig:
     """The barrier's settings of a ``ControllerConfig``."""
     return BarrierConfig(enabled=c.barrier, margin=c.barrier_margin, k0=c.barrier_k0, k1=c.barrier_k1,
-                         slide=c.barrier_slide, curvature=c.barrier_curvature)
+                         slide=c.barrier_slide, curvature=c.barrier_curvature, goal_margin=c.barrier_goal_margin,
+                         goal_radius=c.barrier_goal_radius)
 
 
 def compiled_step(controller, dt: float) -> int:
