@@ -263,7 +263,8 @@ def test_the_links_margin_falls_near_the_goal_alike_in_both_backends():
     from dmp_obstacle_avoidance.common.barrier_constants import LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_WIDTH
     from dmp_obstacle_avoidance.common.barrier_margin import link_margin
     from dmp_obstacle_avoidance.compiled.tick import link_margin_step
-    from dmp_obstacle_avoidance.control.barrier import BarrierConfig, link_conditions
+    from dmp_obstacle_avoidance.control.barrier import link_conditions
+    from dmp_obstacle_avoidance.control.moving_step import barrier_config
     expected = {-1.0: 0.005, 0.0: 0.002, 0.015: 0.002, 0.0225: 0.0035, 0.03: 0.005, 0.2: 0.005}
     for distance, margin in expected.items():
         assert link_margin(0.005, 0.002, 0.03, distance) == pytest.approx(margin, abs=1e-12), distance
@@ -279,7 +280,8 @@ def test_the_links_margin_falls_near_the_goal_alike_in_both_backends():
     row[0, LR_MAP:LR_MAP + 9] = np.eye(3).reshape(-1)
     y = np.array([0.5, 0.0, 0.3])
     row[0, LR_EE:LR_EE + 3] = y
-    config = BarrierConfig(margin=0.005, k0=225.0, k1=30.0, goal_margin=0.002, goal_radius=0.03)
+    config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=225.0, barrier_goal_margin=0.002,
+                                             barrier_goal_radius=0.03))
     away = link_conditions(row, [sphere], y, np.zeros(3), config, goal=y + [0.0, 0.1, 0.0])[1]
     at_goal = link_conditions(row, [sphere], y, np.zeros(3), config, goal=y)[1]
     no_goal = link_conditions(row, [sphere], y, np.zeros(3), config)[1]

@@ -309,9 +309,10 @@ def test_barrier_filters_agree():
     """control.barrier (numpy) and compiled.barrier on random states near every shape, with one to
     four obstacles, moving or not: the same filtered acceleration and flags."""
     from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
-    from dmp_obstacle_avoidance.control.barrier import ACTIVATION, BarrierConfig, filter_acceleration
+    from dmp_obstacle_avoidance.control.barrier import ACTIVATION, filter_acceleration
+    from dmp_obstacle_avoidance.control.moving_step import barrier_config
     rng = np.random.default_rng(21)
-    config = BarrierConfig(margin=0.005, k0=100.0, k1=20.0)
+    config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=100.0, barrier_k1=20.0))
     acted = braked = 0
     for trial in range(400):
         obstacles = [ob.rounded(0.03) if rng.random() < 0.3 else ob for ob in _random_obstacles(rng, 4)]
@@ -341,9 +342,10 @@ def test_link_rows_agree_and_brake_for_the_link():
                                                                   LR_RADIUS, LR_WIDTH)
     from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
     from dmp_obstacle_avoidance.compiled.links import link_conditions as compiled_links
-    from dmp_obstacle_avoidance.control.barrier import ACTIVATION, BarrierConfig, filter_acceleration, link_conditions
+    from dmp_obstacle_avoidance.control.barrier import ACTIVATION, filter_acceleration, link_conditions
+    from dmp_obstacle_avoidance.control.moving_step import barrier_config
     rng = np.random.default_rng(5)
-    config = BarrierConfig(margin=0.005, k0=100.0, k1=20.0)
+    config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=100.0, barrier_k1=20.0))
     acted = braked_for_link = 0
     for trial in range(300):
         obstacles = _random_obstacles(rng, 2)

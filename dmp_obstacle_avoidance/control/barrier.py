@@ -57,14 +57,16 @@ from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 
 @dataclass
 class BarrierConfig:
-    enabled: bool = True
-    margin: float = 0.005      # m beyond the inflated surface
-    k0: float = 225.0          # 1/s^2 (lambda^2)
-    k1: float = 30.0           # 1/s   (2 lambda)
-    slide: float = 1.0         # the blocked push turned into tangential acceleration (0 = pure projection)
-    curvature: bool = True     # keep the u^T (Hess d) u term of h'' (exact), not only n . a (sufficient)
-    goal_margin: float = 0.002  # m: the links' margin near the goal (common.barrier_margin)
-    goal_radius: float = 0.03   # m: where the links' margin starts to fall towards goal_margin
+    """The barrier's settings; ``control.moving_step.barrier_config`` reads them off a
+    ``ControllerConfig``, whose parameter table holds their defaults, units and ranges."""
+    enabled: bool
+    margin: float       # m beyond the inflated surface
+    k0: float           # 1/s^2 (lambda^2)
+    k1: float           # 1/s   (2 lambda)
+    slide: float        # the blocked push turned into tangential acceleration (0 = pure projection)
+    curvature: bool     # keep the u^T (Hess d) u term of h'' (exact), not only n . a (sufficient)
+    goal_margin: float  # m: the links' margin near the goal (common.barrier_margin)
+    goal_radius: float  # m: where the links' margin starts to fall towards goal_margin
 
 
 def distance_and_normal(obstacle: Obstacle, y: np.ndarray):
