@@ -337,6 +337,19 @@ def summary(rows):
             "peak_acc_median": round(float(np.median(pk)), 2), "peak_acc_p90": round(float(np.percentile(pk, 90)), 2)}
 
 
+def judged_scenes(count: int, seed: int, dmp, allow_tuning_seed: bool = False):
+    """``random_scenes`` of ``seed`` with their nominal paths (no coupling, no barrier), refusing the
+    seed the defaults were tuned on unless ``allow_tuning_seed``."""
+    if seed == TUNING_SEED and not allow_tuning_seed:
+        raise SystemExit(f"seed {TUNING_SEED} is the one the defaults were tuned on: judge on another")
+    zero, nominal_config = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)), ControllerConfig(barrier=False)
+
+    def nominal(scene):
+        run = rollout_scene(scene, zero, dmp, nominal_config, settle=0.0)
+        return run.t, run.y
+    return random_scenes(count, seed, nominal)
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--scenes", type=int, default=500)
@@ -345,19 +358,11 @@ def main():
     parser.add_argument("--sim", action="store_true", help="judge the arm through the closed loop with physics")
     parser.add_argument("--allow-tuning-seed", action="store_true", help="(for tuning only: figures not to report)")
     args = parser.parse_args()
-    if args.seed == TUNING_SEED and not args.allow_tuning_seed:
-        raise SystemExit(f"seed {TUNING_SEED} is the one the defaults were tuned on: judge on another")
     if not default_model_path().is_file():
         raise SystemExit(f"no default model at {default_model_path()}: run `make model`")
     started = time.monotonic()
     dmp, _ = configurations()
-    nominal_config = ControllerConfig(barrier=False)
-    zero = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
-
-    def nominal(scene):
-        run = rollout_scene(scene, zero, dmp, nominal_config, settle=0.0)
-        return run.t, run.y
-    scenes = random_scenes(args.scenes, args.seed, nominal)
+    scenes = judged_scenes(args.scenes, args.seed, dmp, allow_tuning_seed=args.allow_tuning_seed)
     if args.sim:
         return main_sim(args, scenes, started)
     with multiprocessing.Pool(args.jobs, initializer=_init) as pool:

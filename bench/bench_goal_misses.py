@@ -24,10 +24,7 @@ import numpy as np
 from _common import emit
 
 import bench_avoidance
-from dmp_obstacle_avoidance.control.config import ControllerConfig
-from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
-from dmp_obstacle_avoidance.coupling import CouplingModel
 from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_along_self_motion, arm_clearance_at_appearance,
                                                           arm_clearance_at_goal_any_posture, arm_clearance_over_window)
 
@@ -57,15 +54,8 @@ def main():
     parser.add_argument("--scenes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=3)
     args = parser.parse_args()
-    if args.seed == TUNING_SEED:
-        raise SystemExit(f"seed {TUNING_SEED} is the one the defaults were tuned on: judge on another")
     dmp, configs = bench_avoidance.configurations()
-    zero = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
-
-    def nominal(scene):
-        run = rollout_scene(scene, zero, dmp, ControllerConfig(barrier=False), settle=0.0)
-        return run.t, run.y
-    scenes = random_scenes(args.scenes, args.seed, nominal)
+    scenes = bench_avoidance.judged_scenes(args.scenes, args.seed, dmp)
     coupling, config = configs["shipped default controller"]
     bench_avoidance._init_arm()
     sim = bench_avoidance._STATE["arm"].simulator

@@ -20,9 +20,7 @@ from _common import emit
 import bench_avoidance
 from dmp_obstacle_avoidance.arm.self_motion import self_motion_postures
 from dmp_obstacle_avoidance.common.barrier_constants import LR_POINT, LR_RADIUS
-from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.controller import ReactiveController
-from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel
 from dmp_obstacle_avoidance.sim.goal_feasibility import arm_clearance_over_window, settling_window
@@ -48,15 +46,9 @@ def main():
     parser.add_argument("--scenes", type=int, default=100, help="the seed's scene count (as bench_goal_misses)")
     parser.add_argument("--scene", type=int, nargs="+", default=[1, 45, 57], help="scene indices to walk")
     args = parser.parse_args()
-    if args.seed == TUNING_SEED:
-        raise SystemExit(f"seed {TUNING_SEED} is the one the defaults were tuned on: judge on another")
     dmp, configs = bench_avoidance.configurations()
+    scenes = bench_avoidance.judged_scenes(args.scenes, args.seed, dmp)
     zero = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
-
-    def nominal(scene):
-        run = rollout_scene(scene, zero, dmp, ControllerConfig(barrier=False), settle=0.0)
-        return run.t, run.y
-    scenes = random_scenes(args.scenes, args.seed, nominal)
     coupling, shipped = configs["shipped default controller"]
     bench_avoidance._init_arm()
     sim = bench_avoidance._STATE["arm"].simulator
