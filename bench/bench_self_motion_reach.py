@@ -8,7 +8,8 @@ from one joint limit to the other) and prints, per posture, the real arm's link 
 model of it (its link rows: the capsules' witness points, ``d - radius``, the least over the
 window). It then says how far the clearest posture is from the IK's own posture there
 (joint-space arc, rad), how clear the postures in between are, and where the shipped
-controller's run ends.
+controller's run ends: the posture of that self-motion nearest its last joint state (the run
+stops short of the goal, so this places its elbow swivel, not its exact posture).
 
     .venv/bin/python bench/bench_self_motion_reach.py [--seed 3] [--scenes 100] [--scene 1 45 57]
 """
@@ -32,10 +33,10 @@ def modelled_clearance(controller, scene, q) -> float:
     timed, least = scene.obstacles[0], np.inf
     controller.update_joint_state(controller.measured_arm.joint_names, q, 0.0)
     for t in settling_window(scene):
-        controller.upsert_obstacle(("scene", 0), timed.at(float(t)), float(t))
+        obstacle = timed.at(float(t))
+        controller.upsert_obstacle(("scene", 0), obstacle, float(t))
         controller.tick(0.001, 0.001)
         for row in controller.current_link_rows():
-            obstacle = timed.at(float(t))
             least = min(least, float(obstacle.signed_distance(row[LR_POINT:LR_POINT + 3])) - float(row[LR_RADIUS]))
     return least
 
