@@ -167,6 +167,44 @@ def test_one_solve_ik_equals_the_explicit_pseudo_inverse(sim):
         np.testing.assert_allclose(out[0], q + 0.001 * expected, rtol=0, atol=1e-15)
 
 
+def test_a_joint_held_at_its_limit_leaves_the_task_to_the_other_joints(sim):
+    """The elbow 1 mrad from its lower limit, a task that needs it to fold on (the joint velocity
+    that the task alone asks for has q4 at -1 rad/s): q4 moves at most its room towards the limit,
+    and the other six joints are the damped least-squares solution of the task without it (its
+    column out of J, its motion out of v), so the end effector does what the six joints can.
+    Cutting q4's speed alone (the other joints as they were) misses the task by far more."""
+    from dmp_obstacle_avoidance.arm.ik import damped_least_squares_step
+    arm = sim.arm
+    rng = np.random.default_rng(7)
+    dt, deceleration, damping, elbow = 0.001, 20.0, 1e-3, 3
+    checked = 0
+    for q in random_configurations(arm, 10, seed=5):
+        q[elbow] = arm.lower[elbow] + 0.001
+        _, J = arm.placement_and_jacobian(q)
+        wanted = rng.normal(size=7) * 0.2
+        wanted[elbow] = -1.0
+        twist = J @ wanted
+        out = [np.empty(7) for _ in range(3)]
+        flags = damped_least_squares_step(J, twist, 0.0, q, damping, np.full(7, 1e-6), q, np.zeros(7),
+                                          arm.lower, arm.upper, dt, *out, np.zeros(7), deceleration)
+        qd = out[1]
+        room = min(np.sqrt(2.0 * deceleration * 0.001), 0.001 / dt)
+        assert flags & 2 and qd[elbow] == pytest.approx(-room)
+        assert out[0][elbow] >= arm.lower[elbow]
+        free = J.copy()
+        free[:, elbow] = 0.0
+        rest = twist - J[:, elbow] * qd[elbow]
+        expected = free.T @ np.linalg.solve(free @ free.T + damping * np.eye(6), rest)
+        expected[elbow] = qd[elbow]
+        np.testing.assert_allclose(qd, expected, rtol=1e-9, atol=1e-12)
+        full = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), twist)
+        cut = full.copy()
+        cut[elbow] = qd[elbow]
+        assert np.linalg.norm(J @ qd - twist) < 0.5 * np.linalg.norm(J @ cut - twist)
+        checked += 1
+    assert checked == 10
+
+
 def test_a_setpoint_not_yet_refreshed_is_carried_on_at_its_velocity():
     """Between setpoints (the node steps the physics in batches; a late controller sends fewer) the
     IK's target moves on at the setpoint's velocity instead of pulling the arm back to it, for 10 ms

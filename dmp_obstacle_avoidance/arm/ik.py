@@ -96,39 +96,74 @@ def damped_least_squares_step(J, twist, posture_gain, q_rest, damping, inverse_v
     (braking at ``limit_deceleration`` ends at the limit), so the reference
     slows down before a limit instead of stopping in one tick -- a step the
     torque-limited tracking would overshoot (measured: 4 mrad past q3's
-    limit, once in 193 random scenes). Returns flags: 1 velocity limited,
-    2 position limited."""
+    limit, once in 193 random scenes).
+
+    A joint held at that bound leaves the task to the others: its column is
+    taken out of ``J``, its motion out of ``v``, and the rest solved again
+    (the clamping loop of Baerlocher and Boulic 2004, "An inverse kinematics
+    architecture enforcing an arbitrary number of strict priority levels"),
+    one joint per pass, the one furthest past its bound, until none is. Cutting
+    the held joint's speed alone leaves the others moving as if it still
+    moved: with the elbow at its limit below a goal near the base, the arm's
+    error then grew to 18 cm and the swinging wrist met the obstacle. Returns
+    flags: 1 velocity limited, 2 position limited."""
     n = q_ref.shape[0]
     z = posture_gain * (q_rest - q_ref) + secondary
-    A = J @ J.T
-    for i in range(6):
-        A[i, i] += damping
-    x = np.linalg.solve(A, twist - J @ z)
-    qd = z + J.T @ x
-    flags = 0
-    ratio = 0.0
+    # the speed each joint may move towards each limit this step
+    up_room = np.empty(n)
+    down_room = np.empty(n)
     for i in range(n):
-        ratio = max(ratio, abs(qd[i]) * inverse_vmax[i])
-    if ratio > 1.0:
-        qd /= ratio
+        above, below = max(upper[i] - q_ref[i], 0.0), max(q_ref[i] - lower[i], 0.0)
+        up_room[i] = min(np.sqrt(2.0 * limit_deceleration * above), above / dt)
+        down_room[i] = min(np.sqrt(2.0 * limit_deceleration * below), below / dt)
+    free_J = J.copy()
+    v = twist.copy()
+    held = np.zeros(n)          # the held joints' speeds
+    is_held = np.zeros(n, np.bool_)
+    qd = np.empty(n)
+    flags = 0
+    scale = 1.0
+    for _ in range(n + 1):
+        free_z = z.copy()
+        for i in range(n):
+            if is_held[i]:
+                free_z[i] = 0.0
+        A = free_J @ free_J.T
+        for i in range(6):
+            A[i, i] += damping
+        x = np.linalg.solve(A, v - free_J @ free_z)
+        qd[:] = free_z + free_J.T @ x + held
+        ratio = 0.0
+        for i in range(n):
+            ratio = max(ratio, abs(qd[i]) * inverse_vmax[i])
+        scale = 1.0 / ratio if ratio > 1.0 else 1.0
+        worst, excess = -1, 0.0
+        for i in range(n):
+            if is_held[i]:
+                continue
+            speed = scale * qd[i]
+            over = speed - up_room[i] if speed > 0.0 else -speed - down_room[i]
+            if over > excess:
+                worst, excess = i, over
+        if worst < 0:
+            break
+        bound = up_room[worst] if qd[worst] > 0.0 else -down_room[worst]
+        is_held[worst] = True
+        held[worst] = bound
+        for r in range(6):
+            v[r] -= J[r, worst] * bound
+            free_J[r, worst] = 0.0
+        flags |= 2
+    if scale < 1.0:
         flags |= 1
     for i in range(n):
-        if qd[i] > 0.0:
-            room = np.sqrt(2.0 * limit_deceleration * max(upper[i] - q_ref[i], 0.0))
-            if qd[i] > room:
-                qd[i] = room
-                flags |= 2
-        elif qd[i] < 0.0:
-            room = np.sqrt(2.0 * limit_deceleration * max(q_ref[i] - lower[i], 0.0))
-            if -qd[i] > room:
-                qd[i] = -room
-                flags |= 2
-        target = q_ref[i] + dt * qd[i]
+        speed = scale * qd[i]
+        target = q_ref[i] + dt * speed
         clipped = min(max(target, lower[i]), upper[i])
         if clipped != target:
             flags |= 2
-            qd[i] = (clipped - q_ref[i]) / dt
+            speed = (clipped - q_ref[i]) / dt
         q_out[i] = clipped
-        qd_out[i] = qd[i]
-        qdd_out[i] = (qd[i] - qd_ref[i]) / dt
+        qd_out[i] = speed
+        qdd_out[i] = (speed - qd_ref[i]) / dt
     return flags
