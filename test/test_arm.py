@@ -117,6 +117,33 @@ def test_the_maps_predict_each_links_motion_for_a_commanded_translation(iiwa):
     np.testing.assert_allclose(maps_end[-1], np.eye(3), atol=0.05)
 
 
+def test_a_joint_near_its_limit_gets_a_row_whose_rate_predicts_the_iks_motion(iiwa):
+    """The elbow 0.1 rad from its lower limit: one joint-limit row for it (the others are farther than
+    ``JOINT_REACH`` from theirs), its room the 0.1 rad, and its rate map the room's change when the
+    end effector is moved by a small translation with its orientation held (Gauss-Newton from the
+    posture, as the IK tracks it)."""
+    from dmp_obstacle_avoidance.arm.self_motion import hold_pose
+    from dmp_obstacle_avoidance.common.barrier_constants import JOINT_REACH, LR_EE, LR_JOINT_LIMIT, LR_OBSTACLE
+    arm = MeasuredArm(iiwa)
+    q = np.array(DEFAULT_Q, float)
+    q[3] = iiwa.lower[3] + 0.1
+    arm.update(q)
+    rooms = np.minimum(q - iiwa.lower, iiwa.upper - q)
+    rows = arm.joint_limit_rows()
+    assert len(rows) == int(np.sum(rooms <= JOINT_REACH)) >= 1
+    elbow = [r for r in rows if arm.row_names[int(r[LR_CAPSULE])] == f"{iiwa.joint_names[3]} (joint limit)"]
+    assert len(elbow) == 1 and elbow[0][LR_OBSTACLE] == LR_JOINT_LIMIT
+    row = elbow[0]
+    assert row[LR_POINT] == pytest.approx(0.1)
+    np.testing.assert_allclose(row[LR_EE:LR_EE + 3], arm.ee_position)
+    placement = iiwa.forward(q)
+    position, rotation = placement.translation.copy(), placement.rotation.copy()  # the model's data moves on
+    for step in ([0.002, 0.0, 0.0], [0.0, 0.002, 0.0], [0.0, 0.0, -0.002]):
+        moved = hold_pose(iiwa, q, position + step, rotation, iterations=20)
+        change = moved[3] - q[3]
+        assert change == pytest.approx(float(row[LR_MAP:LR_MAP + 3] @ step), rel=0.02, abs=2e-5), step
+
+
 def test_joint_states_are_refused_when_they_are_not_this_arms(iiwa):
     arm = MeasuredArm(iiwa)
     names = list(iiwa.joint_names)

@@ -135,7 +135,9 @@ def test_the_barrier_keeps_the_exact_clearance_past_a_box_edge(backend):
     edge = 0.06 / np.sqrt(2.0)  # the box's edge (along x) 6 cm from the path, diagonally below and beside it
     box = Box([0.5, -edge - 0.03, 0.4 - edge - 0.03], [0.1, 0.06, 0.06])
     scene = Scene(start, goal, 1.5, [TimedObstacle(box, 0.0)])
-    free = rollout_scene(Scene(start, goal, 1.5, []), ZERO, config=ControllerConfig(backend=backend))
+    # the same configuration without the box (the arm's rows off: the start, 0.3 m out, has the elbow
+    # at its limit, whose row bends the start of the path)
+    free = rollout_scene(Scene(start, goal, 1.5, []), ZERO, config=ControllerConfig(backend=backend, **POINT_ONLY))
     deviation = {}
     for exact in (True, False):
         config = ControllerConfig(backend=backend, tool_points_coupling=not exact, **POINT_ONLY)

@@ -120,6 +120,30 @@ def test_a_goal_under_a_sphere_is_stopped_short_of_without_contact(loop):
     assert np.all(np.isfinite(run.y))
 
 
+def test_a_way_round_past_the_elbows_reach_is_held_where_the_arm_can_follow(loop):
+    """An ellipsoid over a goal near the base (a scene of the physics bench, seed 11): the barrier's
+    way round goes under it towards the base, where the wrist is nearer the shoulder than the
+    elbow's lower limit lets it be. Without the joint-limit rows the setpoint goes there, the IK
+    stops the elbow at its limit, the arm falls behind by 1 cm, is pushed past the IK's
+    bound and a link grazes the ellipsoid; with them the setpoint stays where the arm follows (the
+    elbow within its margin) and every link stays clear, short of the goal (no posture holds it)."""
+    from dmp_obstacle_avoidance.geometry.shapes import Ellipsoid
+    ellipsoid = Ellipsoid([0.5287, 0.0513, 0.3643], [0.0573, 0.0557, 0.0811])
+    scene = Scene(np.array([0.5734, 0.0477, 0.5632]), np.array([0.4844, 0.0526, 0.2750]), 1.83,
+                  [TimedObstacle(ellipsoid, 0.52)], name="ellipsoid_over_a_goal_near_the_base")
+    elbow_bound = loop.simulator.arm.lower[3] + ControllerConfig().joint_limit_margin
+    held = loop.run(scene, NO_COUPLING)
+    free = loop.run(scene, NO_COUPLING, config=ControllerConfig(joint_limit_rows=False))
+
+    def lag(run):
+        return float(np.linalg.norm(run.setpoint - run.y, axis=1).max())
+    assert not held.contact and held.min_clearance > 0.001, (held.min_clearance, held.closest_link)
+    assert lag(held) < 0.002 and held.q[:, 3].min() > elbow_bound - 0.002, (lag(held), held.q[:, 3].min())
+    assert held.goal_error > 0.02
+    assert lag(free) > 0.005 and free.q[:, 3].min() < elbow_bound - 0.01, (lag(free), free.q[:, 3].min())
+    assert free.min_clearance < held.min_clearance - 0.001
+
+
 def test_the_self_motion_at_a_goal_swivels_the_elbow_out_of_a_sphere_the_own_posture_is_in(loop):
     """A sphere where the IK's own posture at the goal has its elbow: along the self-motion
     (``arm.self_motion``, the postures a null-space motion reaches with the tool held) the elbow

@@ -337,22 +337,29 @@ def test_barrier_filters_agree():
 def test_link_rows_agree_and_brake_for_the_link():
     """control.barrier.link_conditions + filter_acceleration (numpy) and compiled.links +
     compiled.barrier on random link rows (witness points near random obstacles, maps near and far
-    from the identity, one that cannot move the link): the same command, flags and braked link."""
-    from dmp_obstacle_avoidance.common.barrier_constants import (LR_CAPSULE, LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT,
-                                                                  LR_RADIUS, LR_WIDTH)
+    from the identity, one that cannot move the link) and joint-limit rows (rooms inside and past
+    the margin, random rate maps): the same command, flags and braked row."""
+    from dmp_obstacle_avoidance.common.barrier_constants import (LR_CAPSULE, LR_EE, LR_JOINT_LIMIT, LR_MAP,
+                                                                  LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_WIDTH)
     from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
     from dmp_obstacle_avoidance.compiled.links import link_conditions as compiled_links
     from dmp_obstacle_avoidance.control.barrier import ACTIVATION, filter_acceleration, link_conditions
     from dmp_obstacle_avoidance.control.moving_step import barrier_config
     rng = np.random.default_rng(5)
-    config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=100.0, barrier_k1=20.0))
-    acted = braked_for_link = 0
+    config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=100.0, barrier_k1=20.0,
+                                             joint_limit_margin=0.05))
+    acted = braked_for_link = braked_for_joint = joint_conditions = 0
     for trial in range(300):
         obstacles = _random_obstacles(rng, 2)
         y = rng.uniform([0.3, -0.3, 0.6], [0.7, 0.3, 0.8])
         yd = rng.normal(0, 0.5, 3)
         rows = np.zeros((rng.integers(1, 5), LR_WIDTH))
         for r in rows:
+            if rng.random() < 0.3:  # a joint near its limit
+                r[LR_OBSTACLE], r[LR_CAPSULE], r[LR_POINT] = LR_JOINT_LIMIT, 12 + rng.integers(7), rng.uniform(0.0, 0.4)
+                r[LR_MAP:LR_MAP + 3] = rng.normal(0, 3, 3)
+                r[LR_EE:LR_EE + 3] = y + rng.normal(0, 0.01, 3)
+                continue
             i = int(rng.integers(len(obstacles)))
             ob = obstacles[i]
             r[LR_OBSTACLE], r[LR_CAPSULE], r[LR_RADIUS] = i, rng.integers(12), rng.uniform(0.03, 0.1)
@@ -369,8 +376,8 @@ def test_link_rows_agree_and_brake_for_the_link():
         n = len(rows)
         normals, bounds, capsules = np.zeros((n, 3)), np.zeros(n), np.zeros(n, np.int64)
         points, of_row, braked = np.zeros((n, 3)), np.zeros(n, np.int64), np.full(1, -1, np.int64)
-        m = compiled_links(rows, n, kinds, pob.obstacle_rows, y, yd, config.margin, config.k0, config.k1,
-                           ACTIVATION, normals, bounds, capsules, points, of_row, 0)
+        m = compiled_links(rows, n, kinds, pob.obstacle_rows, y, yd, config.margin, config.joint_limit_margin,
+                           config.k0, config.k1, ACTIVATION, normals, bounds, capsules, points, of_row, 0)
         assert m == len(links[1]), trial
         np.testing.assert_allclose(normals[:m], links[0], rtol=0, atol=1e-9)  # inside: finite differences
         np.testing.assert_allclose(bounds[:m], links[1], rtol=0, atol=1e-9)
@@ -382,8 +389,10 @@ def test_link_rows_agree_and_brake_for_the_link():
         assert flags == int(ref_flags), trial
         assert (capsules[braked[0]] if braked[0] >= 0 else -1) == ref_braked, trial
         acted += bool(flags)
-        braked_for_link += ref_braked >= 0
-    assert acted > 50 and braked_for_link > 5  # both branches compared
+        braked_for_link += 0 <= ref_braked < 12
+        braked_for_joint += ref_braked >= 12
+        joint_conditions += int(np.sum(links[2] >= 12))
+    assert acted > 50 and braked_for_link > 5 and braked_for_joint > 5 and joint_conditions > 50  # every branch
 
 
 @pytest.mark.system

@@ -14,7 +14,9 @@ with ``J_p = J_v - [p - o]_x J_w`` the Jacobian of a point ``p`` fixed to the
 capsule's joint frame (origin ``o``). The end-effector task keeps the
 orientation (the IK's, ``arm.ik``), so ``M`` is the motion the IK gives a link
 for a commanded translation; the IK's null-space motion (posture, link
-repulsion) comes on top and is what ``M`` leaves out.
+repulsion) comes on top and is what ``M`` leaves out. The same map's joint
+rows (``qdot`` per ``xdot``) give each joint near one of its URDF limits a
+joint-limit row (``joint_limit_rows``, ``compiled.links``).
 """
 from __future__ import annotations
 
@@ -27,8 +29,8 @@ import numpy as np
 from dmp_obstacle_avoidance.arm.capsules import LinkCapsule, link_capsules
 from dmp_obstacle_avoidance.arm.collision import LinkHulls
 from dmp_obstacle_avoidance.arm.kinematics import END_EFFECTOR, ArmModel, joint_positions
-from dmp_obstacle_avoidance.common.barrier_constants import (LR_CAPSULE, LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT,
-                                                              LR_RADIUS, LR_WIDTH)
+from dmp_obstacle_avoidance.common.barrier_constants import (JOINT_REACH, LR_CAPSULE, LR_EE, LR_JOINT_LIMIT, LR_MAP,
+                                                              LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_WIDTH)
 from dmp_obstacle_avoidance.compiled.links import place_capsules, point_map, witness_rows
 
 #: Damping of the end-effector pseudo-inverse (m^2): only against a singular Jacobian. The IK's own
@@ -52,6 +54,8 @@ class MeasuredArm:
         self.hulls = hulls
         n = len(self.capsules)
         self.names = list(hulls.names) if hulls is not None else [c.name for c in self.capsules]
+        # what a row's LR_CAPSULE index names: the links (or capsules), then each joint's limits
+        self.row_names = self.names + [f"{name} (joint limit)" for name in arm.joint_names]
         self.radii = np.array([c.radius for c in self.capsules], float)
         self._local_starts = np.array([c.start for c in self.capsules], float).reshape(n, 3)
         self._local_ends = np.array([c.end for c in self.capsules], float).reshape(n, 3)
@@ -62,6 +66,9 @@ class MeasuredArm:
         self.maps_start, self.maps_end = np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
         n_joints = len(self._joint_ids)
         self.joint_linear, self.joint_angular = np.zeros((n_joints, 3, 3)), np.zeros((n_joints, 3, 3))
+        self.joint_map = np.zeros((arm.nq, 3))  # qdot per commanded xdot (place_capsules' P)
+        self._limit_rows = np.zeros((2 * arm.nq, LR_WIDTH))
+        self._n_limit_rows = 0
         self._placements = {}             # joint id -> its placement (pin.SE3) at the last update
         self.ee_position = np.zeros(3)
         self.q = None
@@ -98,10 +105,34 @@ class MeasuredArm:
         origins = np.array([m.translation for m in placements])
         place_capsules(np.ascontiguousarray(J), MAP_DAMPING, jacobians, rotations, origins, self._joint_of,
                        self._local_starts, self._local_ends, self.starts, self.ends, self.maps_start, self.maps_end,
-                       self.joint_linear, self.joint_angular)
+                       self.joint_linear, self.joint_angular, self.joint_map)
         self._placements = dict(zip(self._joint_ids, (m.copy() for m in placements)))
         self._origins = origins
+        self._place_limit_rows()
         self.version += 1
+
+    def _place_limit_rows(self):
+        """A joint-limit row (``LR_JOINT_LIMIT``) for each finite URDF limit within ``JOINT_REACH``
+        of its joint: the room to it, positive inside, and the room's rate per commanded
+        end-effector velocity (``joint_map``'s row, signed)."""
+        arm, q, base = self.arm, self.q, len(self.names)
+        m = 0
+        for k in range(arm.nq):
+            for sign, limit in ((1.0, arm.lower[k]), (-1.0, arm.upper[k])):
+                room = sign * (q[k] - limit)
+                if not np.isfinite(limit) or room > JOINT_REACH:
+                    continue
+                row = self._limit_rows[m]
+                row[:] = 0.0
+                row[LR_OBSTACLE], row[LR_CAPSULE], row[LR_POINT] = LR_JOINT_LIMIT, base + k, room
+                row[LR_MAP:LR_MAP + 3] = sign * self.joint_map[k]
+                row[LR_EE:LR_EE + 3] = self.ee_position
+                m += 1
+        self._n_limit_rows = m
+
+    def joint_limit_rows(self) -> np.ndarray:
+        """The joint-limit rows of the last update (``compiled.links``): none before one."""
+        return self._limit_rows[:self._n_limit_rows]
 
     def witness_rows(self, obstacles, kinds, rows, reach: float) -> np.ndarray:
         """The link rows (``compiled.links``) for the obstacles (objects, and packed: ``kinds``,

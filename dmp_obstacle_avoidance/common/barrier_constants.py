@@ -29,3 +29,12 @@ LINK_REACH = ACTIVATION + 0.05
 #: ``M`` (9, row-major), the end effector's position when measured (3), the capsule's radius.
 LR_OBSTACLE, LR_CAPSULE, LR_POINT, LR_MAP, LR_EE, LR_RADIUS = 0, 1, 2, 5, 14, 17
 LR_WIDTH = 18
+#: ``LR_OBSTACLE`` of a *joint-limit row*: no obstacle, one joint kept off one of its limits, so that the
+#: setpoint goes nowhere the arm cannot follow. Its ``LR_POINT`` holds the joint's room to that limit
+#: when measured (rad, positive inside), ``LR_MAP``'s first three the room's rate per commanded
+#: end-effector velocity (rad/m), ``LR_CAPSULE`` the row's name index (``MeasuredArm.row_names``).
+LR_JOINT_LIMIT = -1
+#: Joint-limit rows are made for the joints within this room (rad) of a limit.
+JOINT_REACH = 0.5
+#: A joint-limit row gets a condition when its room less the margin is within this (rad).
+JOINT_ACTIVATION = 0.3

@@ -134,7 +134,9 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
     within the limit meets them, the command brakes the setpoint to a stop and ``braked[0]`` is the
     link row's index (else -1). A link row slides as the controlled point's do, from its point
     ``link_points[r]`` round the centre of obstacle ``link_capsules_obstacle[r]`` (a row of
-    ``link_obstacles``), towards the goal as the controlled point sees it."""
+    ``link_obstacles``), towards the goal as the controlled point sees it; a joint-limit row
+    (obstacle -1) does not slide, and when it is the one no command within the limit meets, the
+    command backs away from the limit at the limit (along the row's normal) instead of braking."""
     braked[0] = -1
     size = max(n_obs + n_links, 1)
     normals = np.empty((size, 3))
@@ -180,14 +182,16 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
         m += 1
     m_obstacles = m
     origins = np.empty((size, 3))  # where a link row's slide starts: its point
+    slides = np.ones(size, np.bool_)  # a joint-limit row (obstacle -1) has nothing to go round
     for r in range(n_links):
         na = link_normals[r, 0] * acc[0] + link_normals[r, 1] * acc[1] + link_normals[r, 2] * acc[2]
         if na < link_bounds[r]:
             violated = True
         i = link_capsules_obstacle[r]
+        slides[m] = i >= 0
         for j in range(3):
             normals[m, j] = link_normals[r, j]
-            centers[m, j] = link_obstacles[i, OB_CENTER + j]
+            centers[m, j] = link_obstacles[i, OB_CENTER + j] if i >= 0 else y[j]
             origins[m, j] = link_points[r, j]
         bounds[m] = link_bounds[r]
         owed[m] = -1
@@ -209,7 +213,7 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
             push = bounds[i] - (normals[i, 0] * nominal[0] + normals[i, 1] * nominal[1] + normals[i, 2] * nominal[2])
             if push > 0.0 and i < m_obstacles:
                 escape_tangent(normals[i], y, centers[i], goal, tangent)
-            elif push > 0.0:  # a link's row: round the obstacle from the link's point, towards the goal
+            elif push > 0.0 and slides[i]:  # a link's row: round the obstacle from the link's point, towards the goal
                 size = math.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
                 if size * size < NORMAL_MIN:
                     continue
@@ -243,6 +247,11 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
         return F_BARRIER
     if worst >= m_obstacles:  # a link: stop the end effector, which stops the link
         braked[0] = worst - m_obstacles
+        size = math.sqrt(normals[worst, 0] ** 2 + normals[worst, 1] ** 2 + normals[worst, 2] ** 2)
+        if not slides[worst] and size * size >= NORMAL_MIN:  # a joint limit: back along its rate map
+            for j in range(3):
+                acc[j] = max_acc * normals[worst, j] / size
+            return F_BARRIER | F_BARRIER_BRAKE
         speed = math.sqrt(yd[0] * yd[0] + yd[1] * yd[1] + yd[2] * yd[2])
         for j in range(3):
             acc[j] = -max_acc * yd[j] / speed if speed > 1e-12 else 0.0

@@ -17,6 +17,15 @@ on ``h = d(p) - radius - margin``, written in the command:
 ``h'' ~= n . M a`` (the change of ``M`` over a tick neglected), so
 ``(M^T n) . a >= -k1 n . (M yd - v_o) - k0 h``: linear in the command, one more
 row of the same projection.
+
+The same table carries the *joint-limit rows* (``LR_JOINT_LIMIT``,
+``joint_limit_condition``): with ``P`` the joints' velocities per commanded
+end-effector velocity (``place_capsules``), a joint near a limit gets the
+barrier on its room to it, ``g . a >= -k1 g . yd - k0 h`` with ``g`` its row of
+``P`` (signed towards the limit's inside). Without them the setpoint could go
+where the arm's reach ends (the elbow at its limit below a goal near the base):
+the arm stops following, and the links' rows, which place the links where the
+arm would be had it followed, no longer hold for the arm that is there.
 """
 from __future__ import annotations
 
@@ -25,8 +34,8 @@ import math
 import numpy as np
 from numba import njit
 
-from dmp_obstacle_avoidance.common.barrier_constants import (LR_CAPSULE, LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT,
-                                                              LR_RADIUS)
+from dmp_obstacle_avoidance.common.barrier_constants import (JOINT_ACTIVATION, LR_CAPSULE, LR_EE, LR_JOINT_LIMIT,
+                                                              LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS)
 from dmp_obstacle_avoidance.compiled.barrier import distance_and_normal
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, signed_distance
 
@@ -70,9 +79,10 @@ def segment_witness(start, end, kind, row):
 
 @njit(cache=True)
 def place_capsules(ee_jacobian, damping, jacobians, rotations, origins, joint_of, local_starts, local_ends,
-                   starts, ends, maps_start, maps_end, linear, angular):
+                   starts, ends, maps_start, maps_end, linear, angular, joint_map):
     """The capsules' segments in the world and the maps ``M`` at their ends (``arm.measured_arm``):
-    ``P = J_ee^T (J_ee J_ee^T + damping I)^-1 [I_3; 0]`` (nq x 3), then per end point ``p`` of a
+    ``P = J_ee^T (J_ee J_ee^T + damping I)^-1 [I_3; 0]`` (nq x 3, into ``joint_map``: the joints'
+    velocities per commanded end-effector velocity, orientation held), then per end point ``p`` of a
     capsule on joint ``j`` (origin ``o``, rotation ``R``, 6 x nq Jacobian ``J_j``, row
     ``joint_of[k]`` of the joint arrays): ``p = R p_local + o`` and
     ``M = J_j,v P + (J_j,w P) x (p - o)`` column by column (``v_p = v_o + w x (p - o)``);
@@ -84,6 +94,7 @@ def place_capsules(ee_jacobian, damping, jacobians, rotations, origins, joint_of
     for i in range(3):
         rhs[i, i] = 1.0
     P = ee_jacobian.T @ np.linalg.solve(A, rhs)
+    joint_map[:, :] = P
     n_joints = jacobians.shape[0]
     for j in range(n_joints):
         linear[j] = jacobians[j, :3] @ P
@@ -149,16 +160,48 @@ def witness_rows(starts, ends, maps_start, maps_end, radii, ee_position, kinds, 
 
 
 @njit(cache=True)
-def link_conditions(link_rows, n_links, kinds, rows, y, yd, margin, k0, k1, activation, normals, bounds, capsules,
-                    points, obstacles, first):
+def joint_limit_condition(row, y, yd, joint_margin, k0, k1, normal):
+    """A joint-limit row's condition ``normal . a >= bound`` (``LR_JOINT_LIMIT``): returns ``bound``,
+    or NaN when the joint is farther than ``JOINT_ACTIVATION`` from its limit less ``joint_margin``.
+    With ``g`` the row's rate map (``LR_MAP``'s first three), the joint's room carried with the
+    setpoint is ``h = room + g . (y - y_w) - joint_margin``, ``h' = g . yd``, ``h'' ~= g . a`` (the
+    change of ``g`` over a tick neglected, as for a link's ``M``): the barrier's
+    ``h'' + k1 h' + k0 h >= 0`` on the joint."""
+    h = row[LR_POINT] - joint_margin
+    hdot = 0.0
+    for a in range(3):
+        g = row[LR_MAP + a]
+        h += g * (y[a] - row[LR_EE + a])
+        hdot += g * yd[a]
+        normal[a] = g
+    if h > JOINT_ACTIVATION:
+        return math.nan
+    return -k1 * hdot - k0 * h
+
+
+@njit(cache=True)
+def link_conditions(link_rows, n_links, kinds, rows, y, yd, margin, joint_margin, k0, k1, activation, normals,
+                    bounds, capsules, points, obstacles, first):
     """Write the links' conditions ``normals[r] . a >= bounds[r]`` from row ``first`` on, with the
     row's capsule index in ``capsules``, its obstacle's in ``obstacles`` and its point ``points[r]`` (the witness carried with the
-    setpoint: where the barrier's slide starts from); returns the index after the last row written."""
+    setpoint: where the barrier's slide starts from); returns the index after the last row written.
+    A joint-limit row (``LR_JOINT_LIMIT``) gets ``joint_limit_condition``'s, with obstacle -1 (no slide)
+    and the setpoint as its point."""
     m = first
     p = np.empty(3)
     n = np.empty(3)
     for r in range(n_links):
         i = int(link_rows[r, LR_OBSTACLE])
+        if i == LR_JOINT_LIMIT:
+            bound = joint_limit_condition(link_rows[r], y, yd, joint_margin, k0, k1, normals[m])
+            if bound == bound:  # not NaN: within the activation
+                bounds[m] = bound
+                capsules[m] = int(link_rows[r, LR_CAPSULE])
+                obstacles[m] = -1
+                for a in range(3):
+                    points[m, a] = y[a]
+                m += 1
+            continue
         for a in range(3):
             shift = 0.0
             for b in range(3):

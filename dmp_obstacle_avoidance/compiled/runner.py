@@ -19,7 +19,7 @@ from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVAT
                    CF_BARRIER_SLOWDOWN_CORRECTION, CF_BARRIER_SLOWDOWN_RETURN, CF_MAX_JERK, CF_COUPLING_MAX,
                    CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
-                   CF_BARRIER_FIRST, CF_COUPLING_OBSTACLES, CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH,
+                   CF_BARRIER_FIRST, CF_COUPLING_OBSTACLES, CF_JOINT_LIMIT_MARGIN, CF_PHASE_GAIN, CF_PROJECT, CF_SETTLE_SPEED, CF_WIDTH,
                    CF_WORKSPACE_MAX, CF_WORKSPACE_MIN,
                    ST_GOAL, ST_GOAL_TARGET, ST_T, ST_TAU, ST_TIME_SCALE, ST_WIDTH, ST_X, ST_Y, ST_Y0, ST_YD, ST_YDD,
                    moving_tick)
@@ -93,6 +93,7 @@ class CompiledTick:
             cfg[CF_BARRIER_MARGIN] = config.barrier_margin
             cfg[CF_BARRIER_GOAL_MARGIN] = config.barrier_goal_margin
             cfg[CF_BARRIER_GOAL_RADIUS] = config.barrier_goal_radius
+            cfg[CF_JOINT_LIMIT_MARGIN] = config.joint_limit_margin
             cfg[CF_BARRIER_K0] = config.barrier_k0
             cfg[CF_BARRIER_K1] = config.barrier_k1
             cfg[CF_BARRIER_ACTIVATION] = ACTIVATION
@@ -132,7 +133,7 @@ class CompiledTick:
             self.measured[3:6] = controller.measured_velocity
         self.cfg[CF_DT] = dt
         d, c, o = self.dmp, self.coupling, self.obstacles
-        link_rows = controller.current_link_rows()
+        link_rows = controller.current_barrier_rows()
         n_links = len(link_rows)
         if n_links > len(self._link_bounds):
             self._link_normals, self._link_bounds = np.zeros((n_links, 3)), np.zeros(n_links)

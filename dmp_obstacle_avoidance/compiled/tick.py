@@ -11,7 +11,7 @@ tick, the reference; the two are held equal by ``test/test_compiled.py``. Arrays
 * ``dmp_w`` (D, N), ``dmp_c`` (N), ``dmp_h`` (N), ``dmp_p`` (``DP_*``);
 * the packed coupling models and obstacles of ``compiled.coupling``; the
   collision barrier of ``compiled.barrier`` (``control.barrier``) on the obstacles;
-* the links' rows (``compiled.links``: ``link_rows`` (L, ``LR_WIDTH``), the
+* the links' rows and the joint-limit rows (``compiled.links``: ``link_rows`` (L, ``LR_WIDTH``), the
   obstacles they refer to, ``link_kinds`` / ``link_obstacles``) and their scratch
   (``link_normals`` (L, 3), ``link_bounds`` (L), ``link_capsules`` (L) int);
   ``braked[0]`` is set to the capsule the tick braked for (-1: none).
@@ -49,7 +49,8 @@ CF_BARRIER_FIRST = 25       # the barrier's are the obstacles from this one on
 CF_BARRIER_CURVATURE = 26   # the first this many barrier rows keep the curvature term of h''
 CF_BARRIER_SLOWDOWN, CF_BARRIER_SLOWDOWN_RETURN, CF_BARRIER_SLOWDOWN_CORRECTION = 27, 28, 29
 CF_BARRIER_GOAL_MARGIN, CF_BARRIER_GOAL_RADIUS = 30, 31
-CF_WIDTH = 32
+CF_JOINT_LIMIT_MARGIN = 32  # rad the joint-limit rows keep inside each limit
+CF_WIDTH = 33
 
 # LimitFlag's bits as plain ints: numba compiles a module global in as a constant
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE = (int(LimitFlag.ACCELERATION), int(LimitFlag.VELOCITY),
@@ -190,7 +191,7 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
         margin = link_margin_step(cfg[CF_BARRIER_MARGIN], cfg[CF_BARRIER_GOAL_MARGIN], cfg[CF_BARRIER_GOAL_RADIUS],
                                   goal_distance)
         m_links = link_conditions(link_rows, n_links, link_kinds, link_obstacles, setpoint[0:3], setpoint[3:6],
-                                  margin, cfg[CF_BARRIER_K0], cfg[CF_BARRIER_K1],
+                                  margin, cfg[CF_JOINT_LIMIT_MARGIN], cfg[CF_BARRIER_K0], cfg[CF_BARRIER_K1],
                                   cfg[CF_BARRIER_ACTIVATION], link_normals, link_bounds, link_capsules, link_points,
                                   link_of_row, 0)
         barrier_flags = barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3],

@@ -49,8 +49,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from dmp_obstacle_avoidance.common.barrier_constants import (ACTIVATION, CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
-                                                              GRADIENT_STEP, LR_CAPSULE, LR_EE, LR_MAP, LR_OBSTACLE,
-                                                              LR_POINT, LR_RADIUS, LR_WIDTH, NORMAL_MIN, SWEEPS)
+                                                              GRADIENT_STEP, JOINT_ACTIVATION, LR_CAPSULE, LR_EE,
+                                                              LR_JOINT_LIMIT, LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS,
+                                                              LR_WIDTH, NORMAL_MIN, SWEEPS)
 from dmp_obstacle_avoidance.common.barrier_margin import link_margin
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
@@ -67,6 +68,7 @@ class BarrierConfig:
     curvature: bool     # keep the u^T (Hess d) u term of h'' (exact), not only n . a (sufficient)
     goal_margin: float  # m: the links' margin near the goal (common.barrier_margin)
     goal_radius: float  # m: where the links' margin starts to fall towards goal_margin
+    joint_limit_margin: float  # rad the joint-limit rows keep inside each limit
 
 
 def distance_and_normal(obstacle: Obstacle, y: np.ndarray):
@@ -191,11 +193,24 @@ def link_conditions(link_rows, obstacles: Sequence[Obstacle], y, yd, config: Bar
     conditions ``(M^T n) . a >= b`` (``compiled.links``) for the rows ``link_rows`` (``LR_*``) on
     ``obstacles`` (their ``LR_OBSTACLE`` indices), with each row's witness point carried with the
     setpoint ``y`` (``points``) and its obstacle's centre (where the row's slide goes round). The
-    margin is ``common.barrier_margin.link_margin``'s for the setpoint's distance to ``goal``."""
+    margin is ``common.barrier_margin.link_margin``'s for the setpoint's distance to ``goal``.
+    A joint-limit row (``LR_JOINT_LIMIT``: ``compiled.links.joint_limit_condition``) has the
+    setpoint as its point and no centre (NaN: it does not slide)."""
     normals, bounds, capsules, points, centers = [], [], [], [], []
     goal_distance = -1.0 if goal is None else float(np.linalg.norm(np.asarray(y, float) - np.asarray(goal, float)))
     margin = link_margin(config.margin, config.goal_margin, config.goal_radius, goal_distance)
     for row in np.asarray(link_rows, float).reshape(-1, LR_WIDTH):
+        if int(row[LR_OBSTACLE]) == LR_JOINT_LIMIT:
+            rate = row[LR_MAP:LR_MAP + 3]
+            h = float(row[LR_POINT] + rate @ (y - row[LR_EE:LR_EE + 3])) - config.joint_limit_margin
+            if h > JOINT_ACTIVATION:
+                continue
+            normals.append(rate.copy())
+            bounds.append(-config.k1 * float(rate @ yd) - config.k0 * h)
+            capsules.append(int(row[LR_CAPSULE]))
+            points.append(np.array(y, float))
+            centers.append(np.full(3, np.nan))
+            continue
         ob = obstacles[int(row[LR_OBSTACLE])]
         M = row[LR_MAP:LR_MAP + 9].reshape(3, 3)
         p = row[LR_POINT:LR_POINT + 3] + M @ (y - row[LR_EE:LR_EE + 3])
@@ -228,7 +243,9 @@ def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config:
 
     ``links`` (``link_conditions``' output) join the projection without sliding; when the
     command within the limit cannot meet them, it brakes the setpoint to a stop (against its
-    velocity) and ``braked`` is the capsule index of that link (else -1)."""
+    velocity) and ``braked`` is the capsule index of that link (else -1); for a joint-limit row
+    it backs away from the limit at the limit instead (along the row's normal: stopping where a
+    joint is already past its margin would hold it there)."""
     a_nominal = np.asarray(a_nominal, float)
     link_normals, link_bounds, link_capsules, link_points, link_centers = links if links is not None else \
         (np.zeros((0, 3)), np.zeros(0), (), np.zeros((0, 3)), np.zeros((0, 3)))
@@ -253,9 +270,9 @@ def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config:
                 tangent = escape_tangent(n, y, centers[i], goal)
             else:  # a link's row: round the obstacle from the link's point, towards the goal
                 size = float(np.sqrt(n @ n))
-                if size * size < NORMAL_MIN:
-                    continue
                 r = i - m_obstacles
+                if size * size < NORMAL_MIN or np.isnan(link_centers[r, 0]):  # a joint limit: nothing to go round
+                    continue
                 tangent = escape_tangent(n / size, link_points[r], link_centers[r], goal + (link_points[r] - y))
             start = start + (config.slide * push) * tangent
     a = project_onto_conditions(start, normals, bounds)
@@ -269,6 +286,11 @@ def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config:
         return shortened, LimitFlag.BARRIER, -1
     worst = int(np.argmax(bounds - normals @ shortened))
     if worst >= m_obstacles:  # a link: stop the end effector, which stops the link
+        r = worst - m_obstacles
+        size = float(np.sqrt(normals[worst] @ normals[worst]))
+        if np.isnan(link_centers[r, 0]) and size * size >= NORMAL_MIN:  # a joint limit: back along its rate map
+            return (max_acceleration / size) * normals[worst], LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, \
+                int(link_capsules[r])
         speed = float(np.sqrt(yd @ yd))
         stop = -max_acceleration * yd / speed if speed > 1e-12 else np.zeros(3)
         return stop, LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, int(link_capsules[worst - m_obstacles])

@@ -350,10 +350,19 @@ class ReactiveController:
             return self.link_rows.rows[:0]
         return self.link_rows.current(self.obstacle_layout(), arm)
 
+    def current_barrier_rows(self):
+        """``current_link_rows`` and, with ``joint_limit_rows``, the measured arm's joint-limit rows
+        (``compiled.links``): the rows both ticks' barriers project on."""
+        arm = self.measured_arm
+        if arm is None or not self._config.arm_rows or arm.q is None or not self._config.barrier:
+            return self.link_rows.rows[:0]
+        return self.link_rows.barrier_rows(self.obstacle_layout(), arm, self._config.joint_limit_rows)
+
     def record_brake(self, capsule: int):
-        """The barrier braked for capsule ``capsule`` (-1: it did not brake for a link)."""
+        """The barrier braked for row name ``capsule`` (``MeasuredArm.row_names``: a link, or a joint's
+        limit; -1: it did not brake for the arm)."""
         if capsule >= 0:
-            self.braking_link = self.measured_arm.names[capsule]
+            self.braking_link = self.measured_arm.row_names[capsule]
             key = f"link_brake:{self.braking_link}"
             self.limit_counts[key] = self.limit_counts.get(key, 0) + 1
 
@@ -476,7 +485,7 @@ class ReactiveController:
             return brake, 0
         layout = self.obstacle_layout()
         self.obstacles()  # brings obstacle_set.barrier_objects up to date with the layout
-        objects, link_rows = self.obstacle_set.barrier_objects, self.current_link_rows()
+        objects, link_rows = self.obstacle_set.barrier_objects, self.current_barrier_rows()
         if not objects and not len(link_rows):
             return brake, 0
         config = barrier_config(c)

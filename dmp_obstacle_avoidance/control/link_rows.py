@@ -1,4 +1,5 @@
-"""``LinkRows``: the measured arm's link rows for the obstacles the tick considers.
+"""``LinkRows``: the measured arm's link rows for the obstacles the tick considers, and its
+joint-limit rows.
 
 The rows (``compiled.links``) are found at each joint-state update of the
 measured arm (``arm.measured_arm.MeasuredArm``) or change of the considered
@@ -25,6 +26,7 @@ class LinkRows:
         self.kinds = np.zeros(1, np.int64)
         self.obstacle_rows = np.zeros((1, OB_WIDTH))
         self.rows = np.zeros((0, LR_WIDTH))
+        self._barrier_rows = None
 
     def current(self, layout, arm) -> np.ndarray:
         """The rows for ``layout`` (``control.obstacle_layout``) and the arm's latest posture."""
@@ -37,4 +39,15 @@ class LinkRows:
         if arm.version != self._arm_version:
             self._arm_version = arm.version
             self.rows = arm.witness_rows(layout.considered, self.kinds, self.obstacle_rows, LINK_REACH)
+            self._barrier_rows = None
         return self.rows
+
+    def barrier_rows(self, layout, arm, joint_limits: bool) -> np.ndarray:
+        """``current``'s link rows followed by the arm's joint-limit rows (``joint_limits``): what
+        the barrier projects on besides the tool's own conditions."""
+        links = self.current(layout, arm)
+        if not joint_limits:
+            return links
+        if self._barrier_rows is None:
+            self._barrier_rows = np.concatenate([links, arm.joint_limit_rows()])
+        return self._barrier_rows

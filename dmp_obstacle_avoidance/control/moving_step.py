@@ -90,7 +90,7 @@ def moving_step(controller, dt: float) -> int:
         flags |= LimitFlag.ACCELERATION
     correction = 0.0
     barrier_objects = controller.obstacle_set.barrier_objects
-    link_rows = controller.current_link_rows()
+    link_rows = controller.current_barrier_rows()
     if c.barrier and (barrier_objects or len(link_rows)):
         nominal = acceleration
         config = barrier_config(c)
@@ -138,7 +138,7 @@ def barrier_config(c) -> BarrierConfig:
     """The barrier's settings of a ``ControllerConfig``."""
     return BarrierConfig(enabled=c.barrier, margin=c.barrier_margin, k0=c.barrier_k0, k1=c.barrier_k1,
                          slide=c.barrier_slide, curvature=c.barrier_curvature, goal_margin=c.barrier_goal_margin,
-                         goal_radius=c.barrier_goal_radius)
+                         goal_radius=c.barrier_goal_radius, joint_limit_margin=c.joint_limit_margin)
 
 
 def compiled_step(controller, dt: float) -> int:

@@ -348,6 +348,9 @@ class DmpControllerNode(Node):
             # the measured arm: off | tool alone: no joint_states yet | measured | stale
             "arm": c.arm_status,
             "link_rows": str(len(c.current_link_rows())),
+            # the joints near a URDF limit, each kept off it by a row (joint_limit_rows)
+            "joint_limit_rows": str(len(c.current_barrier_rows()) - len(c.current_link_rows())),
+            # the link (or "<joint> (joint limit)") the barrier last braked for
             "braking_link": c.braking_link,
             "coupling_norm": f"{float(np.linalg.norm(c.last_coupling)):.6g}",
             "coupling": ",".join(f"{float(v):.6g}" for v in c.last_coupling),
