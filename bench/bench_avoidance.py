@@ -52,7 +52,9 @@ swivels and tool yaws). Where every posture has a link more than the goal
 tolerance inside the obstacle throughout the settling window, or where the obstacle
 appears with a link of the modelled arm inside it (``obstacle_appears_on_the_arm``, PyBullet's
 link shapes in the shipped controller's arm posture at that time, which every configuration
-shares), no controller that keeps the arm clear can succeed: ``success_upper_bound_arm_clear``
+shares), or where the goal is out of the elbow's reach (``goal_out_of_reach``, as ``--sim``
+judges it: the wrist nearer the shoulder than the elbow's URDF limit allows, by more than the
+goal tolerance), no controller that keeps the arm clear can succeed: ``success_upper_bound_arm_clear``
 is the share of the others, and ``avoidance_arm_feasible`` repeats the figures over them. Some of those
 postures are on another branch of the arm's inverse kinematics (elbow, shoulder or wrist
 flipped), which a null-space motion cannot reach: ``avoidance_arm_feasible_on_branch``
@@ -216,17 +218,19 @@ def _init_arm():
     from dmp_obstacle_avoidance.common.parameters import defaults
     from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, sim_config
     _STATE["arm"] = ClosedLoop(sim_config(defaults(IIWA_SIM)), judge_process=False)
+    _STATE["reach"] = wrist_reach(_STATE["arm"].simulator)
 
 
 def run_arm_at_goal(item):
-    """The real arm's clearance at the goal (any posture; along the IK's own self-motion) and, in
-    the modelled arm's posture when the obstacle appears (``arm_run``, a run's ``(t, q)``), its
-    links' clearance then."""
+    """The real arm's clearance at the goal (any posture; along the IK's own self-motion), in the
+    modelled arm's posture when the obstacle appears (``arm_run``, a run's ``(t, q)``) its links'
+    clearance then, and whether the goal is out of the elbow's reach (as ``--sim`` judges it)."""
     rs_index, rs, arm_run = item
     sim = _STATE["arm"].simulator
     at_appearance = np.inf if arm_run is None else arm_clearance_at_appearance(sim, rs.scene, *arm_run)
     return rs_index, (arm_clearance_at_goal_any_posture(sim, rs.scene, seed=rs_index),
-                      arm_clearance_along_self_motion(sim, rs.scene), at_appearance)
+                      arm_clearance_along_self_motion(sim, rs.scene), at_appearance,
+                      goal_out_of_reach(rs.scene, _STATE["reach"]))
 
 
 def run_scene_sim(item):
@@ -396,11 +400,14 @@ def main():
     with multiprocessing.Pool(args.jobs, initializer=_init_arm) as pool:
         items = [(r.index, scenes[r.index], r.arm_run) for r in fair]
         at_goal = dict(pool.imap_unordered(run_arm_at_goal, items, chunksize=4))
-    arm = {index: any_posture for index, (any_posture, _, _) in at_goal.items()}
-    # an obstacle that appears on the arm is touched by every controller (as --sim's contact_at_appearance)
-    on_arm = {index: appearing <= 0.0 for index, (_, _, appearing) in at_goal.items()}
-    feasible_at = {index: arm[index].best >= -0.01 and not on_arm[index] for index in arm}
-    on_branch = {index: along >= -0.01 and not on_arm[index] for index, (_, along, _) in at_goal.items()}
+    arm = {index: any_posture for index, (any_posture, _, _, _) in at_goal.items()}
+    # an obstacle that appears on the arm is touched by every controller (as --sim's contact_at_appearance),
+    # and a goal out of the elbow's reach is reached by none
+    on_arm = {index: appearing <= 0.0 for index, (_, _, appearing, _) in at_goal.items()}
+    out_of_reach = {index: out for index, (_, _, _, out) in at_goal.items()}
+    feasible_at = {index: arm[index].best >= -0.01 and not (on_arm[index] or out_of_reach[index]) for index in arm}
+    on_branch = {index: along >= -0.01 and not (on_arm[index] or out_of_reach[index])
+                 for index, (_, along, _, _) in at_goal.items()}
     for r in fair:
         for row in r.rows.values():
             row["arm_feasible"] = feasible_at[r.index]
@@ -411,6 +418,7 @@ def main():
          arm_blocked_at_goal_own_posture=sum(arm[r.index].own < -0.01 for r in fair),
          arm_blocked_at_goal_any_posture=sum(arm[r.index].best < -0.01 for r in fair),
          obstacle_appears_on_the_arm=sum(on_arm[r.index] for r in fair),
+         goal_out_of_reach=sum(out_of_reach[r.index] for r in fair),
          arm_infeasible=len(fair) - feasible,
          arm_blocked_at_goal_along_the_self_motion=sum(not on_branch[r.index] for r in fair),
          success_upper_bound_arm_clear=round(feasible / max(len(fair), 1), 4),

@@ -78,13 +78,15 @@ def main():
         flipped = [f"q{j + 1}" for j in BRANCH_JOINTS
                    if posture is not None and np.sign(posture[j]) != np.sign(own[j])]
         along = arm_clearance_along_self_motion(sim, rs.scene)
-        feasible = at_goal.best >= -0.01 and appearing > 0.0
+        out_of_reach = bench_avoidance.goal_out_of_reach(rs.scene, bench_avoidance._STATE["reach"])
+        feasible = at_goal.best >= -0.01 and appearing > 0.0 and not out_of_reach
         feasible_misses += feasible
         yaw_only += feasible and held < -0.01
         off_branch += feasible and along < margin <= held and bool(flipped)
         blocked_along += feasible and along < margin
         emit("goal_miss", seed=args.seed, scene=index, shape=rs.shape, goal_error_mm=round(1000 * error, 1),
              limits={k: v for k, v in run.limit_counts.items() if v}, arm_feasible=bool(feasible),
+             goal_out_of_reach=bool(out_of_reach),
              arm_clearance_at_appearance_mm=round(1000 * appearing, 1),
              own_posture_clearance_mm=round(1000 * at_goal.own, 1),
              best_any_yaw_clearance_mm=round(1000 * at_goal.best, 1),
