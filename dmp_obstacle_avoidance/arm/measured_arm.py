@@ -115,20 +115,17 @@ class MeasuredArm:
         """A joint-limit row (``LR_JOINT_LIMIT``) for each finite URDF limit within ``JOINT_REACH``
         of its joint: the room to it, positive inside, and the room's rate per commanded
         end-effector velocity (``joint_map``'s row, signed)."""
-        arm, q, base = self.arm, self.q, len(self.names)
-        m = 0
-        for k in range(arm.nq):
-            for sign, limit in ((1.0, arm.lower[k]), (-1.0, arm.upper[k])):
-                room = sign * (q[k] - limit)
-                if not np.isfinite(limit) or room > JOINT_REACH:
-                    continue
-                row = self._limit_rows[m]
-                row[:] = 0.0
-                row[LR_OBSTACLE], row[LR_CAPSULE], row[LR_POINT] = LR_JOINT_LIMIT, base + k, room
-                row[LR_MAP:LR_MAP + 3] = sign * self.joint_map[k]
-                row[LR_EE:LR_EE + 3] = self.ee_position
-                m += 1
-        self._n_limit_rows = m
+        arm, nq = self.arm, self.arm.nq
+        rooms = np.concatenate([self.q - arm.lower, arm.upper - self.q])   # lower limits, then upper ones
+        near = np.flatnonzero(rooms <= JOINT_REACH)                         # an infinite limit is never near
+        joints, signs = near % nq, np.where(near < nq, 1.0, -1.0)
+        rows = self._limit_rows[:len(near)]
+        rows[:] = 0.0
+        rows[:, LR_OBSTACLE], rows[:, LR_CAPSULE], rows[:, LR_POINT] = LR_JOINT_LIMIT, len(self.names) + joints, \
+            rooms[near]
+        rows[:, LR_MAP:LR_MAP + 3] = signs[:, None] * self.joint_map[joints]
+        rows[:, LR_EE:LR_EE + 3] = self.ee_position
+        self._n_limit_rows = len(near)
 
     def joint_limit_rows(self) -> np.ndarray:
         """The joint-limit rows of the last update (``compiled.links``): none before one."""
