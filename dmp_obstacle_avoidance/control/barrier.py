@@ -293,5 +293,5 @@ def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config:
                 int(link_capsules[r])
         speed = float(np.sqrt(yd @ yd))
         stop = -max_acceleration * yd / speed if speed > 1e-12 else np.zeros(3)
-        return stop, LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, int(link_capsules[worst - m_obstacles])
+        return stop, LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, int(link_capsules[r])
     return max_acceleration * normals[worst], LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, -1

@@ -345,18 +345,20 @@ class ReactiveController:
     def current_link_rows(self):
         """The measured arm's link rows (``compiled.links``) for the considered obstacles: none
         without ``arm_rows`` or joint states."""
-        arm = self.measured_arm
-        if arm is None or not self._config.arm_rows or arm.q is None or not self._config.barrier:
+        if not self._arm_rows_on():
             return self.link_rows.rows[:0]
-        return self.link_rows.current(self.obstacle_layout(), arm)
+        return self.link_rows.current(self.obstacle_layout(), self.measured_arm)
 
     def current_barrier_rows(self):
         """``current_link_rows`` and, with ``joint_limit_rows``, the measured arm's joint-limit rows
         (``compiled.links``): the rows both ticks' barriers project on."""
-        arm = self.measured_arm
-        if arm is None or not self._config.arm_rows or arm.q is None or not self._config.barrier:
+        if not self._arm_rows_on():
             return self.link_rows.rows[:0]
-        return self.link_rows.barrier_rows(self.obstacle_layout(), arm, self._config.joint_limit_rows)
+        return self.link_rows.barrier_rows(self.obstacle_layout(), self.measured_arm, self._config.joint_limit_rows)
+
+    def _arm_rows_on(self) -> bool:
+        arm, c = self.measured_arm, self._config
+        return arm is not None and c.arm_rows and arm.q is not None and c.barrier
 
     def record_brake(self, capsule: int):
         """The barrier braked for row name ``capsule`` (``MeasuredArm.row_names``: a link, or a joint's
