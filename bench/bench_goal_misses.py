@@ -26,7 +26,8 @@ from _common import emit
 import bench_avoidance
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.sim.goal_feasibility import (arm_clearance_along_self_motion, arm_clearance_at_appearance,
-                                                          arm_clearance_at_goal_any_posture, arm_clearance_over_window)
+                                                          arm_clearance_at_goal_any_posture, arm_clearance_over_window,
+                                                          goal_out_of_reach)
 
 SWIVEL_SAMPLES = 30
 #: The iiwa's joints whose sign picks an inverse-kinematics branch (shoulder, elbow, wrist).
@@ -78,7 +79,7 @@ def main():
         flipped = [f"q{j + 1}" for j in BRANCH_JOINTS
                    if posture is not None and np.sign(posture[j]) != np.sign(own[j])]
         along = arm_clearance_along_self_motion(sim, rs.scene)
-        out_of_reach = bench_avoidance.goal_out_of_reach(rs.scene, bench_avoidance._STATE["reach"])
+        out_of_reach = goal_out_of_reach(rs.scene, bench_avoidance._STATE["reach"])
         feasible = at_goal.best >= -0.01 and appearing > 0.0 and not out_of_reach
         feasible_misses += feasible
         yaw_only += feasible and held < -0.01

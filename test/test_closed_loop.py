@@ -125,8 +125,9 @@ def test_a_way_round_past_the_elbows_reach_is_held_where_the_arm_can_follow(loop
     way round goes under it towards the base, where the wrist is nearer the shoulder than the
     elbow's lower limit lets it be. Without the joint-limit rows the setpoint goes there, the IK
     stops the elbow at its limit, the arm falls behind by 1 cm, is pushed past the IK's
-    bound and a link grazes the ellipsoid; with them the setpoint stays where the arm follows (the
-    elbow within its margin) and every link stays clear, short of the goal (no posture holds it)."""
+    bound and comes nearer the ellipsoid (link 6 grazed it, -0.04 mm, when this was written); with
+    them the setpoint stays where the arm follows (the elbow within its margin) and every link
+    stays over 1 mm clear, short of the goal (no posture holds it)."""
     from dmp_obstacle_avoidance.geometry.shapes import Ellipsoid
     ellipsoid = Ellipsoid([0.5287, 0.0513, 0.3643], [0.0573, 0.0557, 0.0811])
     scene = Scene(np.array([0.5734, 0.0477, 0.5632]), np.array([0.4844, 0.0526, 0.2750]), 1.83,
