@@ -203,6 +203,41 @@ def test_the_self_motion_holds_the_pose_swivels_the_elbow_and_stays_on_its_branc
     np.testing.assert_array_equal(self_motion_postures(six, q6), q6[None, :])  # no null space
 
 
+def test_the_swivel_search_picks_a_clearer_posture_of_the_same_pose_and_none_when_nothing_is_near(iiwa):
+    """``SwivelSearch`` on a tilted box against the forearm of the IK's own posture at a goal (the
+    physics bench's seed 17, scene 43): the waypoint it returns holds the end-effector pose, stays
+    within the IK's joint bounds, and its capsules are clearer than the start's, as is the posture it
+    chose; with the box far from every link the posture task keeps the rest posture."""
+    kinematic = KinematicArm(iiwa)
+    goal = np.array([0.42737261557384726, -0.03225526851794147, 0.4797090659348079])
+    assert kinematic.place_at(goal) < 1e-3
+    q0 = kinematic.q.copy()
+    box = Box([0.4915277680879674, -0.1573054384548674, 0.5692438008576008],
+              [0.07421149996693753, 0.13987154624639045, 0.08497425315617235],
+              orientation=[0.25317941224405544, 0.4472183639836284, 0.7353262047989944, -0.44180458651701326])
+    kinematic.set_obstacles({"box": box})
+    swivel = kinematic.swivel
+    start = swivel.clearance(q0)
+    assert start < swivel.config.trigger
+    waypoint = swivel.search(q0)
+    assert waypoint is not None
+    reference = iiwa.forward(q0)
+    position, rotation = reference.translation.copy(), reference.rotation.copy()
+    placement = iiwa.forward(waypoint)
+    assert np.linalg.norm(placement.translation - position) < 1e-5
+    assert rotation_error(rotation, placement.rotation) < 1e-4
+    lower, upper = kinematic.ik.bounds
+    assert np.all(waypoint >= lower) and np.all(waypoint <= upper)
+    assert swivel.clearance(waypoint) > start
+    assert swivel.chosen_clearance >= start + swivel.config.min_gain
+    far = Box(box.center + np.array([0.0, 0.0, 1.5]), box.size)
+    kinematic.set_obstacles({"box": far})
+    kinematic.link_repulsion.reset()
+    for _ in range(8):
+        kinematic.step(goal, np.zeros(3), 0.001)
+    assert not swivel.active and swivel.posture(kinematic.q, kinematic.ik.q_rest, goal) is kinematic.ik.q_rest
+
+
 def test_a_six_joint_arm_from_a_generated_urdf_gets_its_kinematics_and_link_rows():
     """Any serial chain pinocchio loads: its links become capsules (cylinders exactly), its maps
     are the identity at the end effector (a 6-joint arm has no null space), and an obstacle by its

@@ -11,6 +11,7 @@ from dmp_obstacle_avoidance.closed_loop.simulation import CSV_COLUMNS, ClosedLoo
 from dmp_obstacle_avoidance.control.config import POINT_ONLY
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.controller import ReactiveController
+from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel
@@ -143,6 +144,36 @@ def test_a_way_round_past_the_elbows_reach_is_held_where_the_arm_can_follow(loop
     assert held.goal_error > 0.02
     assert lag(free) > 0.005 and free.q[:, 3].min() < elbow_bound - 0.01, (lag(free), free.q[:, 3].min())
     assert free.min_clearance < held.min_clearance - 0.001
+
+
+def test_a_forearm_held_beside_a_box_at_the_goal_swivels_the_elbow_round_to_clear_it(loop):
+    """A tilted box beside a goal (a scene of the physics bench, seed 17): in the IK's own posture there
+    the forearm is against the box, and the clearance along the self-motion stays flat for over a
+    radian of swivel. The links' repulsion alone follows that flat gradient and stops the elbow with
+    the forearm a millimetre from the box, where the barrier holds the setpoint short of the goal.
+    The swivel search (``arm.swivel``) finds the clear postures further round, and the elbow swings
+    there: the end effector reaches the goal, every link clear, the end effector held on its path."""
+    # the bench's values to the last digit (a tilted box)
+    box = Box([0.4915277680879674, -0.1573054384548674, 0.5692438008576008],
+              [0.07421149996693753, 0.13987154624639045, 0.08497425315617235],
+              orientation=[0.25317941224405544, 0.4472183639836284, 0.7353262047989944, -0.44180458651701326])
+    scene = Scene(np.array([0.5603113433960915, -0.3199756914935297, 0.6430102727649067]),
+                  np.array([0.42737261557384726, -0.03225526851794147, 0.4797090659348079]), 2.3722064342047267,
+                  [TimedObstacle(box, 0.0960624004758817)], name="box_beside_the_goal")
+    shipped = build_coupling()  # the default model, as the bench ran it
+    links = loop.simulator.link_repulsion.config
+    try:
+        links.swivel_search = False
+        stuck = loop.run(scene, shipped.coupling, shipped.dmp)
+    finally:
+        links.swivel_search = True
+    swung = loop.run(scene, shipped.coupling, shipped.dmp)
+    assert not stuck.contact and not swung.contact, (stuck.min_clearance, swung.min_clearance)
+    assert stuck.goal_error > 0.01, stuck.goal_error
+    assert swung.goal_error < 0.003 and swung.min_clearance > 0.002, (swung.goal_error, swung.min_clearance)
+    assert float(np.linalg.norm(swung.setpoint - swung.y, axis=1).max()) < 0.01
+    # the elbow went round: the base joint turned the other way from where the repulsion alone left it
+    assert abs(swung.q[-1, 0] - stuck.q[-1, 0]) > 0.2 and abs(swung.q[-1, 1] - stuck.q[-1, 1]) > 0.8
 
 
 def test_the_self_motion_at_a_goal_swivels_the_elbow_out_of_a_sphere_the_own_posture_is_in(loop):

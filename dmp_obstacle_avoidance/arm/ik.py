@@ -47,6 +47,7 @@ class DifferentialIK:
         self._twist = np.zeros(6)
         self._secondary = np.zeros(arm.nq)
         self.link_repulsion = None      # link_avoidance.LinkRepulsion: the links' null-space obstacle avoidance
+        self.swivel = None              # swivel.SwivelSearch: the posture pulled to while a link is near
         limit = arm.velocity_limit if velocity_limit is None else np.minimum(arm.velocity_limit, velocity_limit)
         self.max_speed = self.gains.velocity_scale * limit
         self._inverse_vmax = 1.0 / self.max_speed
@@ -54,10 +55,18 @@ class DifferentialIK:
         self._lower = arm.lower + self.gains.limit_margin
         self._upper = arm.upper - self.gains.limit_margin
 
+    @property
+    def bounds(self):
+        """``(lower, upper)``: the joint positions the reference keeps within (the URDF's limits less
+        ``limit_margin``)."""
+        return self._lower, self._upper
+
     def reset(self, q):
         self.q_ref = np.array(q, float)
         self.qd_ref[:] = 0.0
         self.qdd_ref[:] = 0.0
+        if self.swivel is not None:
+            self.swivel.reset()
         # the links' repulsion of the last step: a placement runs without it, and must not keep pushing
         # the null space with what the scene before left there
         self._secondary[:] = 0.0
@@ -66,6 +75,9 @@ class DifferentialIK:
         """Advance the joint reference towards the Cartesian setpoint. Returns
         ``(q_ref, qd_ref, qdd_ref, limited)``; ``limited`` names the limits that acted."""
         g = self.gains
+        posture = self.q_rest
+        if self.swivel is not None and self.link_repulsion is not None:  # before the kinematics: it uses its own
+            posture = self.swivel.posture(self.q_ref, self.q_rest, position)
         placement, J = self.arm.placement_and_jacobian(self.q_ref)
         self.jacobian = J
         twist = self._twist
@@ -74,7 +86,7 @@ class DifferentialIK:
         q, qd, qdd = np.empty(self.arm.nq), np.empty(self.arm.nq), np.empty(self.arm.nq)
         if self.link_repulsion is not None:
             self.link_repulsion.joint_velocity(self._secondary, J, self.qd_ref)  # reads the kinematics computed above
-        flags = damped_least_squares_step(J, twist, g.posture_gain, self.q_rest, g.damping, self._inverse_vmax,
+        flags = damped_least_squares_step(J, twist, g.posture_gain, posture, g.damping, self._inverse_vmax,
                                           self.q_ref, self.qd_ref, self._lower, self._upper, dt, q, qd, qdd,
                                           self._secondary, g.limit_deceleration)
         self.q_ref, self.qd_ref, self.qdd_ref = q, qd, qdd

@@ -57,6 +57,7 @@ class LinkAvoidanceConfig:
     damping: float = 1e-3        # added to sum (n . J_p e)^2 of the null-space speed's least squares (m^2)
     samples: int = 7             # points per capsule
     every: int = 4               # IK steps per update (250 Hz at 1 kHz): a slow secondary task, held between
+    swivel_search: bool = True   # search the self-motion for the elbow's swivel when a link is near (arm.swivel)
     capsules: Optional[Sequence[LinkCapsule]] = None  # None: the URDF's, fitted (arm.capsules.link_capsules)
 
 
@@ -75,6 +76,7 @@ class LinkRepulsion:
         self._local_starts = np.array([c.start for c in self.capsules], float).reshape(n, 3)
         self._local_ends = np.array([c.end for c in self.capsules], float).reshape(n, 3)
         joints = np.array([c.joint for c in self.capsules], int)
+        self.capsule_joints = [int(j) for j in joints]   # each capsule's joint (pinocchio id)
         self._joint_ids = [int(j) for j in np.unique(joints)]
         self._joint_of = np.searchsorted(self._joint_ids, joints)
         self._jacobians = np.zeros((len(self._joint_ids), 6, arm.nq))
@@ -103,6 +105,27 @@ class LinkRepulsion:
         self._held[:] = 0.0
         self._countdown = 0
         self.active, self.closest = False, np.inf
+
+    @property
+    def n_obstacles(self) -> int:
+        return self._n
+
+    @property
+    def local_starts(self) -> np.ndarray:
+        """``(capsules, 3)``: each capsule's axis start in its joint's frame."""
+        return self._local_starts
+
+    @property
+    def local_ends(self) -> np.ndarray:
+        return self._local_ends
+
+    def segment_clearance(self, starts, ends) -> float:
+        """The least clearance (m) of the capsules with their axes at ``starts -> ends`` (world) to
+        the obstacles, searched within the influence (inf: none within it)."""
+        n, rows = len(self._radii), max(self._n, 1)
+        return segment_clearances(starts, ends, self._radii, self.config.samples, self._kinds, self._rows, self._n,
+                                  self.config.influence, np.empty((n, rows, 3)), np.empty((n, rows, 3)),
+                                  np.empty((n, rows)))
 
     def set_obstacles(self, obstacles: Dict[Hashable, Obstacle]):
         obstacles = list(obstacles.values())

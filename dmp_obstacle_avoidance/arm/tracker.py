@@ -17,6 +17,7 @@ from dmp_obstacle_avoidance.arm.defaults import DEFAULT_Q, DOWN, FLANGE_TOOL_OFF
 from dmp_obstacle_avoidance.arm.ik import DifferentialIK, IKGains
 from dmp_obstacle_avoidance.arm.kinematics import ArmModel, rotation_from_xyzw
 from dmp_obstacle_avoidance.arm.link_avoidance import LinkAvoidanceConfig, LinkRepulsion
+from dmp_obstacle_avoidance.arm.swivel import SwivelConfig, SwivelSearch
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
 
 
@@ -24,13 +25,15 @@ class KinematicArm:
     """An arm model, its IK and its links' repulsion; ``step`` tracks a setpoint."""
 
     def __init__(self, arm: Optional[ArmModel] = None, q_init=None, orientation=DOWN, gains: IKGains = None,
-                 link_avoidance: LinkAvoidanceConfig = None, velocity_limit=None):
+                 link_avoidance: LinkAvoidanceConfig = None, velocity_limit=None, swivel: SwivelConfig = None):
         self.arm = arm or ArmModel(tool_offset=FLANGE_TOOL_OFFSET)
         self.q_init = np.array(DEFAULT_Q if q_init is None else q_init, float)
         self.ik = DifferentialIK(self.arm, self.q_init, orientation=orientation, gains=gains,
                                  velocity_limit=velocity_limit)
         self.link_repulsion = LinkRepulsion(self.arm, link_avoidance)
         self.ik.link_repulsion = self.link_repulsion
+        self.swivel = SwivelSearch(self.link_repulsion, *self.ik.bounds, swivel)
+        self.ik.swivel = self.swivel
 
     @property
     def q(self) -> np.ndarray:
@@ -61,6 +64,7 @@ class KinematicArm:
             ik.rotation_target = rotation_from_xyzw(orientation)
         ik.reset(start)
         self.link_repulsion.reset()
+        self.swivel.reset()
         repulsion, ik.link_repulsion = ik.link_repulsion, None
         for i in range(steps):
             ik.step(target, np.zeros(3), dt)

@@ -98,8 +98,9 @@ class ArmBridgeNode(Node):
         gains.position_gain, gains.posture_gain, gains.damping = \
             config.ik_position_gain, config.ik_posture_gain, config.ik_damping
         links = b.kinematic.link_repulsion.config
-        links.enabled, links.influence, links.max_speed = \
-            config.link_avoidance, config.link_avoidance_influence, config.link_avoidance_max_speed
+        links.enabled, links.influence, links.max_speed, links.swivel_search = \
+            config.link_avoidance, config.link_avoidance_influence, config.link_avoidance_max_speed, \
+            config.link_avoidance_swivel_search
         if "obstacle_timeout" in changed:
             self.registry.timeout = float(values["obstacle_timeout"])
         return None
@@ -180,6 +181,7 @@ class ArmBridgeNode(Node):
                   "singularity_scale": f"{self.last.singularity_scale:.3f}" if self.last else "1.000",
                   "condition_number": f"{self.last.condition_number:.1f}" if self.last else "nan",
                   "link_avoidance_active": str(b.kinematic.link_repulsion.active).lower(),
+                  "link_avoidance_swivel": str(b.kinematic.swivel.active).lower(),
                   "limits_hit": ",".join(f"{k}={c}" for k, c in sorted(b.limit_counts.items())),
                   "refused": self.refusals.summary(), "publish_failures": str(self.publications.failed)}
         status.values = [KeyValue(key=k, value=val) for k, val in values.items()]

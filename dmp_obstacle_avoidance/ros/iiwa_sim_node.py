@@ -153,6 +153,8 @@ class IiwaSimNode(Node):
                 sim.link_repulsion.config.influence = float(value)
             elif name == "link_avoidance_max_speed":
                 sim.link_repulsion.config.max_speed = float(value)
+            elif name == "link_avoidance_swivel_search":
+                sim.link_repulsion.config.swivel_search = bool(value)
         return None
 
     def _refuse(self, reason: str):
@@ -250,6 +252,7 @@ class IiwaSimNode(Node):
                   # whole-arm avoidance: the links' push in the null space acts, and their clearance (capsules)
                   "link_avoidance_active": str(self.sim.link_repulsion.active).lower(),
                   "link_clearance": f"{self.sim.link_repulsion.closest:.4f}",
+                  "link_avoidance_swivel": str(self.sim.kinematic.swivel.active).lower(),
                   "camera_frames": str(self.frames),
                   "camera_renderer": ("running" if self.camera.alive else "exited") if self.camera else "off",
                   "camera_latency_ms": f"{1e3 * self.camera.latency:.1f}" if self.camera else "nan",

@@ -1,0 +1,168 @@
+"""Choosing the elbow's swivel: a search along the self-motion when a link comes near an obstacle.
+
+The links' null-space repulsion (``arm.link_avoidance``) follows the clearance's local gradient.
+Where the clearance along the self-motion is flat near the current posture, or a better swivel
+lies past a worse one, that gradient stops the elbow short: on a goal beside a box the forearm
+held 1 mm from it, the controller's barrier held the setpoint 11 mm short of the goal, and the
+clear postures of the same pose were 1.6 rad of swivel away (docs/avoidance.md).
+
+So when a link is within ``trigger`` of an obstacle, ``SwivelSearch`` traces the self-motion of
+the reference's current end-effector pose (``arm.self_motion``: a step along the task's null
+direction, Newton corrections back onto the pose) both ways in lockstep, up to ``max_arc`` rad
+of joint-space arc or a joint limit, and takes the capsules' clearance at each posture (the
+repulsion's analytic distances, ``compiled.segments``). A way that passes nearer an obstacle than
+the start (by more than ``tolerance``) ends there: the null space cannot carry a link through an
+obstacle. The nearest posture clear by ``target`` is chosen, else the clearest one if it adds
+``min_gain``; the IK's posture task then pulls towards the posture ``lead`` rad along the way
+(near enough that the straight line to it follows the curve), searched again every ``every``
+IK steps while a link is within ``trigger``. A link more than ``floor`` deep inside an obstacle
+starts none: that obstacle appeared on the arm, the repulsion's push is what brings the link out,
+and a swivel chosen for so deep a posture left the arm 9 cm short of a goal it reached without
+(seed 3's scene 23 through ``dmp-oa rollout``). A choice lapses once the setpoint is ``expire`` from
+the pose it was made for (its postures hold that pose, not the one the arm has moved on to). ``LinkAvoidanceConfig.swivel_search`` switches it. The choice is dropped, and the posture task pulls
+to the rest posture again, once no link is within the repulsion's influence.
+
+This is a sampling of the one-dimensional self-motion manifold (Burdick 1989), the redundancy's
+global side that a gradient cannot see; the same curve is the feasibility test's
+(``sim.goal_feasibility.arm_clearance_along_self_motion``), which uses PyBullet's link shapes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import pinocchio as pin
+
+from dmp_obstacle_avoidance.compiled.segments import null_direction, segment_clearances
+
+
+@dataclass
+class SwivelConfig:
+    trigger: float = 0.03      # m: a link this near an obstacle starts a search
+    floor: float = -0.03       # m: a link deeper inside is left to the repulsion's push (see the module)
+    target: float = 0.05       # m of clearance that ends the search (the nearest such posture is chosen)
+    min_gain: float = 0.005    # m: a posture short of ``target`` must add this much to be chosen
+    tolerance: float = 0.002   # m a way may pass nearer an obstacle than the start before it ends
+    step: float = 0.08         # rad of joint-space arc between searched postures
+    max_arc: float = 3.2       # rad searched each way
+    lead: float = 0.5          # rad along the way of the posture the posture task pulls to
+    every: int = 100           # IK steps between searches while a link is within ``trigger``
+    expire: float = 0.05       # m the end effector may move from the pose a choice was made for
+    corrections: int = 3       # Newton iterations back onto the pose per step
+
+
+class SwivelSearch:
+    """The posture the IK's null space pulls to: the rest posture, or a chosen swivel's."""
+
+    def __init__(self, repulsion, lower, upper, config: Optional[SwivelConfig] = None):
+        """``lower`` / ``upper``: the joint bounds the IK keeps (its limits less its margin)."""
+        self.repulsion = repulsion
+        self.arm = repulsion.arm
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        self.config = config or SwivelConfig()
+        self._data = self.arm.model.createData()       # the IK's own data stays at its reference
+        self.waypoint: Optional[np.ndarray] = None     # the posture pulled to, None: the rest posture
+        self.searches = 0
+        self.chosen_clearance = np.nan                  # m, at the chosen posture of the last search
+        self._countdown = 0
+        n = len(repulsion.capsules)
+        self._starts, self._ends = np.zeros((n, 3)), np.zeros((n, 3))
+        self._error = np.empty(6)
+        self._searched_at = self._chosen_at = np.zeros(3)
+
+    @property
+    def active(self) -> bool:
+        """A swivel is chosen: the null space pulls to its posture, not the rest posture."""
+        return self.waypoint is not None
+
+    def reset(self):
+        self.waypoint, self._countdown, self.chosen_clearance = None, 0, np.nan
+
+    def posture(self, q, rest, position) -> np.ndarray:
+        """The posture target for the IK step from ``q`` towards the setpoint ``position``: ``rest``
+        unless a swivel is chosen. Reads the repulsion's last clearance (``LinkRepulsion.closest``)
+        and obstacles."""
+        c, repulsion = self.config, self.repulsion
+        if not (repulsion.config.enabled and repulsion.config.swivel_search) or repulsion.n_obstacles == 0 \
+                or repulsion.closest >= repulsion.config.influence:
+            self.reset()
+            return rest
+        if self.waypoint is not None and float(np.linalg.norm(position - self._chosen_at)) > c.expire:
+            self.waypoint = None  # a posture of a pose the end effector has left
+        if c.floor <= repulsion.closest < c.trigger:
+            if self._countdown <= 0:
+                self._countdown = max(int(c.every), 1)
+                found = self.search(q)
+                if found is not None:
+                    self.waypoint, self._chosen_at = found, self._searched_at
+            self._countdown -= 1
+        return rest if self.waypoint is None else self.waypoint
+
+    # -------------------------------------------------------------- search
+    def clearance(self, q) -> float:
+        """The capsules' least clearance at ``q`` (inf: no obstacle within the influence)."""
+        rep, data = self.repulsion, self._data
+        pin.forwardKinematics(self.arm.model, data, q)
+        for k, j in enumerate(rep.capsule_joints):
+            m = data.oMi[j]
+            self._starts[k] = m.rotation @ rep.local_starts[k] + m.translation
+            self._ends[k] = m.rotation @ rep.local_ends[k] + m.translation
+        return rep.segment_clearance(self._starts, self._ends)
+
+    def _pose(self, q):
+        model, data, frame = self.arm.model, self._data, self.arm.ee_frame
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        return data.oMf[frame], pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+
+    def _hold(self, q, position, rotation):
+        error = self._error
+        for _ in range(self.config.corrections):
+            placement, J = self._pose(q)
+            error[:3] = position - placement.translation
+            error[3:] = pin.log3(rotation @ placement.rotation.T)
+            q = q + J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(6), error)
+        return q
+
+    def search(self, q0) -> Optional[np.ndarray]:
+        """The waypoint towards the chosen swivel of ``q0``'s pose, or None (no posture worth it)."""
+        c = self.config
+        self.searches += 1
+        q0 = np.array(q0, float)
+        placement, J0 = self._pose(q0)
+        position, rotation = placement.translation.copy(), placement.rotation.copy()
+        self._searched_at = position
+        lower, upper = self.lower, self.upper
+        start = self.clearance(q0)
+        e0 = null_direction(np.ascontiguousarray(J0))
+        ways = [[q0.copy(), e0.copy(), True, [q0.copy()]], [q0.copy(), -e0, True, [q0.copy()]]]
+        best, best_way, best_k = start, None, 0
+        for k in range(1, int(c.max_arc / c.step) + 1):
+            for w, way in enumerate(ways):
+                q, previous, alive, path = way
+                if not alive:
+                    continue
+                q = self._hold(q + c.step * previous, position, rotation)
+                if np.any(q < lower) or np.any(q > upper):
+                    way[2] = False
+                    continue
+                d = self.clearance(q)
+                if d < start - c.tolerance:
+                    way[2] = False
+                    continue
+                _, J = self._pose(q)
+                direction = null_direction(np.ascontiguousarray(J))
+                if direction @ previous < 0:
+                    direction = -direction
+                way[0], way[1] = q, direction
+                path.append(q)
+                if d > best:
+                    best, best_way, best_k = d, w, k
+            if best >= c.target or not (ways[0][2] or ways[1][2]):
+                break
+        self.chosen_clearance = best
+        if best_way is None or (best < c.target and best < start + c.min_gain):
+            return None
+        path = ways[best_way][3]
+        return path[min(best_k, max(int(round(c.lead / c.step)), 1))].copy()
