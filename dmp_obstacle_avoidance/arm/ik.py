@@ -18,7 +18,10 @@ class IKGains:
     orientation_gain: float = 20.0   # 1/s
     posture_gain: float = 2.0        # 1/s, null-space pull to the rest posture
     damping: float = 1e-3            # DLS damping lambda^2
-    limit_margin: float = 0.05       # rad kept from the joint limits
+    #: rad kept from the joint limits: room for the tracking's overshoot past the reference's bound (4 mrad
+    #: measured, below), and no more, for a goal that needs a joint within it is out of reach (0.05 left one
+    #: 18 mm short, seed 11's scene 9 through the physics; the URDF limits are what the feasibility test allows)
+    limit_margin: float = 0.02
     limit_deceleration: float = 20.0  # rad/s^2 the reference may brake with before a joint limit
     velocity_scale: float = 0.9      # fraction of the URDF velocity limit used
 
