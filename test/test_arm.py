@@ -207,7 +207,8 @@ def test_the_swivel_search_picks_a_clearer_posture_of_the_same_pose_and_none_whe
     """``SwivelSearch`` on a tilted box against the forearm of the IK's own posture at a goal (the
     physics bench's seed 17, scene 43): the waypoint it returns holds the end-effector pose, stays
     within the IK's joint bounds, and its capsules are clearer than the start's, as is the posture it
-    chose; with the box far from every link the posture task keeps the rest posture."""
+    chose; inside the IK loop the search spreads over steps; with the box far from every link the
+    posture task keeps the rest posture."""
     kinematic = KinematicArm(iiwa)
     goal = np.array([0.42737261557384726, -0.03225526851794147, 0.4797090659348079])
     assert kinematic.place_at(goal) < 1e-3
@@ -230,6 +231,17 @@ def test_the_swivel_search_picks_a_clearer_posture_of_the_same_pose_and_none_whe
     assert np.all(waypoint >= lower) and np.all(waypoint <= upper)
     assert swivel.clearance(waypoint) > start
     assert swivel.chosen_clearance >= start + swivel.config.min_gain
+    # inside the IK loop the same search spreads over steps: after one step it is under way, not done
+    kinematic.link_repulsion.reset()
+    kinematic.step(goal, np.zeros(3), 0.001)   # the repulsion measures the clearance
+    kinematic.step(goal, np.zeros(3), 0.001)   # the search starts
+    assert not swivel.active
+    steps = 0
+    while not swivel.active and steps < 200:
+        kinematic.step(goal, np.zeros(3), 0.001)
+        steps += 1
+    walked = 2 * int(swivel.config.max_arc / swivel.config.step)
+    assert 2 <= steps <= walked // swivel.config.postures_per_step + 1, steps
     far = Box(box.center + np.array([0.0, 0.0, 1.5]), box.size)
     kinematic.set_obstacles({"box": far})
     kinematic.link_repulsion.reset()

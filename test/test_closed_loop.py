@@ -125,10 +125,10 @@ def test_a_way_round_past_the_elbows_reach_is_held_where_the_arm_can_follow(loop
     """An ellipsoid over a goal near the base (a scene of the physics bench, seed 11): the barrier's
     way round goes under it towards the base, where the wrist is nearer the shoulder than the
     elbow's lower limit lets it be. Without the joint-limit rows the setpoint goes there, the IK
-    stops the elbow at its limit, the arm falls behind by 1 cm, is pushed past the IK's
-    bound and comes nearer the ellipsoid (link 6 grazed it, -0.04 mm, when this was written); with
-    them the setpoint stays where the arm follows (the elbow within its margin) and every link
-    stays over 1 mm clear, short of the goal (no posture holds it)."""
+    stops the elbow at its limit, the arm falls behind (3.8 mm with the 0.02 rad margin; 1 cm, and
+    link 6 grazing the ellipsoid, with 0.05), is pushed past the IK's bound and comes nearer the
+    ellipsoid; with them the setpoint stays where the arm follows (the elbow within its margin) and
+    every link stays over 1 mm clear, short of the goal (no posture holds it)."""
     from dmp_obstacle_avoidance.geometry.shapes import Ellipsoid
     ellipsoid = Ellipsoid([0.5287, 0.0513, 0.3643], [0.0573, 0.0557, 0.0811])
     scene = Scene(np.array([0.5734, 0.0477, 0.5632]), np.array([0.4844, 0.0526, 0.2750]), 1.83,
@@ -142,7 +142,7 @@ def test_a_way_round_past_the_elbows_reach_is_held_where_the_arm_can_follow(loop
     assert not held.contact and held.min_clearance > 0.001, (held.min_clearance, held.closest_link)
     assert lag(held) < 0.002 and held.q[:, 3].min() > elbow_bound - 0.002, (lag(held), held.q[:, 3].min())
     assert held.goal_error > 0.02
-    assert lag(free) > 0.005 and free.q[:, 3].min() < elbow_bound - 0.01, (lag(free), free.q[:, 3].min())
+    assert lag(free) > max(0.003, 4 * lag(held)) and free.q[:, 3].min() < elbow_bound, (lag(free), free.q[:, 3].min())
     assert free.min_clearance < held.min_clearance - 0.001
 
 

@@ -15,7 +15,8 @@ the start (by more than ``tolerance``) ends there: the null space cannot carry a
 obstacle. The nearest posture clear by ``target`` is chosen, else the clearest one if it adds
 ``min_gain``; the IK's posture task then pulls towards the posture ``lead`` rad along the way
 (near enough that the straight line to it follows the curve), searched again every ``every``
-IK steps while a link is within ``trigger``. A link more than ``floor`` deep inside an obstacle
+IK steps while a link is within ``trigger``; a search walks ``postures_per_step`` postures per IK
+step (about 0.5 ms), so the 1 kHz loop never waits for a whole one (10 ms). A link more than ``floor`` deep inside an obstacle
 starts none: that obstacle appeared on the arm, the repulsion's push is what brings the link out,
 and a swivel chosen for so deep a posture left the arm 9 cm short of a goal it reached without
 (seed 3's scene 23 through ``dmp-oa rollout``). A choice lapses once the setpoint is ``expire`` from
@@ -50,6 +51,7 @@ class SwivelConfig:
     every: int = 100           # IK steps between searches while a link is within ``trigger``
     expire: float = 0.05       # m the end effector may move from the pose a choice was made for
     corrections: int = 3       # Newton iterations back onto the pose per step
+    postures_per_step: int = 4  # postures searched per IK step: a search spreads over steps, not one tick
 
 
 class SwivelSearch:
@@ -66,6 +68,7 @@ class SwivelSearch:
         self.searches = 0
         self.chosen_clearance = np.nan                  # m, at the chosen posture of the last search
         self._countdown = 0
+        self._pending = None                            # the search under way (a generator), if any
         n = len(repulsion.capsules)
         self._starts, self._ends = np.zeros((n, 3)), np.zeros((n, 3))
         self._error = np.empty(6)
@@ -77,7 +80,7 @@ class SwivelSearch:
         return self.waypoint is not None
 
     def reset(self):
-        self.waypoint, self._countdown, self.chosen_clearance = None, 0, np.nan
+        self.waypoint, self._countdown, self.chosen_clearance, self._pending = None, 0, np.nan, None
 
     def posture(self, q, rest, position) -> np.ndarray:
         """The posture target for the IK step from ``q`` towards the setpoint ``position``: ``rest``
@@ -90,14 +93,24 @@ class SwivelSearch:
             return rest
         if self.waypoint is not None and float(np.linalg.norm(position - self._chosen_at)) > c.expire:
             self.waypoint = None  # a posture of a pose the end effector has left
-        if c.floor <= repulsion.closest < c.trigger:
-            if self._countdown <= 0:
-                self._countdown = max(int(c.every), 1)
-                found = self.search(q)
-                if found is not None:
-                    self.waypoint, self._chosen_at = found, self._searched_at
-            self._countdown -= 1
+        if self._pending is not None:
+            self._advance()
+        elif c.floor <= repulsion.closest < c.trigger and self._countdown <= 0:
+            self._countdown = max(int(c.every), 1)
+            self._pending = self.walk(q)
+            self._advance()
+        self._countdown -= 1
         return rest if self.waypoint is None else self.waypoint
+
+    def _advance(self):
+        """``postures_per_step`` more postures of the search under way; its choice once it ends."""
+        try:
+            for _ in range(max(int(self.config.postures_per_step), 1)):
+                next(self._pending)
+        except StopIteration as finished:
+            self._pending = None
+            if finished.value is not None:
+                self.waypoint, self._chosen_at = finished.value, self._searched_at
 
     # -------------------------------------------------------------- search
     def clearance(self, q) -> float:
@@ -127,6 +140,15 @@ class SwivelSearch:
 
     def search(self, q0) -> Optional[np.ndarray]:
         """The waypoint towards the chosen swivel of ``q0``'s pose, or None (no posture worth it)."""
+        walk = self.walk(q0)
+        while True:
+            try:
+                next(walk)
+            except StopIteration as finished:
+                return finished.value
+
+    def walk(self, q0):
+        """``search`` as a generator: it yields after each posture, and returns the waypoint."""
         c = self.config
         self.searches += 1
         q0 = np.array(q0, float)
@@ -148,6 +170,7 @@ class SwivelSearch:
                     way[2] = False
                     continue
                 d = self.clearance(q)
+                yield
                 if d < start - c.tolerance:
                     way[2] = False
                     continue
