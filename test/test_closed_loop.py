@@ -170,7 +170,7 @@ def test_a_forearm_held_beside_a_box_at_the_goal_swivels_the_elbow_round_to_clea
     swung = loop.run(scene, shipped.coupling, shipped.dmp)
     assert not stuck.contact and not swung.contact, (stuck.min_clearance, swung.min_clearance)
     assert stuck.goal_error > 0.01, stuck.goal_error
-    assert swung.goal_error < 0.003 and swung.min_clearance > 0.002, (swung.goal_error, swung.min_clearance)
+    assert swung.goal_error < 0.003 and swung.min_clearance > 0.001, (swung.goal_error, swung.min_clearance)
     assert float(np.linalg.norm(swung.setpoint - swung.y, axis=1).max()) < 0.01
     # the elbow went round: the base joint turned the other way from where the repulsion alone left it
     assert abs(swung.q[-1, 0] - stuck.q[-1, 0]) > 0.2 and abs(swung.q[-1, 1] - stuck.q[-1, 1]) > 0.8

@@ -19,7 +19,11 @@ IK steps while a link is within ``trigger``; a search walks ``postures_per_step`
 step (about 0.5 ms), so the 1 kHz loop never waits for a whole one (10 ms). A link more than ``floor`` deep inside an obstacle
 starts none: that obstacle appeared on the arm, the repulsion's push is what brings the link out,
 and a swivel chosen for so deep a posture left the arm 9 cm short of a goal it reached without
-(seed 3's scene 23 through ``dmp-oa rollout``). A choice lapses once the setpoint is ``expire`` from
+(seed 3's scene 23 through ``dmp-oa rollout``). Nor does a setpoint faster than ``stall_speed``:
+the search is for a swivel that holds the pose the arm is at, and the postures a moving arm passes
+through are not where it stops; choices made on the way past a cylinder swung the elbow to its
+other side, and at the goal no way back round was clear (a held-out trial of the default demo set
+then stopped 19 mm short; 1 mm without the search). A choice lapses once the setpoint is ``expire`` from
 the pose it was made for (its postures hold that pose, not the one the arm has moved on to). ``LinkAvoidanceConfig.swivel_search`` switches it. The choice is dropped, and the posture task pulls
 to the rest posture again, once no link is within the repulsion's influence.
 
@@ -42,6 +46,7 @@ from dmp_obstacle_avoidance.compiled.segments import null_direction, segment_cle
 class SwivelConfig:
     trigger: float = 0.03      # m: a link this near an obstacle starts a search
     floor: float = -0.03       # m: a link deeper inside is left to the repulsion's push (see the module)
+    stall_speed: float = 0.05  # m/s: a search starts only while the setpoint is slower (see the module)
     target: float = 0.05       # m of clearance that ends the search (the nearest such posture is chosen)
     min_gain: float = 0.005    # m: a posture short of ``target`` must add this much to be chosen
     tolerance: float = 0.002   # m a way may pass nearer an obstacle than the start before it ends
@@ -82,9 +87,9 @@ class SwivelSearch:
     def reset(self):
         self.waypoint, self._countdown, self.chosen_clearance, self._pending = None, 0, np.nan, None
 
-    def posture(self, q, rest, position) -> np.ndarray:
-        """The posture target for the IK step from ``q`` towards the setpoint ``position``: ``rest``
-        unless a swivel is chosen. Reads the repulsion's last clearance (``LinkRepulsion.closest``)
+    def posture(self, q, rest, position, velocity) -> np.ndarray:
+        """The posture target for the IK step from ``q`` towards the setpoint ``position`` moving at
+        ``velocity``: ``rest`` unless a swivel is chosen. Reads the repulsion's last clearance (``LinkRepulsion.closest``)
         and obstacles."""
         c, repulsion = self.config, self.repulsion
         if not (repulsion.config.enabled and repulsion.config.swivel_search) or repulsion.n_obstacles == 0 \
@@ -95,7 +100,8 @@ class SwivelSearch:
             self.waypoint = None  # a posture of a pose the end effector has left
         if self._pending is not None:
             self._advance()
-        elif c.floor <= repulsion.closest < c.trigger and self._countdown <= 0:
+        elif c.floor <= repulsion.closest < c.trigger and self._countdown <= 0 \
+                and float(np.linalg.norm(velocity)) < c.stall_speed:
             self._countdown = max(int(c.every), 1)
             self._pending = self.walk(q)
             self._advance()
