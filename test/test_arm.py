@@ -247,7 +247,8 @@ def test_the_swivel_search_picks_a_clearer_posture_of_the_same_pose_and_none_whe
     kinematic.link_repulsion.reset()
     for _ in range(8):
         kinematic.step(goal, np.zeros(3), 0.001)
-    assert not swivel.active and swivel.posture(kinematic.q, kinematic.ik.q_rest, goal, np.zeros(3)) is kinematic.ik.q_rest
+    rest = kinematic.ik.q_rest
+    assert not swivel.active and swivel.posture(kinematic.q, rest, goal, np.zeros(3)) is rest
 
 
 def test_a_six_joint_arm_from_a_generated_urdf_gets_its_kinematics_and_link_rows():

@@ -111,15 +111,17 @@ class ArmModel:
         pin.updateFramePlacements(self.model, self.data)
         return pin.getFrameJacobian(self.model, self.data, self.ee_frame, pin.LOCAL_WORLD_ALIGNED)
 
-    def placement_and_jacobian(self, q):
+    def placement_and_jacobian(self, q, data=None):
         """End-effector placement and its 6 x nq LOCAL_WORLD_ALIGNED Jacobian
         from one kinematics pass (``computeJointJacobians`` runs the forward
         kinematics itself). The joints' placements (``data.oMi``) and
-        Jacobians are current afterwards."""
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        return self.data.oMf[self.ee_frame], pin.getFrameJacobian(self.model, self.data, self.ee_frame,
-                                                                  pin.LOCAL_WORLD_ALIGNED)
+        Jacobians are current afterwards, in ``data`` (default: the model's own;
+        another ``model.createData()`` leaves that at the posture it was at)."""
+        data = self.data if data is None else data
+        pin.computeJointJacobians(self.model, data, q)
+        pin.updateFramePlacements(self.model, data)
+        return data.oMf[self.ee_frame], pin.getFrameJacobian(self.model, data, self.ee_frame,
+                                                             pin.LOCAL_WORLD_ALIGNED)
 
     def joint_jacobian(self, joint: int) -> np.ndarray:
         """6 x nq LOCAL_WORLD_ALIGNED Jacobian of joint ``joint``'s frame, from the last

@@ -23,13 +23,13 @@ CORRECTIONS = 5
 CORRECTION_DAMPING = 1e-8
 
 
-def hold_pose(arm: ArmModel, q, position, rotation, iterations: int = CORRECTIONS) -> np.ndarray:
+def hold_pose(arm: ArmModel, q, position, rotation, iterations: int = CORRECTIONS, data=None) -> np.ndarray:
     """``q`` moved (damped Gauss-Newton on ``[p_d - p; log3(R_d R^T)]``) until the end effector is
-    at ``position`` with ``rotation``."""
+    at ``position`` with ``rotation``; the kinematics in ``data`` (``ArmModel.placement_and_jacobian``)."""
     q = np.array(q, float)
     error = np.empty(6)
     for _ in range(iterations):
-        placement, J = arm.placement_and_jacobian(q)
+        placement, J = arm.placement_and_jacobian(q, data)
         error[:3] = position - placement.translation
         error[3:] = pin.log3(rotation @ placement.rotation.T)
         q += J.T @ np.linalg.solve(J @ J.T + CORRECTION_DAMPING * np.eye(6), error)

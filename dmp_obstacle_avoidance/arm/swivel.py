@@ -6,26 +6,31 @@ lies past a worse one, that gradient stops the elbow short: on a goal beside a b
 held 1 mm from it, the controller's barrier held the setpoint 11 mm short of the goal, and the
 clear postures of the same pose were 1.6 rad of swivel away (docs/avoidance.md).
 
-So when a link is within ``trigger`` of an obstacle, ``SwivelSearch`` traces the self-motion of
-the reference's current end-effector pose (``arm.self_motion``: a step along the task's null
-direction, Newton corrections back onto the pose) both ways in lockstep, up to ``max_arc`` rad
-of joint-space arc or a joint limit, and takes the capsules' clearance at each posture (the
-repulsion's analytic distances, ``compiled.segments``). A way that passes nearer an obstacle than
-the start (by more than ``tolerance``) ends there: the null space cannot carry a link through an
-obstacle. The nearest posture clear by ``target`` is chosen, else the clearest one if it adds
-``min_gain``; the IK's posture task then pulls towards the posture ``lead`` rad along the way
-(near enough that the straight line to it follows the curve), searched again every ``every``
-IK steps while a link is within ``trigger``; a search walks ``postures_per_step`` postures per IK
-step (about 0.5 ms), so the 1 kHz loop never waits for a whole one (10 ms). A link more than ``floor`` deep inside an obstacle
-starts none: that obstacle appeared on the arm, the repulsion's push is what brings the link out,
-and a swivel chosen for so deep a posture left the arm 9 cm short of a goal it reached without
-(seed 3's scene 23 through ``dmp-oa rollout``). Nor does a setpoint faster than ``stall_speed``:
-the search is for a swivel that holds the pose the arm is at, and the postures a moving arm passes
-through are not where it stops; choices made on the way past a cylinder swung the elbow to its
-other side, and at the goal no way back round was clear (a held-out trial of the default demo set
-then stopped 19 mm short; 1 mm without the search). A choice lapses once the setpoint is ``expire`` from
-the pose it was made for (its postures hold that pose, not the one the arm has moved on to). ``LinkAvoidanceConfig.swivel_search`` switches it. The choice is dropped, and the posture task pulls
-to the rest posture again, once no link is within the repulsion's influence.
+So when a link is within ``trigger`` of an obstacle and the setpoint is slower than
+``stall_speed``, ``SwivelSearch`` traces the self-motion of the reference's current end-effector
+pose (``arm.self_motion``: a step along the task's null direction, ``hold_pose`` back onto the
+pose) both ways in lockstep, up to ``max_arc`` rad of joint-space arc or a joint limit, and takes
+the capsules' clearance at each posture (the repulsion's analytic distances,
+``compiled.segments``). A way that passes nearer an obstacle than the start (by more than
+``tolerance``) ends there: the null space cannot carry a link through an obstacle. The nearest
+posture clear by ``target`` is chosen, else the clearest one if it adds ``min_gain``; the IK's
+posture task then pulls towards the posture ``lead`` rad along the way (near enough that the
+straight line to it follows the curve). The search runs again every ``every`` IK steps while a
+link is within ``trigger``, and walks ``postures_per_step`` postures per IK step (about 0.5 ms),
+so the 1 kHz loop never waits for a whole one (10 ms). ``LinkAvoidanceConfig.swivel_search``
+switches it.
+
+- A link more than ``floor`` deep inside an obstacle starts none: that obstacle appeared on the
+  arm, the repulsion's push is what brings the link out, and a swivel chosen for so deep a
+  posture left the arm 9 cm short of a goal it reached without (seed 3's scene 23 through
+  ``dmp-oa rollout``).
+- A setpoint faster than ``stall_speed`` starts none: the search is for a swivel that holds the
+  pose the arm stops at (held short by the barrier, or arriving). Choices made on the way past a
+  cylinder swung the elbow to its other side, and at the goal no way back round was clear (a
+  held-out trial of the default demo set stopped 19 mm short; 1 mm without the search).
+- A choice lapses once the setpoint is ``expire`` from the pose it was made for (its postures
+  hold that pose, not the one the arm has moved on to), and is dropped, the posture task pulling
+  to the rest posture again, once no link is within the repulsion's influence.
 
 This is a sampling of the one-dimensional self-motion manifold (Burdick 1989), the redundancy's
 global side that a gradient cannot see; the same curve is the feasibility test's
@@ -39,6 +44,7 @@ from typing import Optional
 import numpy as np
 import pinocchio as pin
 
+from dmp_obstacle_avoidance.arm.self_motion import hold_pose
 from dmp_obstacle_avoidance.compiled.segments import null_direction, segment_clearances
 
 
@@ -76,7 +82,6 @@ class SwivelSearch:
         self._pending = None                            # the search under way (a generator), if any
         n = len(repulsion.capsules)
         self._starts, self._ends = np.zeros((n, 3)), np.zeros((n, 3))
-        self._error = np.empty(6)
         self._searched_at = self._chosen_at = np.zeros(3)
 
     @property
@@ -89,8 +94,8 @@ class SwivelSearch:
 
     def posture(self, q, rest, position, velocity) -> np.ndarray:
         """The posture target for the IK step from ``q`` towards the setpoint ``position`` moving at
-        ``velocity``: ``rest`` unless a swivel is chosen. Reads the repulsion's last clearance (``LinkRepulsion.closest``)
-        and obstacles."""
+        ``velocity``: ``rest`` unless a swivel is chosen. Reads the repulsion's last clearance
+        (``LinkRepulsion.closest``) and obstacles."""
         c, repulsion = self.config, self.repulsion
         if not (repulsion.config.enabled and repulsion.config.swivel_search) or repulsion.n_obstacles == 0 \
                 or repulsion.closest >= repulsion.config.influence:
@@ -129,21 +134,6 @@ class SwivelSearch:
             self._ends[k] = m.rotation @ rep.local_ends[k] + m.translation
         return rep.segment_clearance(self._starts, self._ends)
 
-    def _pose(self, q):
-        model, data, frame = self.arm.model, self._data, self.arm.ee_frame
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        return data.oMf[frame], pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-
-    def _hold(self, q, position, rotation):
-        error = self._error
-        for _ in range(self.config.corrections):
-            placement, J = self._pose(q)
-            error[:3] = position - placement.translation
-            error[3:] = pin.log3(rotation @ placement.rotation.T)
-            q = q + J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(6), error)
-        return q
-
     def search(self, q0) -> Optional[np.ndarray]:
         """The waypoint towards the chosen swivel of ``q0``'s pose, or None (no posture worth it)."""
         walk = self.walk(q0)
@@ -158,7 +148,7 @@ class SwivelSearch:
         c = self.config
         self.searches += 1
         q0 = np.array(q0, float)
-        placement, J0 = self._pose(q0)
+        placement, J0 = self.arm.placement_and_jacobian(q0, self._data)
         position, rotation = placement.translation.copy(), placement.rotation.copy()
         self._searched_at = position
         lower, upper = self.lower, self.upper
@@ -171,7 +161,7 @@ class SwivelSearch:
                 q, previous, alive, path = way
                 if not alive:
                     continue
-                q = self._hold(q + c.step * previous, position, rotation)
+                q = hold_pose(self.arm, q + c.step * previous, position, rotation, c.corrections, self._data)
                 if np.any(q < lower) or np.any(q > upper):
                     way[2] = False
                     continue
@@ -180,7 +170,7 @@ class SwivelSearch:
                 if d < start - c.tolerance:
                     way[2] = False
                     continue
-                _, J = self._pose(q)
+                _, J = self.arm.placement_and_jacobian(q, self._data)
                 direction = null_direction(np.ascontiguousarray(J))
                 if direction @ previous < 0:
                     direction = -direction
