@@ -172,7 +172,8 @@ def test_a_forearm_held_beside_a_box_at_the_goal_swivels_the_elbow_round_to_clea
     assert stuck.goal_error > 0.01, stuck.goal_error
     assert swung.goal_error < 0.003 and swung.min_clearance > 0.001, (swung.goal_error, swung.min_clearance)
     assert float(np.linalg.norm(swung.setpoint - swung.y, axis=1).max()) < 0.01
-    # the elbow went round: the base joint turned the other way from where the repulsion alone left it
+    # the elbow went round: the base and shoulder joints far from where the repulsion alone left them
+    # (q1 0.40 -> 0.78 rad, q2 0.15 -> 1.43 rad when this was written)
     assert abs(swung.q[-1, 0] - stuck.q[-1, 0]) > 0.2 and abs(swung.q[-1, 1] - stuck.q[-1, 1]) > 0.8
 
 
