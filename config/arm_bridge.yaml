@@ -31,6 +31,7 @@ arm_bridge:
     link_avoidance: true                    # live
     link_avoidance_influence: 0.12          # m, [0.001, 1], live
     link_avoidance_max_speed: 0.5           # m/s, [0, 5], live
+    link_avoidance_max_acceleration: 30.0   # rad/s^2, [0, 1000], live
     link_avoidance_swivel_search: true      # live
     obstacle_timeout: 0.0                   # s, [0, 3600], live
     status_rate_hz: 10.0                    # Hz, [0.1, 100], restart-only

@@ -26,6 +26,7 @@ iiwa_sim:
     link_avoidance: true                    # live
     link_avoidance_influence: 0.12          # m, [0.001, 1], live
     link_avoidance_max_speed: 0.5           # m/s, [0, 5], live
+    link_avoidance_max_acceleration: 30.0   # rad/s^2, [0, 1000], live
     link_avoidance_swivel_search: true      # live
     camera: false                           # restart-only
     camera_rate_hz: 15.0                    # Hz, [0.5, 60], restart-only

@@ -176,6 +176,34 @@ def test_the_ik_runs_on_its_own_and_keeps_the_links_clear_in_its_null_space(iiwa
     assert np.linalg.norm(iiwa.ee_position(kinematic.q) - target) < 2e-3
 
 
+def test_the_links_push_starts_within_its_acceleration_limit_when_an_obstacle_appears_at_the_elbow(iiwa):
+    """A sphere appearing 6 cm from the elbow of an arm at rest: the null-space push's joint
+    velocity rises at most ``max_acceleration`` per second and joint, and the reference's joints
+    within twice that (the end effector held, the push and the task's feedback on the pose are all
+    that move them); without the limit the first update jumps to its full speed at once (3.8 rad/s:
+    on a bench scene the physics' end effector jolted at 9.7 m/s^2)."""
+    def first_steps(max_acceleration):
+        kinematic = KinematicArm(iiwa)
+        target = np.array([0.55, 0.0, 0.45])
+        assert kinematic.place_at(target) < 1e-3
+        iiwa.forward(kinematic.q)
+        elbow = iiwa.data.oMi[4].translation.copy()
+        kinematic.link_repulsion.config.max_acceleration = max_acceleration
+        kinematic.link_repulsion.config.swivel_search = False
+        kinematic.set_obstacles({"s": Sphere(elbow + np.array([0.0, 0.1, 0.0]), 0.04)})
+        speeds = []
+        for _ in range(60):
+            kinematic.step(target, np.zeros(3), 0.001)
+            speeds.append(kinematic.ik.qd_ref.copy())
+        return np.array(speeds)
+    limited, free = first_steps(30.0), first_steps(0.0)
+    def rise(speeds):  # the largest joint acceleration of the reference (rad/s^2)
+        return np.abs(np.diff(np.vstack([np.zeros(iiwa.nq), speeds]), axis=0)).max() / 0.001
+    assert rise(limited) < 2 * 30.0, rise(limited)   # the task's feedback on the held pose adds some
+    assert rise(free) > 10 * rise(limited), (rise(free), rise(limited))
+    assert np.abs(limited[-1]).max() > 0.5  # and the push still gets going
+
+
 def test_the_self_motion_holds_the_pose_swivels_the_elbow_and_stays_on_its_branch(iiwa):
     """``self_motion_postures``: every posture has the end effector where ``q0`` has it (position and
     orientation), within the joint limits, one step from the next; the elbow sweeps round the

@@ -88,7 +88,7 @@ class DifferentialIK:
         twist[3:] = g.orientation_gain * pin.log3(self.rotation_target @ placement.rotation.T)
         q, qd, qdd = np.empty(self.arm.nq), np.empty(self.arm.nq), np.empty(self.arm.nq)
         if self.link_repulsion is not None:
-            self.link_repulsion.joint_velocity(self._secondary, J, self.qd_ref)  # reads the kinematics computed above
+            self.link_repulsion.joint_velocity(self._secondary, J, self.qd_ref, dt)  # reads the kinematics above
         flags = damped_least_squares_step(J, twist, g.posture_gain, posture, g.damping, self._inverse_vmax,
                                           self.q_ref, self.qd_ref, self._lower, self._upper, dt, q, qd, qdd,
                                           self._secondary, g.limit_deceleration)

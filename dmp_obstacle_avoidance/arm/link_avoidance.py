@@ -33,6 +33,12 @@ elbow test pushed so hard that the held end effector moved 10.5 mm. The
 earlier ``N J_i^+ v_i`` (the push mapped through the point's own Jacobian,
 then projected) lost most of it in the projection: on a reach past a box
 below and beside the forearm it kept 0.3 mm where this keeps 39 mm.
+
+The push's joint velocity changes by at most ``max_acceleration`` per second
+and joint (``joint_velocity`` clips it against the last step's): an obstacle
+appearing by the elbow made it jump to 3.8 rad/s in one update, which the
+torque-limited tracking cannot follow, and the end effector jolted (16 m/s^2
+through the physics with the setpoint at 7.5; docs/avoidance.md).
 """
 from __future__ import annotations
 
@@ -57,6 +63,7 @@ class LinkAvoidanceConfig:
     damping: float = 1e-3        # added to sum (n . J_p e)^2 of the null-space speed's least squares (m^2)
     samples: int = 7             # points per capsule
     every: int = 4               # IK steps per update (250 Hz at 1 kHz): a slow secondary task, held between
+    max_acceleration: float = 30.0  # rad/s^2 per joint the push's velocity may change by (0: no limit; see below)
     swivel_search: bool = True   # search the self-motion for the elbow's swivel when a link is near (arm.swivel)
     capsules: Optional[Sequence[LinkCapsule]] = None  # None: the URDF's, fitted (arm.capsules.link_capsules)
 
@@ -85,6 +92,7 @@ class LinkRepulsion:
         self.closest = np.inf         # the last computed link clearance (m), for status
         self.active = False
         self._held = np.zeros(arm.nq)
+        self._last = np.zeros(arm.nq)   # the push of the last IK step (rate-limited)
         self._countdown = 0
         self._warm_up()
 
@@ -103,6 +111,7 @@ class LinkRepulsion:
     def reset(self):
         """Forget the held push (a new start)."""
         self._held[:] = 0.0
+        self._last[:] = 0.0
         self._countdown = 0
         self.active, self.closest = False, np.inf
 
@@ -137,13 +146,23 @@ class LinkRepulsion:
         self._points, self._normals = np.zeros((n, rows, 3)), np.zeros((n, rows, 3))
         self._clearances = np.full((n, rows), np.inf)
 
-    def joint_velocity(self, out: np.ndarray, task_jacobian: np.ndarray, joint_velocity: np.ndarray) -> bool:
+    def joint_velocity(self, out: np.ndarray, task_jacobian: np.ndarray, joint_velocity: np.ndarray,
+                       dt: float) -> bool:
         """Write the repulsive joint velocity into ``out`` (nq, along the null
         space of ``task_jacobian``, the IK's 6 x nq end-effector Jacobian);
         returns whether any link is within the influence. ``joint_velocity`` is
-        the IK's current joint velocity, whose outward speed the push completes. The
-        joint placements and Jacobians must be current
+        the IK's current joint velocity, whose outward speed the push completes; ``dt``
+        the IK's step (s), over which ``out`` changes by at most ``max_acceleration * dt``
+        per joint. The joint placements and Jacobians must be current
         (``pin.computeJointJacobians`` of the IK step)."""
+        active = self._push(out, task_jacobian, joint_velocity)
+        step = self.config.max_acceleration * dt
+        if step > 0.0:
+            np.clip(out, self._last - step, self._last + step, out=out)
+        self._last[:] = out
+        return active
+
+    def _push(self, out, task_jacobian, joint_velocity) -> bool:
         c = self.config
         if not c.enabled or self._n == 0:
             out[:] = 0.0

@@ -77,6 +77,8 @@ ARM_BRIDGE = parameter_table(
       group="bridge"),
     P("link_avoidance_max_speed", 0.5, "push speed of a link point at contact", "m/s", (0.0, 5.0), live=True,
       group="bridge"),
+    P("link_avoidance_max_acceleration", 30.0, "how fast the push's joint velocity may change, per joint (0: no "
+      "limit; a push that jumps jolts the end effector)", "rad/s^2", (0.0, 1000.0), live=True, group="bridge"),
     P("link_avoidance_swivel_search", True, "with a link near an obstacle, search the self-motion for a clearer "
       "elbow swivel and pull the null space there (arm/swivel.py)", live=True, group="bridge"),
     P("obstacle_timeout", 0.0, "drop obstacles not refreshed within this; 0 = keep", "s", (0.0, 3600.0),

@@ -84,6 +84,7 @@ class JointCommandBridge:
                         limit_margin=c.limit_margin, velocity_scale=c.velocity_scale)
         links = LinkAvoidanceConfig(enabled=c.link_avoidance, influence=c.link_avoidance_influence,
                                     max_speed=c.link_avoidance_max_speed, swivel_search=c.link_avoidance_swivel_search,
+                                    max_acceleration=c.link_avoidance_max_acceleration,
                                     every=max(1, int(round(c.command_rate_hz / LINK_AVOIDANCE_RATE_HZ))))
         if c.joint_velocity_limits and len(c.joint_velocity_limits) != n:
             raise ValueError(f"joint_velocity_limits has {len(c.joint_velocity_limits)} values but the arm has "

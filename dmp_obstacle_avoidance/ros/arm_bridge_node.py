@@ -98,9 +98,9 @@ class ArmBridgeNode(Node):
         gains.position_gain, gains.posture_gain, gains.damping = \
             config.ik_position_gain, config.ik_posture_gain, config.ik_damping
         links = b.kinematic.link_repulsion.config
-        links.enabled, links.influence, links.max_speed, links.swivel_search = \
+        links.enabled, links.influence, links.max_speed, links.max_acceleration, links.swivel_search = \
             config.link_avoidance, config.link_avoidance_influence, config.link_avoidance_max_speed, \
-            config.link_avoidance_swivel_search
+            config.link_avoidance_max_acceleration, config.link_avoidance_swivel_search
         if "obstacle_timeout" in changed:
             self.registry.timeout = float(values["obstacle_timeout"])
         return None

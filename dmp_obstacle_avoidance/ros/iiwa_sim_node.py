@@ -153,6 +153,8 @@ class IiwaSimNode(Node):
                 sim.link_repulsion.config.influence = float(value)
             elif name == "link_avoidance_max_speed":
                 sim.link_repulsion.config.max_speed = float(value)
+            elif name == "link_avoidance_max_acceleration":
+                sim.link_repulsion.config.max_acceleration = float(value)
             elif name == "link_avoidance_swivel_search":
                 sim.link_repulsion.config.swivel_search = bool(value)
         return None

@@ -52,6 +52,8 @@ IIWA_SIM = parameter_table(
     P("link_avoidance_influence", 0.12, "link clearance below which the push starts", "m", (0.001, 1.0),
       live=True),
     P("link_avoidance_max_speed", 0.5, "push speed of a link point at contact", "m/s", (0.0, 5.0), live=True),
+    P("link_avoidance_max_acceleration", 30.0, "how fast the push's joint velocity may change, per joint (0: no "
+      "limit; a push that jumps jolts the end effector)", "rad/s^2", (0.0, 1000.0), live=True),
     P("link_avoidance_swivel_search", True, "with a link near an obstacle, search the self-motion for a clearer "
       "elbow swivel and pull the null space there (arm/swivel.py)", live=True),
     P("camera", False, "render a fixed depth camera (PyBullet's tiny renderer) and publish points "
@@ -166,4 +168,5 @@ def sim_config(values: dict):
                      link_avoidance=LinkAvoidanceConfig(enabled=values["link_avoidance"],
                                                         influence=values["link_avoidance_influence"],
                                                         max_speed=values["link_avoidance_max_speed"],
+                                                        max_acceleration=values["link_avoidance_max_acceleration"],
                                                         swivel_search=values["link_avoidance_swivel_search"]))
