@@ -153,7 +153,15 @@ def test_follows_dmp_reacts_to_obstacle_and_delete_restores(client, tmp_path):
         ahead = position(client.setpoints[-1][1]) + np.array([0.0, 0.06, 0.01])
         n_before = len(client.setpoints)
         client.pub_obstacles.publish(MarkerArray(markers=[sphere_marker(ahead, 0.03)]))
-        assert client.wait(lambda: float(client.status_value("coupling_norm")) > 0, 5.0)
+        first = {}  # the first status with the coupling on: a busy machine may read later ones past the sphere
+
+        def coupling_on():
+            norm = float(client.status_value("coupling_norm"))
+            if norm > 0 and not first:
+                first["coupling"] = np.array([float(v) for v in client.status_value("coupling").split(",")])
+                first["norm"] = norm
+            return norm > 0
+        assert client.wait(coupling_on, 5.0)
         client.spin(0.05)
         accel = np.array([acceleration(m) for _, m in client.setpoints[n_before - 3:]])
         jumps = np.linalg.norm(np.diff(accel, axis=0), axis=1)
@@ -162,10 +170,10 @@ def test_follows_dmp_reacts_to_obstacle_and_delete_restores(client, tmp_path):
         # C_t steers the hand across its path (orthogonal to the motion along y), and not under the
         # sphere, whose centre is 1 cm above the path: the default model's demonstrators pass an
         # obstacle over it or around it, never under (learning/workspace_demos.py); here it goes round
-        coupling = np.array([float(v) for v in client.status_value("coupling").split(",")])
+        coupling = first["coupling"]
         size = np.linalg.norm(coupling)
         assert abs(coupling[1]) < 0.1 * size and coupling[2] > -0.2 * size, coupling
-        assert np.linalg.norm(coupling) == pytest.approx(float(client.status_value("coupling_norm")), rel=1e-4)
+        assert size == pytest.approx(first["norm"], rel=1e-4)
         client.pub_obstacles.publish(MarkerArray(markers=[sphere_marker(ahead, 0.03, action=Marker.DELETE)]))
         assert client.wait(lambda: client.status_value("active_obstacles") == "0"
                            and float(client.status_value("coupling_norm")) == 0.0, 2.0)
