@@ -269,14 +269,14 @@ def test_the_swivel_search_picks_a_clearer_posture_of_the_same_pose_and_none_whe
         kinematic.step(goal, np.zeros(3), 0.001)
         steps += 1
     walked = 2 * int(swivel.config.max_arc / swivel.config.step)
-    assert 2 <= steps <= walked // swivel.config.postures_per_step + 1, steps
+    assert 2 <= steps <= walked // round(swivel.config.postures_per_second * 0.001) + 1, steps
     far = Box(box.center + np.array([0.0, 0.0, 1.5]), box.size)
     kinematic.set_obstacles({"box": far})
     kinematic.link_repulsion.reset()
     for _ in range(8):
         kinematic.step(goal, np.zeros(3), 0.001)
     rest = kinematic.ik.q_rest
-    assert not swivel.active and swivel.posture(kinematic.q, rest, goal, np.zeros(3)) is rest
+    assert not swivel.active and swivel.posture(kinematic.q, rest, goal, np.zeros(3), 0.001) is rest
 
 
 def test_a_six_joint_arm_from_a_generated_urdf_gets_its_kinematics_and_link_rows():

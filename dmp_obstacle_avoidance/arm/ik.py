@@ -80,7 +80,7 @@ class DifferentialIK:
         g = self.gains
         posture = self.q_rest
         if self.swivel is not None and self.link_repulsion is not None:  # before the kinematics: it uses its own
-            posture = self.swivel.posture(self.q_ref, self.q_rest, position, velocity)
+            posture = self.swivel.posture(self.q_ref, self.q_rest, position, velocity, dt)
         placement, J = self.arm.placement_and_jacobian(self.q_ref)
         self.jacobian = J
         twist = self._twist

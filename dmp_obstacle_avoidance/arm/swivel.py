@@ -15,9 +15,9 @@ the capsules' clearance at each posture (the repulsion's analytic distances,
 ``tolerance``) ends there: the null space cannot carry a link through an obstacle. The nearest
 posture clear by ``target`` is chosen, else the clearest one if it adds ``min_gain``; the IK's
 posture task then pulls towards the posture ``lead`` rad along the way (near enough that the
-straight line to it follows the curve). The search runs again every ``every`` IK steps while a
-link is within ``trigger``, and walks ``postures_per_step`` postures per IK step (about 0.5 ms),
-so the 1 kHz loop never waits for a whole one (10 ms). ``LinkAvoidanceConfig.swivel_search``
+straight line to it follows the curve). The search runs again every ``every`` seconds while a
+link is within ``trigger``, and walks ``postures_per_second`` (4 per step at 1 kHz, about 0.5 ms),
+so the loop never waits for a whole one (10 ms), and takes the same time at any IK rate. ``LinkAvoidanceConfig.swivel_search``
 switches it.
 
 - A link more than ``floor`` deep inside an obstacle starts none: that obstacle appeared on the
@@ -59,10 +59,10 @@ class SwivelConfig:
     step: float = 0.08         # rad of joint-space arc between searched postures
     max_arc: float = 3.2       # rad searched each way
     lead: float = 0.5          # rad along the way of the posture the posture task pulls to
-    every: int = 100           # IK steps between searches while a link is within ``trigger``
+    every: float = 0.1         # s between searches while a link is within ``trigger``
     expire: float = 0.05       # m the end effector may move from the pose a choice was made for
     corrections: int = 3       # Newton iterations back onto the pose per step
-    postures_per_step: int = 4  # postures searched per IK step: a search spreads over steps, not one tick
+    postures_per_second: float = 4000.0  # a search spreads over IK steps (4 a step at 1 kHz), not one tick
 
 
 class SwivelSearch:
@@ -92,9 +92,9 @@ class SwivelSearch:
     def reset(self):
         self.waypoint, self._countdown, self.chosen_clearance, self._pending = None, 0, np.nan, None
 
-    def posture(self, q, rest, position, velocity) -> np.ndarray:
+    def posture(self, q, rest, position, velocity, dt: float) -> np.ndarray:
         """The posture target for the IK step from ``q`` towards the setpoint ``position`` moving at
-        ``velocity``: ``rest`` unless a swivel is chosen. Reads the repulsion's last clearance
+        ``velocity``, ``dt`` (s) the IK's step: ``rest`` unless a swivel is chosen. Reads the repulsion's last clearance
         (``LinkRepulsion.closest``) and obstacles."""
         c, repulsion = self.config, self.repulsion
         if not (repulsion.config.enabled and repulsion.config.swivel_search) or repulsion.n_obstacles == 0 \
@@ -103,20 +103,21 @@ class SwivelSearch:
             return rest
         if self.waypoint is not None and float(np.linalg.norm(position - self._chosen_at)) > c.expire:
             self.waypoint = None  # a posture of a pose the end effector has left
+        per_step = max(int(round(c.postures_per_second * dt)), 1)  # the same search time at any IK rate
         if self._pending is not None:
-            self._advance()
+            self._advance(per_step)
         elif c.floor <= repulsion.closest < c.trigger and self._countdown <= 0 \
                 and float(np.linalg.norm(velocity)) < c.stall_speed:
-            self._countdown = max(int(c.every), 1)
+            self._countdown = max(int(round(c.every / dt)), 1)
             self._pending = self.walk(q)
-            self._advance()
+            self._advance(per_step)
         self._countdown -= 1
         return rest if self.waypoint is None else self.waypoint
 
-    def _advance(self):
-        """``postures_per_step`` more postures of the search under way; its choice once it ends."""
+    def _advance(self, postures: int):
+        """``postures`` more postures of the search under way; its choice once it ends."""
         try:
-            for _ in range(max(int(self.config.postures_per_step), 1)):
+            for _ in range(postures):
                 next(self._pending)
         except StopIteration as finished:
             self._pending = None
