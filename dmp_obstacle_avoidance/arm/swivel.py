@@ -16,9 +16,9 @@ the capsules' clearance at each posture (the repulsion's analytic distances,
 posture clear by ``target`` is chosen, else the clearest one if it adds ``min_gain``; the IK's
 posture task then pulls towards the posture ``lead`` rad along the way (near enough that the
 straight line to it follows the curve). The search runs again every ``every`` seconds while a
-link is within ``trigger``, and walks ``postures_per_second`` (4 per step at 1 kHz, about 0.5 ms),
-so the loop never waits for a whole one (10 ms), and takes the same time at any IK rate. ``LinkAvoidanceConfig.swivel_search``
-switches it.
+link is within ``trigger``, and walks ``postures_per_second`` (4 per step at 1 kHz, about
+0.5 ms), so the loop never waits for a whole one (10 ms), and takes the same time at any IK
+rate. ``LinkAvoidanceConfig.swivel_search`` switches it.
 
 - A link more than ``floor`` deep inside an obstacle starts none: that obstacle appeared on the
   arm, the repulsion's push is what brings the link out, and a swivel chosen for so deep a
@@ -94,8 +94,8 @@ class SwivelSearch:
 
     def posture(self, q, rest, position, velocity, dt: float) -> np.ndarray:
         """The posture target for the IK step from ``q`` towards the setpoint ``position`` moving at
-        ``velocity``, ``dt`` (s) the IK's step: ``rest`` unless a swivel is chosen. Reads the repulsion's last clearance
-        (``LinkRepulsion.closest``) and obstacles."""
+        ``velocity``, ``dt`` (s) the IK's step: ``rest`` unless a swivel is chosen. Reads the
+        repulsion's last clearance (``LinkRepulsion.closest``) and obstacles."""
         c, repulsion = self.config, self.repulsion
         if not (repulsion.config.enabled and repulsion.config.swivel_search) or repulsion.n_obstacles == 0 \
                 or repulsion.closest >= repulsion.config.influence:
