@@ -176,9 +176,10 @@ class LinkRepulsion:
         out[:] = 0.0
         self.active = False
         data = self.data
-        placements = [data.oMi[j] for j in self._joint_ids]
-        rotations = np.array([m.rotation for m in placements])[self._joint_of]
-        origins = np.array([m.translation for m in placements])[self._joint_of]
+        # one read of each joint's placement (a pinocchio accessor costs a microsecond)
+        homogeneous = np.array([data.oMi[j].homogeneous for j in self._joint_ids])
+        rotations = homogeneous[:, :3, :3][self._joint_of]
+        origins = homogeneous[:, :3, 3][self._joint_of]
         self._starts[:] = np.einsum("kij,kj->ki", rotations, self._local_starts) + origins
         self._ends[:] = np.einsum("kij,kj->ki", rotations, self._local_ends) + origins
         self.closest = segment_clearances(self._starts, self._ends, self._radii, c.samples, self._kinds, self._rows,
@@ -193,9 +194,8 @@ class LinkRepulsion:
         null = null_direction(np.ascontiguousarray(task_jacobian))
         near = self._clearances.min(axis=1) < c.influence
         for j in np.unique(self._joint_of[near]):
-            joint = self._joint_ids[j]
-            self._jacobians[j] = pin.getJointJacobian(self.model, data, joint, pin.LOCAL_WORLD_ALIGNED)
-            self._origins[j] = data.oMi[joint].translation
+            self._jacobians[j] = pin.getJointJacobian(self.model, data, self._joint_ids[j], pin.LOCAL_WORLD_ALIGNED)
+            self._origins[j] = homogeneous[j, :3, 3]
         gain, weight, self.active = null_space_push(self._clearances, self._normals, self._points, self._joint_of,
                                                     self._jacobians, self._origins, null,
                                                     np.ascontiguousarray(joint_velocity, dtype=float),

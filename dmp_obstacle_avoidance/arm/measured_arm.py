@@ -25,13 +25,14 @@ import math
 from typing import List, Optional, Sequence
 
 import numpy as np
+import pinocchio as pin
 
 from dmp_obstacle_avoidance.arm.capsules import LinkCapsule, link_capsules
 from dmp_obstacle_avoidance.arm.collision import LinkHulls
 from dmp_obstacle_avoidance.arm.kinematics import END_EFFECTOR, ArmModel, joint_positions
-from dmp_obstacle_avoidance.common.barrier_constants import (JOINT_REACH, LR_CAPSULE, LR_EE, LR_JOINT_LIMIT, LR_MAP,
+from dmp_obstacle_avoidance.common.barrier_constants import (JOINT_REACH, LR_CAPSULE, LR_EE, LR_MAP,
                                                               LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_WIDTH)
-from dmp_obstacle_avoidance.compiled.links import place_capsules, point_map, witness_rows
+from dmp_obstacle_avoidance.compiled.links import hull_rows, place_capsules, place_limit_rows, witness_rows
 
 #: Damping of the end-effector pseudo-inverse (m^2): only against a singular Jacobian. The IK's own
 #: damping (``arm.ik.IKGains.damping``, 1e-3) lags the reference a little, but its position feedback
@@ -69,19 +70,21 @@ class MeasuredArm:
         self.joint_map = np.zeros((arm.nq, 3))  # qdot per commanded xdot (place_capsules' P)
         self._limit_rows = np.zeros((2 * arm.nq, LR_WIDTH))
         self._n_limit_rows = 0
-        self._placements = {}             # joint id -> its placement (pin.SE3) at the last update
+        self._homogeneous = None          # (J, 4, 4): the joints' placements at the last update
         self.ee_position = np.zeros(3)
         self.q = None
         self.version = 0                  # +1 per update
         self._rows = np.zeros((max(4 * n, 1), LR_WIDTH))
         self._hull_rows = np.zeros((max(4 * n, 1), LR_WIDTH))
-        self._map = np.zeros((3, 3))
         self._joint_row = {j: k for k, j in enumerate(self._joint_ids)}
         # per joint id, the links (hulls) it carries: a capsule's pair is asked of each
         self._links_of = {j: [] for j in self._joint_ids}
         if hulls is not None:
             for link, joint in enumerate(hulls.joints):
                 self._links_of.setdefault(joint, []).append(link)
+            # per link, its joint's row of the joint arrays
+            self._hull_joint_rows = np.array([self._joint_row.get(j, -1) for j in hulls.joints], np.int64)
+        self._links_of_capsule = [self._links_of[int(j)] for j in self._joints]
 
     @property
     def joint_names(self) -> List[str]:
@@ -98,34 +101,22 @@ class MeasuredArm:
         placement, J = arm.placement_and_jacobian(q)
         self.q = q.copy()
         self.ee_position = placement.translation.copy()
-        data = arm.data
+        oMi = arm.data.oMi
         jacobians = np.array([arm.joint_jacobian(j) for j in self._joint_ids])       # (J, 6, nq)
-        placements = [data.oMi[j] for j in self._joint_ids]
-        rotations = np.array([m.rotation for m in placements])
-        origins = np.array([m.translation for m in placements])
+        # one read of each joint's placement (a pinocchio accessor costs a microsecond); its rotation
+        # and origin are exact copies of the placement's, and a link's SE3 is rebuilt from them only
+        # where coal is asked (witness_rows)
+        homogeneous = np.array([oMi[j].homogeneous for j in self._joint_ids])     # (J, 4, 4)
+        rotations = np.ascontiguousarray(homogeneous[:, :3, :3])
+        origins = np.ascontiguousarray(homogeneous[:, :3, 3])
         place_capsules(np.ascontiguousarray(J), MAP_DAMPING, jacobians, rotations, origins, self._joint_of,
                        self._local_starts, self._local_ends, self.starts, self.ends, self.maps_start, self.maps_end,
                        self.joint_linear, self.joint_angular, self.joint_map)
-        self._placements = dict(zip(self._joint_ids, (m.copy() for m in placements)))
+        self._homogeneous = homogeneous
         self._origins = origins
-        self._place_limit_rows()
+        self._n_limit_rows = place_limit_rows(self.q, arm.lower, arm.upper, JOINT_REACH, self.joint_map,
+                                              self.ee_position, len(self.names), self._limit_rows)
         self.version += 1
-
-    def _place_limit_rows(self):
-        """A joint-limit row (``LR_JOINT_LIMIT``) for each finite URDF limit within ``JOINT_REACH``
-        of its joint: the room to it, positive inside, and the room's rate per commanded
-        end-effector velocity (``joint_map``'s row, signed)."""
-        arm, nq = self.arm, self.arm.nq
-        rooms = np.concatenate([self.q - arm.lower, arm.upper - self.q])   # lower limits, then upper ones
-        near = np.flatnonzero(rooms <= JOINT_REACH)                         # an infinite limit is never near
-        joints, signs = near % nq, np.where(near < nq, 1.0, -1.0)
-        rows = self._limit_rows[:len(near)]
-        rows[:] = 0.0
-        rows[:, LR_OBSTACLE], rows[:, LR_CAPSULE], rows[:, LR_POINT] = LR_JOINT_LIMIT, len(self.names) + joints, \
-            rooms[near]
-        rows[:, LR_MAP:LR_MAP + 3] = signs[:, None] * self.joint_map[joints]
-        rows[:, LR_EE:LR_EE + 3] = self.ee_position
-        self._n_limit_rows = len(near)
 
     def joint_limit_rows(self) -> np.ndarray:
         """The joint-limit rows of the last update (``compiled.links``): none before one."""
@@ -145,26 +136,22 @@ class MeasuredArm:
         if self.hulls is None or m == 0:
             return self._rows[:m]
         # the capsules' pairs within reach, asked again of the links' exact shapes
-        capsule_joint = self._joints
-        pairs = sorted({(link, int(self._rows[r, LR_OBSTACLE])) for r in range(m)
-                        for link in self._links_of[int(capsule_joint[int(self._rows[r, LR_CAPSULE])])]})
-        out = self._hull_rows
-        if out.shape[0] < len(pairs):
-            out = self._hull_rows = np.zeros((len(pairs), LR_WIDTH))
-        k = 0
-        for link, i, distance, point in self.hulls.witnesses(self._placements, obstacles, pairs):
-            if distance > reach:
-                continue
-            joint = self._joint_row[self.hulls.joints[link]]
-            row = out[k]
-            row[LR_OBSTACLE], row[LR_CAPSULE], row[LR_RADIUS] = i, link, 0.0
-            row[LR_POINT:LR_POINT + 3] = point
-            row[LR_EE:LR_EE + 3] = self.ee_position
-            point_map(self.joint_linear[joint], self.joint_angular[joint], self._origins[joint], point,
-                      self._map)
-            row[LR_MAP:LR_MAP + 9] = self._map.reshape(-1)
-            k += 1
-        return out[:k]
+        links_of = self._links_of_capsule
+        pairs = sorted({(link, i) for c, i in zip(self._rows[:m, LR_CAPSULE].astype(np.int64).tolist(),
+                                                   self._rows[:m, LR_OBSTACLE].astype(np.int64).tolist())
+                        for link in links_of[c]})
+        joints = self.hulls.joints
+        placements = {j: pin.SE3(self._homogeneous[self._joint_row[j]]) for j in {joints[link] for link, _ in pairs}}
+        found = [w for w in self.hulls.witnesses(placements, obstacles, pairs) if not w[2] > reach]
+        k = len(found)
+        if self._hull_rows.shape[0] < k:
+            self._hull_rows = np.zeros((k, LR_WIDTH))
+        if k:
+            links = np.array([w[0] for w in found], np.int64)
+            hull_rows(np.array([w[3] for w in found]), links, np.array([w[1] for w in found], np.int64),
+                      self._hull_joint_rows[links], self.joint_linear, self.joint_angular, self._origins,
+                      self.ee_position, self._hull_rows)
+        return self._hull_rows[:k]
 
     def warm_up(self):
         """Compile (or load from numba's cache) the kernels of ``update`` and ``witness_rows`` on a

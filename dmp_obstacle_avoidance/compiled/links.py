@@ -115,6 +115,33 @@ def place_capsules(ee_jacobian, damping, jacobians, rotations, origins, joint_of
 
 
 @njit(cache=True)
+def place_limit_rows(q, lower, upper, reach, joint_map, ee_position, first_index, out):
+    """Write a joint-limit row (``LR_JOINT_LIMIT``) into ``out`` for each finite URDF limit within
+    ``reach`` of its joint, the lower limits first, then the upper ones; returns how many. A row
+    holds the room to the limit (positive inside) at ``LR_POINT``, the room's rate per commanded
+    end-effector velocity (the joint's row of ``joint_map``, signed towards the inside) at
+    ``LR_MAP``, the end effector at ``LR_EE``, and ``first_index`` plus the joint at ``LR_CAPSULE``
+    (what the row names: ``arm.measured_arm.MeasuredArm.row_names``). An infinite limit is never near."""
+    nq = q.shape[0]
+    m = 0
+    for side in range(2):
+        for joint in range(nq):
+            room = q[joint] - lower[joint] if side == 0 else upper[joint] - q[joint]
+            if not room <= reach:
+                continue
+            sign = 1.0 if side == 0 else -1.0
+            out[m, :] = 0.0
+            out[m, LR_OBSTACLE] = LR_JOINT_LIMIT
+            out[m, LR_CAPSULE] = first_index + joint
+            out[m, LR_POINT] = room
+            for a in range(3):
+                out[m, LR_MAP + a] = sign * joint_map[joint, a]
+                out[m, LR_EE + a] = ee_position[a]
+            m += 1
+    return m
+
+
+@njit(cache=True)
 def point_map(linear, angular, origin, p, out):
     """``M`` (3 x 3) of a point ``p`` fixed to a joint: ``linear + angular x (p - origin)`` column by column."""
     r0, r1, r2 = p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]
@@ -123,6 +150,26 @@ def point_map(linear, angular, origin, p, out):
         out[0, c] = linear[0, c] + w1 * r2 - w2 * r1
         out[1, c] = linear[1, c] + w2 * r0 - w0 * r2
         out[2, c] = linear[2, c] + w0 * r1 - w1 * r0
+
+
+@njit(cache=True)
+def hull_rows(points, links, obstacles, joint_rows, linear, angular, origins, ee_position, out):
+    """Fill ``out[:len(points)]`` with the rows of the links' exact witness points (radius 0):
+    row ``r`` is link ``links[r]``'s point ``points[r]`` nearest obstacle ``obstacles[r]``, on the
+    joint of row ``joint_rows[r]`` of ``place_capsules``' ``linear`` / ``angular`` / ``origins``,
+    with its ``point_map``."""
+    M = np.empty((3, 3))
+    for r in range(points.shape[0]):
+        j = joint_rows[r]
+        point_map(linear[j], angular[j], origins[j], points[r], M)
+        out[r, LR_OBSTACLE] = obstacles[r]
+        out[r, LR_CAPSULE] = links[r]
+        out[r, LR_RADIUS] = 0.0
+        for a in range(3):
+            out[r, LR_POINT + a] = points[r, a]
+            out[r, LR_EE + a] = ee_position[a]
+            for b in range(3):
+                out[r, LR_MAP + 3 * a + b] = M[a, b]
 
 
 @njit(cache=True)
