@@ -9,7 +9,8 @@ every 4th training trial, through ``ReactiveController.tick`` (``learning.held_o
 
 * the learnt term alone (barrier off): trials touched that the demonstration kept clear,
   the share whose minimum clearance is at least half the demonstrated one, NMSE;
-* through the shipped controller (barrier and arm points on): NMSE of the executed path;
+* through the shipped controller (barrier and arm points on): NMSE of the executed path, and
+  with the barrier for the tool alone (``arm_rows`` off: what the links' rows change);
 * beside them, the hand-tuned eq. 5.1b term and the barrier with no coupling.
 
     .venv/bin/python bench/bench_coupling_families.py [--demos workspace|fig7_3]
@@ -58,12 +59,16 @@ def figures(trials, coupling, dmp, config):
     clearance = np.array([r.min_clearance for r in runs])
     kept_clear = demo > 0
     nmse = np.array([r.nmse for r in runs])
+    shapes = np.array([r.trial.obstacles[0].kind for r in runs])
+    by_shape = {kind: [round(float(v), 4) for v in np.median(nmse[shapes == kind], axis=0)]
+                for kind in sorted(set(shapes))}
     return {"trials": len(runs), "touched_of_kept_clear": int(np.sum((clearance <= 0) & kept_clear)),
             "kept_clear": int(kept_clear.sum()),
             "half_clearance_share": round(float(np.mean(clearance[kept_clear] >= 0.5 * demo[kept_clear])), 3),
             "clearance_median_mm": round(1000 * float(np.median(clearance)), 1),
             "demo_clearance_median_mm": round(1000 * float(np.median(demo)), 1),
             "nmse_median": [round(float(v), 4) for v in np.median(nmse, axis=0)],
+            "nmse_median_by_shape": by_shape,
             "goal_misses": int(sum(r.goal_error >= 0.01 for r in runs))}
 
 
@@ -101,16 +106,19 @@ def main():
         models[name] = (model, time.perf_counter() - begin)
     shipped = ControllerConfig()
     alone = replace(shipped, barrier=False)
+    tool_alone = replace(shipped, arm_rows=False)  # the barrier for the tool, not for the arm's links
     hand = CouplingParameters().hand_tuned()
     sets = {"held_out": held.with_obstacles(), "training_every_4th": train.with_obstacles()[::4]}
     for name, (model, seconds) in models.items():
         for split, trials in sets.items():
             emit("coupling_family", demos=args.demos, model=name, trials_from=split, learn_seconds=round(seconds, 1),
-                 alone=figures(trials, model, dmp, alone), shipped=figures(trials, model, dmp, shipped))
+                 alone=figures(trials, model, dmp, alone), shipped=figures(trials, model, dmp, shipped),
+                 shipped_tool_alone=figures(trials, model, dmp, tool_alone))
     emit("coupling_family", demos=args.demos, model="hand_tuned", trials_from="held_out",
          alone=figures(sets["held_out"], hand, dmp, alone), shipped=figures(sets["held_out"], hand, dmp, shipped))
     emit("coupling_family", demos=args.demos, model="barrier_only", trials_from="held_out", alone=None,
-         shipped=figures(sets["held_out"], BARRIER_ONLY, dmp, shipped))
+         shipped=figures(sets["held_out"], BARRIER_ONLY, dmp, shipped),
+         shipped_tool_alone=figures(sets["held_out"], BARRIER_ONLY, dmp, tool_alone))
 
 
 if __name__ == "__main__":
