@@ -51,7 +51,7 @@ import pinocchio as pin
 from dmp_obstacle_avoidance.arm.capsules import LinkCapsule, link_capsules
 from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES, OB_WIDTH
 from dmp_obstacle_avoidance.compiled.packing import obstacle_row
-from dmp_obstacle_avoidance.compiled.segments import null_direction, null_space_push, segment_clearances
+from dmp_obstacle_avoidance.compiled.segments import null_direction, null_space_push, rate_limit, segment_clearances
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle, Sphere
 
 
@@ -107,6 +107,7 @@ class LinkRepulsion:
         null = null_direction(np.ones((6, self.arm.nq)))
         null_space_push(np.zeros((n, 1)), np.zeros((n, 1, 3)), np.zeros((n, 1, 3)), self._joint_of, self._jacobians,
                         self._origins, null, np.zeros(self.arm.nq), 1.0, 1.0)
+        rate_limit(np.zeros(self.arm.nq), np.zeros(self.arm.nq), 1.0)
 
     def reset(self):
         """Forget the held push (a new start)."""
@@ -158,8 +159,9 @@ class LinkRepulsion:
         active = self._push(out, task_jacobian, joint_velocity)
         step = self.config.max_acceleration * dt
         if step > 0.0:
-            np.clip(out, self._last - step, self._last + step, out=out)
-        self._last[:] = out
+            rate_limit(out, self._last, step)
+        else:
+            self._last[:] = out
         return active
 
     def _push(self, out, task_jacobian, joint_velocity) -> bool:

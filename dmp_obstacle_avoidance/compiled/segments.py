@@ -114,6 +114,19 @@ def null_space_push(clearances, normals, points, joint_index, jacobians, origins
     return gain, weight, active
 
 
+@njit(cache=True)
+def rate_limit(velocity, last, step):
+    """Clip each joint's ``velocity`` in place to within ``step`` of ``last``, then copy it into
+    ``last`` (``arm.link_avoidance``'s acceleration limit on the push, without numpy's temporaries)."""
+    for i in range(velocity.shape[0]):
+        lo, hi = last[i] - step, last[i] + step
+        if velocity[i] < lo:
+            velocity[i] = lo
+        elif velocity[i] > hi:
+            velocity[i] = hi
+        last[i] = velocity[i]
+
+
 @njit(cache=True, nogil=True)
 def points_in_capsules(points, starts, ends, radii, margin, inside):
     """``inside[i]`` set when point ``i`` lies within a capsule (segment ``starts[k] -> ends[k]``,
