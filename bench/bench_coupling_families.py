@@ -11,7 +11,10 @@ every 4th training trial, through ``ReactiveController.tick`` (``learning.held_o
   the share whose minimum clearance is at least half the demonstrated one, NMSE;
 * through the shipped controller (barrier and arm points on): NMSE of the executed path, and
   with the barrier for the tool alone (``arm_rows`` off: what the links' rows change);
-* beside them, the hand-tuned eq. 5.1b term and the barrier with no coupling.
+* beside them, the hand-tuned eq. 5.1b term and the barrier with no coupling;
+* the neural model's held-out trials through the shipped controller: the modelled arm's least
+  link clearance at the start posture (a link inside: no arm can follow that demonstration) and
+  along the executed path.
 
     .venv/bin/python bench/bench_coupling_families.py [--demos workspace|fig7_3]
 """
@@ -72,6 +75,30 @@ def figures(trials, coupling, dmp, config):
             "goal_misses": int(sum(r.goal_error >= 0.01 for r in runs))}
 
 
+def arm_clearances(demos: str, trials, coupling, dmp, config):
+    """Through ``config`` (arm_rows on), per held-out trial: the modelled arm's least link clearance
+    at the start posture and along the executed path (coal's link shapes, every 10 ms)."""
+    from dmp_obstacle_avoidance.arm.measured_arm import measured_arm
+    from dmp_obstacle_avoidance.control.rollout import rollout_scene
+    from dmp_obstacle_avoidance.learning.held_out import trial_scene
+    arm = measured_arm(config.robot_description, config.urdf_path, config.end_effector_frame, config.tool_offset)
+    at_start, along = [], []
+    for trial in trials:
+        run = rollout_scene(trial_scene(trial), coupling, dmp, config)
+        clearances = []
+        for q in run.q[::10]:
+            arm.update(q)
+            clearances.append(float(arm.link_clearances(trial.obstacles).min()))
+        at_start.append(clearances[0])
+        along.append(min(clearances))
+    at_start, along = np.array(at_start), np.array(along)
+    inside = at_start <= 0.0
+    emit("coupling_family_arm", demos=demos, trials=len(trials), arm_inside_at_start=np.flatnonzero(inside).tolist(),
+         inside_depth_mm=[round(-1000 * float(d), 1) for d in at_start[inside]],
+         others_within_10_mm=int(np.sum(~inside & (along <= 0.01))), others=int(np.sum(~inside)),
+         others_least_clearance_mm=[round(1000 * float(d), 1) for d in np.sort(along[~inside])[:5]])
+
+
 def target_shares(demos: str, train):
     """How much of the coupling targets' energy lies along the demonstrated motion (what an
     orthogonal term cannot give), over all training trials, per shape and in all."""
@@ -114,6 +141,7 @@ def main():
             emit("coupling_family", demos=args.demos, model=name, trials_from=split, learn_seconds=round(seconds, 1),
                  alone=figures(trials, model, dmp, alone), shipped=figures(trials, model, dmp, shipped),
                  shipped_tool_alone=figures(trials, model, dmp, tool_alone))
+    arm_clearances(args.demos, sets["held_out"], models["neural"][0], dmp, shipped)
     emit("coupling_family", demos=args.demos, model="hand_tuned", trials_from="held_out",
          alone=figures(sets["held_out"], hand, dmp, alone), shipped=figures(sets["held_out"], hand, dmp, shipped))
     emit("coupling_family", demos=args.demos, model="barrier_only", trials_from="held_out", alone=None,

@@ -325,3 +325,41 @@ def test_a_urdf_that_does_not_load_is_a_config_error():
         ReactiveController(config=ControllerConfig(robot_description="<robot name='broken'><link"))
     with pytest.raises(ValueError, match="no frame"):
         ReactiveController(config=ControllerConfig(end_effector_frame="nowhere"))
+
+
+def test_the_measured_arms_link_clearances_are_pybullets_distances_to_the_same_links():
+    """``MeasuredArm.link_clearances`` (coal on the links' convex hulls) against PyBullet's closest
+    points of the same URDF at the same postures, spheres near the wrist: within 2 mm (measured:
+    1.0 mm, PyBullet's contact margin), and a sphere on a link reads inside it."""
+    import pybullet as pb
+    import pybullet_data
+    arm = measured_arm()
+    client = pb.connect(pb.DIRECT)
+    try:
+        robot = pb.loadURDF(pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf", useFixedBase=True,
+                            physicsClientId=client)
+        links = [pb.getJointInfo(robot, j, physicsClientId=client)[12].decode()
+                 for j in range(pb.getNumJoints(robot, physicsClientId=client))]
+        rng = np.random.default_rng(0)
+        errors = []
+        for _ in range(20):
+            q = np.clip(np.asarray(DEFAULT_Q) + rng.normal(0.0, 0.3, 7), arm.arm.lower, arm.arm.upper)
+            for j, value in enumerate(q):
+                pb.resetJointState(robot, j, float(value), physicsClientId=client)
+            arm.update(q)
+            center = arm.ee_position + rng.normal(0.0, 0.15, 3)
+            sphere = pb.createMultiBody(0, pb.createCollisionShape(pb.GEOM_SPHERE, radius=0.05, physicsClientId=client),
+                                        basePosition=center.tolist(), physicsClientId=client)
+            mine = arm.link_clearances([Sphere(center, 0.05)])
+            for k, name in enumerate(arm.hulls.names):
+                points = pb.getClosestPoints(robot, sphere, 0.3, linkIndexA=links.index(name), physicsClientId=client)
+                if points:
+                    errors.append(mine[k] - min(p[8] for p in points))
+            pb.removeBody(sphere, physicsClientId=client)
+    finally:
+        pb.disconnect(client)
+    assert len(errors) > 40 and np.max(np.abs(errors)) <= 0.002
+    k = arm.hulls.names.index("lbr_iiwa_link_5")
+    capsule = [c.name for c in arm.capsules].index("lbr_iiwa_link_5[0]")
+    on_the_forearm = Sphere(0.5 * (arm.starts[capsule] + arm.ends[capsule]), 0.03)
+    assert arm.link_clearances([on_the_forearm])[k] < 0.0

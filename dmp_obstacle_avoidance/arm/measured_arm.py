@@ -153,6 +153,19 @@ class MeasuredArm:
                       self.ee_position, self._hull_rows)
         return self._hull_rows[:k]
 
+    def link_clearances(self, obstacles) -> np.ndarray:
+        """``(links,)``: each link's least signed distance (m) to ``obstacles`` at the last update,
+        of its exact shape (coal; ``hulls`` needed); ``inf`` with no obstacles."""
+        if self.hulls is None or self.q is None:
+            raise ValueError("link clearances need the links' exact shapes and an update")
+        out = np.full(len(self.hulls), np.inf)
+        joints = self.hulls.joints
+        placements = {j: pin.SE3(self._homogeneous[self._joint_row[j]]) for j in set(joints)}
+        pairs = [(link, i) for link in range(len(self.hulls)) for i in range(len(obstacles))]
+        for link, _, distance, _ in self.hulls.witnesses(placements, list(obstacles), pairs):
+            out[link] = min(out[link], distance)
+        return out
+
     def warm_up(self):
         """Compile (or load from numba's cache) the kernels of ``update`` and ``witness_rows`` on a
         throw-away copy, not on the first joint states inside the control loop."""
