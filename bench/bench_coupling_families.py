@@ -14,7 +14,7 @@ every 4th training trial, through ``ReactiveController.tick`` (``learning.held_o
 * beside them, the hand-tuned eq. 5.1b term and the barrier with no coupling;
 * the neural model's held-out trials through the shipped controller: the modelled arm's least
   link clearance at the start posture (a link inside: no arm can follow that demonstration) and
-  along the executed path.
+  along the executed path, and the executed path's NMSE over the trials the arm starts clear of.
 
     .venv/bin/python bench/bench_coupling_families.py [--demos workspace|fig7_3]
 """
@@ -80,11 +80,14 @@ def arm_clearances(demos: str, trials, coupling, dmp, config):
     at the start posture and along the executed path (coal's link shapes, every 10 ms)."""
     from dmp_obstacle_avoidance.arm.measured_arm import measured_arm
     from dmp_obstacle_avoidance.control.rollout import rollout_scene
+    from dmp_obstacle_avoidance.learning.coupling_fit import unrolled_nmse
     from dmp_obstacle_avoidance.learning.held_out import trial_scene
     arm = measured_arm(config.robot_description, config.urdf_path, config.end_effector_frame, config.tool_offset)
-    at_start, along = [], []
+    at_start, along, nmse = [], [], []
     for trial in trials:
-        run = rollout_scene(trial_scene(trial), coupling, dmp, config)
+        y_demo = derivatives(trial.t, trial.y)[0]
+        run = rollout_scene(trial_scene(trial, y_demo), coupling, dmp, config)
+        nmse.append(unrolled_nmse(run.t, run.y, trial.t, y_demo, trial.duration))
         clearances = []
         for q in run.q[::10]:
             arm.update(q)
@@ -96,7 +99,8 @@ def arm_clearances(demos: str, trials, coupling, dmp, config):
     emit("coupling_family_arm", demos=demos, trials=len(trials), arm_inside_at_start=np.flatnonzero(inside).tolist(),
          inside_depth_mm=[round(-1000 * float(d), 1) for d in at_start[inside]],
          others_within_10_mm=int(np.sum(~inside & (along <= 0.01))), others=int(np.sum(~inside)),
-         others_least_clearance_mm=[round(1000 * float(d), 1) for d in np.sort(along[~inside])[:5]])
+         others_least_clearance_mm=[round(1000 * float(d), 1) for d in np.sort(along[~inside])[:5]],
+         others_nmse_median=[round(float(v), 4) for v in np.median(np.array(nmse)[~inside], axis=0)])
 
 
 def target_shares(demos: str, train):
