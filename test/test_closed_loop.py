@@ -177,6 +177,44 @@ def test_a_forearm_held_beside_a_box_at_the_goal_swivels_the_elbow_round_to_clea
     assert abs(swung.q[-1, 0] - stuck.q[-1, 0]) > 0.2 and abs(swung.q[-1, 1] - stuck.q[-1, 1]) > 0.8
 
 
+def test_a_swivel_far_round_the_self_motion_is_reached_within_the_rollouts_window():
+    """A tilted ellipsoid beside a goal (a scene of the rollout bench, seed 3): where the arm arrives,
+    its forearm is against the ellipsoid and the links' rows hold the setpoint 2 cm short; the clear
+    postures of that pose lie about 3.4 rad of elbow swivel round, the clearance rising all the way.
+    The swivel search chooses them, and the posture task pulls the elbow there. At the IK's own
+    posture gain (2 1/s) it takes 2.7 s, and the run ends (``rollout_scene``'s settle window) first;
+    at the swivel's gain (``SwivelConfig.posture_gain``) the goal is reached within it, every link
+    clear. ``dmp-oa rollout``'s modelled arm (``control.rollout.modelled_arm``), no physics."""
+    from dmp_obstacle_avoidance.control.rollout import modelled_arm
+    from dmp_obstacle_avoidance.geometry.shapes import Ellipsoid
+    # the bench's values (its rotation matrix as a quaternion)
+    ellipsoid = Ellipsoid([0.46171353059439396, 0.00533705907040174, 0.4618181289270627],
+                          [0.04434034267411922, 0.05716666348927814, 0.06827604990701627],
+                          orientation=[0.8467131666741413, -0.3736930556863964, -0.377359252885291,
+                                       -0.03209840765936157])
+    scene = Scene(np.array([0.5311740959588852, -0.13547115825654255, 0.5562383422774722]),
+                  np.array([0.4259151478714468, 0.12110795183430123, 0.36711096109453106]), 1.9476673823014359,
+                  [TimedObstacle(ellipsoid, 0.3919134800116085)], name="ellipsoid_by_the_goal")
+    shipped = build_coupling()
+    arm = ReactiveController(config=ControllerConfig()).measured_arm  # the shipped controller's arm model
+    swivel = modelled_arm(arm).ik.swivel.config
+    gain = swivel.posture_gain
+    try:
+        swivel.posture_gain = 2.0
+        slow = rollout_scene(scene, shipped.coupling, shipped.dmp)
+    finally:
+        swivel.posture_gain = gain
+    fast = rollout_scene(scene, shipped.coupling, shipped.dmp)
+    assert gain > 2.0
+    assert np.linalg.norm(slow.y[-1] - scene.goal) > 0.01 and slow.reached_at == np.inf
+    assert np.linalg.norm(fast.y[-1] - scene.goal) < 0.003 and fast.reached_at < slow.t[-1]
+    for q in fast.q[::20]:
+        arm.update(q)
+        assert arm.link_clearances([ellipsoid]).min() > 0.0
+    # the elbow went round: the base joint far from where the slower pull had it at the window's end
+    assert abs(fast.q[-1, 0] - slow.q[-1, 0]) > 0.5
+
+
 def test_the_self_motion_at_a_goal_swivels_the_elbow_out_of_a_sphere_the_own_posture_is_in(loop):
     """A sphere where the IK's own posture at the goal has its elbow: along the self-motion
     (``arm.self_motion``, the postures a null-space motion reaches with the tool held) the elbow

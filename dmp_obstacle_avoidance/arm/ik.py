@@ -78,9 +78,11 @@ class DifferentialIK:
         """Advance the joint reference towards the Cartesian setpoint. Returns
         ``(q_ref, qd_ref, qdd_ref, limited)``; ``limited`` names the limits that acted."""
         g = self.gains
-        posture = self.q_rest
+        posture, posture_gain = self.q_rest, g.posture_gain
         if self.swivel is not None and self.link_repulsion is not None:  # before the kinematics: it uses its own
             posture = self.swivel.posture(self.q_ref, self.q_rest, position, velocity, dt)
+            if self.swivel.active:
+                posture_gain = self.swivel.config.posture_gain
         placement, J = self.arm.placement_and_jacobian(self.q_ref)
         self.jacobian = J
         twist = self._twist
@@ -89,7 +91,7 @@ class DifferentialIK:
         q, qd, qdd = np.empty(self.arm.nq), np.empty(self.arm.nq), np.empty(self.arm.nq)
         if self.link_repulsion is not None:
             self.link_repulsion.joint_velocity(self._secondary, J, self.qd_ref, dt)  # reads the kinematics above
-        flags = damped_least_squares_step(J, twist, g.posture_gain, posture, g.damping, self._inverse_vmax,
+        flags = damped_least_squares_step(J, twist, posture_gain, posture, g.damping, self._inverse_vmax,
                                           self.q_ref, self.qd_ref, self._lower, self._upper, dt, q, qd, qdd,
                                           self._secondary, g.limit_deceleration)
         self.q_ref, self.qd_ref, self.qdd_ref = q, qd, qdd

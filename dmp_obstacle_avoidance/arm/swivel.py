@@ -59,6 +59,7 @@ class SwivelConfig:
     step: float = 0.08         # rad of joint-space arc between searched postures
     max_arc: float = 3.2       # rad searched each way
     lead: float = 0.5          # rad along the way of the posture the posture task pulls to
+    posture_gain: float = 6.0  # 1/s of the posture task while a swivel is chosen (the IK's own: 2)
     every: float = 0.1         # s between searches while a link is within ``trigger``
     expire: float = 0.05       # m the end effector may move from the pose a choice was made for
     corrections: int = 3       # Newton iterations back onto the pose per step
