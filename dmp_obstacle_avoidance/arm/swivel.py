@@ -15,7 +15,9 @@ the capsules' clearance at each posture (the repulsion's analytic distances,
 ``tolerance``) ends there: the null space cannot carry a link through an obstacle. The nearest
 posture clear by ``target`` is chosen, else the clearest one if it adds ``min_gain``; the IK's
 posture task then pulls towards the posture ``lead`` rad along the way (near enough that the
-straight line to it follows the curve). The search runs again every ``every`` seconds while a
+straight line to it follows the curve), at ``posture_gain``: at the rest posture's gain (2 1/s)
+a swing of 3.4 rad took 2.7 s, longer than the arm waits at a goal (seed 3's scene 45 through
+``dmp-oa rollout`` stopped 20 mm short; at 6 1/s it reaches it). The search runs again every ``every`` seconds while a
 link is within ``trigger``, and walks ``postures_per_second`` (4 per step at 1 kHz, about
 0.5 ms), so the loop never waits for a whole one (10 ms), and takes the same time at any IK
 rate. ``LinkAvoidanceConfig.swivel_search`` switches it.
