@@ -13,7 +13,7 @@ arm_bridge:
     max_joint_acceleration: 20.0            # rad/s^2, [0.1, 1000], live
     joint_velocity_limits: []               # rad/s, [0.01, 100], restart-only
     velocity_scale: 0.9                     # [0.05, 1], restart-only
-    limit_margin: 0.02                      # rad, [0, 0.5], restart-only
+    limit_margin: 0.01                      # rad, [0, 0.5], restart-only
     singularity_slowdown: 40.0              # [1, 10000], live
     singularity_stop: 200.0                 # [1, 100000], live
     ik_position_gain: 50.0                  # 1/s, [0, 1000], live

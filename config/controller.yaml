@@ -44,7 +44,7 @@ dmp_controller:
     point_clearance: 0.01                   # m, [0, 0.5], live
     arm_rows: true                          # live
     joint_limit_rows: true                  # live
-    joint_limit_margin: 0.02                # rad, [0, 0.5], live
+    joint_limit_margin: 0.01                # rad, [0, 0.5], live
     urdf_path: ""                           # restart-only
     robot_description: ""                   # restart-only
     end_effector_frame: lbr_iiwa_link_7     # restart-only

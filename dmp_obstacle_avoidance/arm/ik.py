@@ -20,8 +20,10 @@ class IKGains:
     damping: float = 1e-3            # DLS damping lambda^2
     #: rad kept from the joint limits: room for the tracking's overshoot past the reference's bound (4 mrad
     #: measured, below), and no more, for a goal that needs a joint within it is out of reach (0.05 left one
-    #: 18 mm short, seed 11's scene 9 through the physics; the URDF limits are what the feasibility test allows)
-    limit_margin: float = 0.02
+    #: 18 mm short, seed 11's scene 9 through the physics; 0.02 left two goals by the elbow's reach 10.3 and
+    #: 16.8 mm short, seed 23's scenes 75 and 47 through dmp-oa rollout, 6.8 and 13.2 mm at 0.01; the URDF
+    #: limits are what the feasibility test allows)
+    limit_margin: float = 0.01
     limit_deceleration: float = 20.0  # rad/s^2 the reference may brake with before a joint limit
     velocity_scale: float = 0.9      # fraction of the URDF velocity limit used
 

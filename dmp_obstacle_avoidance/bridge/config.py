@@ -45,7 +45,7 @@ ARM_BRIDGE = parameter_table(
       "(pybullet_data's iiwa says 10 rad/s)", "rad/s", (0.01, 100.0), group="bridge"),
     P("velocity_scale", 0.9, "fraction of the URDF's joint velocity limits the commands use", "", (0.05, 1.0),
       group="bridge"),
-    P("limit_margin", 0.02, "joint positions stay this far inside the URDF's limits", "rad", (0.0, 0.5),
+    P("limit_margin", 0.01, "joint positions stay this far inside the URDF's limits", "rad", (0.0, 0.5),
       group="bridge"),
     P("singularity_slowdown", 40.0, "condition number of the end-effector Jacobian where the commands start to "
       "slow down when moving towards a singularity (as MoveIt Servo's lower_singularity_threshold)", "",

@@ -101,7 +101,7 @@ CONTROLLER = parameter_table(
     P("joint_limit_rows", True, "with arm_rows, a barrier row for every joint of the measured arm near one of "
       "its URDF limits, on the joint's motion that the commanded end-effector motion needs: the setpoint "
       "goes nowhere the arm cannot follow (compiled/links.py)", live=True, group="controller"),
-    P("joint_limit_margin", 0.02, "how far inside each URDF joint limit the joint-limit rows keep the joint "
+    P("joint_limit_margin", 0.01, "how far inside each URDF joint limit the joint-limit rows keep the joint "
       "(as the IK's limit_margin, which the arm_bridge and iiwa_sim keep)", "rad", (0.0, 0.5), live=True,
       group="controller"),
     P("urdf_path", "", "the arm's URDF file when robot_description is empty; both empty = pybullet_data's "
