@@ -140,8 +140,7 @@ class MeasuredArm:
         pairs = sorted({(link, i) for c, i in zip(self._rows[:m, LR_CAPSULE].astype(np.int64).tolist(),
                                                    self._rows[:m, LR_OBSTACLE].astype(np.int64).tolist())
                         for link in links_of[c]})
-        joints = self.hulls.joints
-        placements = {j: pin.SE3(self._homogeneous[self._joint_row[j]]) for j in {joints[link] for link, _ in pairs}}
+        placements = self._joint_placements({self.hulls.joints[link] for link, _ in pairs})
         found = [w for w in self.hulls.witnesses(placements, obstacles, pairs) if not w[2] > reach]
         k = len(found)
         if self._hull_rows.shape[0] < k:
@@ -153,14 +152,17 @@ class MeasuredArm:
                       self.ee_position, self._hull_rows)
         return self._hull_rows[:k]
 
+    def _joint_placements(self, joints) -> dict:
+        """Joint id -> its placement (pin.SE3) at the last update, for the ``joints`` asked."""
+        return {j: pin.SE3(self._homogeneous[self._joint_row[j]]) for j in joints}
+
     def link_clearances(self, obstacles) -> np.ndarray:
         """``(links,)``: each link's least signed distance (m) to ``obstacles`` at the last update,
         of its exact shape (coal; ``hulls`` needed); ``inf`` with no obstacles."""
         if self.hulls is None or self.q is None:
             raise ValueError("link clearances need the links' exact shapes and an update")
         out = np.full(len(self.hulls), np.inf)
-        joints = self.hulls.joints
-        placements = {j: pin.SE3(self._homogeneous[self._joint_row[j]]) for j in set(joints)}
+        placements = self._joint_placements(set(self.hulls.joints))
         pairs = [(link, i) for link in range(len(self.hulls)) for i in range(len(obstacles))]
         for link, _, distance, _ in self.hulls.witnesses(placements, list(obstacles), pairs):
             out[link] = min(out[link], distance)
