@@ -12,6 +12,9 @@ every 4th training trial, through ``ReactiveController.tick`` (``learning.held_o
 * through the shipped controller (barrier and arm points on): NMSE of the executed path, and
   with the barrier for the tool alone (``arm_rows`` off: what the links' rows change);
 * beside them, the hand-tuned eq. 5.1b term and the barrier with no coupling;
+* every executed path's overhead (its length over the obstacle-free path's, the model's DMP from
+  the trial's start to its goal in its duration), beside the demonstration's own: what a term that
+  reproduced the demonstrations would give ``bench_avoidance``'s overhead figure;
 * the neural model's held-out trials through the shipped controller: the modelled arm's least
   link clearance at the start posture (a link inside: no arm can follow that demonstration) and
   along the executed path, and the executed path's NMSE over the trials the arm starts clear of.
@@ -29,14 +32,16 @@ from _common import emit
 
 from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters
 from dmp_obstacle_avoidance.control.config import ControllerConfig
+from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel
 from dmp_obstacle_avoidance.dmp import derivatives
+from dmp_obstacle_avoidance.geometry.scenes import Scene
 from dmp_obstacle_avoidance.geometry.shapes import min_signed_distance
 from dmp_obstacle_avoidance.learning.coupling_fit import baseline_dmp, coupling_targets
 from dmp_obstacle_avoidance.learning.default_model import (DEMO_OPTIONS, LEARN_OPTIONS, LINEAR_OPTIONS, default_demos_dir,
                                                            learn_default)
 from dmp_obstacle_avoidance.learning.demonstrations import load_demo_set
-from dmp_obstacle_avoidance.learning.held_out import unroll_trials
+from dmp_obstacle_avoidance.learning.held_out import trial_scene, unroll_trials
 
 
 #: no coupling: every gain zero (``coupling=None`` would give the controller's hand-tuned default)
@@ -55,8 +60,41 @@ def demo_set(which: str):
     return load_demo_set(generate_demo_set(folder, seed=0, n_subjects=1, mixed_modes=True))
 
 
-def figures(trials, coupling, dmp, config):
+def path_length(y) -> float:
+    return float(np.linalg.norm(np.diff(y, axis=0), axis=1).sum())
+
+
+_FREE_LENGTHS = {}
+
+
+def obstacle_free_length(trial, dmp) -> float:
+    """The length of the path the DMP takes from the trial's start to its goal in its duration with
+    no obstacle (``bench_avoidance``'s nominal path)."""
+    key = (id(trial), id(dmp))
+    if key not in _FREE_LENGTHS:
+        scene = trial_scene(trial)
+        free = Scene(scene.start, scene.goal, scene.duration, [], name="obstacle-free")
+        run = rollout_scene(free, BARRIER_ONLY, dmp, ControllerConfig(barrier=False), settle=0.0)
+        _FREE_LENGTHS[key] = path_length(run.y)
+    return _FREE_LENGTHS[key]
+
+
+def overheads(runs, dmp) -> np.ndarray:
+    """Per run, the executed path's length over the obstacle-free path's, less 1."""
+    return np.array([path_length(r.y) / obstacle_free_length(r.trial, dmp) - 1.0 for r in runs])
+
+
+def demonstrated_overheads(trials, dmp) -> np.ndarray:
+    return np.array([path_length(derivatives(t.t, t.y)[0]) / obstacle_free_length(t, dmp) - 1.0 for t in trials])
+
+
+def figures(trials, coupling, dmp, config, overhead_out=None):
+    """The figures of ``trials`` unrolled through ``config``; ``overhead_out`` (a list) receives the
+    per-trial overheads (%)."""
     runs = unroll_trials(trials, coupling, dmp, config)
+    overhead = 100 * overheads(runs, dmp)
+    if overhead_out is not None:
+        overhead_out.append(overhead)
     demo = np.array([float(min_signed_distance(r.trial.obstacles, derivatives(r.trial.t, r.trial.y)[0]).min())
                      for r in runs])
     clearance = np.array([r.min_clearance for r in runs])
@@ -72,6 +110,8 @@ def figures(trials, coupling, dmp, config):
             "demo_clearance_median_mm": round(1000 * float(np.median(demo)), 1),
             "nmse_median": [round(float(v), 4) for v in np.median(nmse, axis=0)],
             "nmse_median_by_shape": by_shape,
+            "overhead_pct_median": round(float(np.median(overhead)), 2),
+            "overhead_pct_p90": round(float(np.percentile(overhead, 90)), 2),
             "goal_misses": int(sum(r.goal_error >= 0.01 for r in runs))}
 
 
@@ -79,9 +119,7 @@ def arm_clearances(demos: str, trials, coupling, dmp, config):
     """Through ``config`` (arm_rows on), per held-out trial: the modelled arm's least link clearance
     at the start posture and along the executed path (coal's link shapes, every 10 ms)."""
     from dmp_obstacle_avoidance.arm.measured_arm import measured_arm
-    from dmp_obstacle_avoidance.control.rollout import rollout_scene
     from dmp_obstacle_avoidance.learning.coupling_fit import unrolled_nmse
-    from dmp_obstacle_avoidance.learning.held_out import trial_scene
     arm = measured_arm(config.robot_description, config.urdf_path, config.end_effector_frame, config.tool_offset)
     at_start, along, nmse = [], [], []
     for trial in trials:
@@ -148,9 +186,19 @@ def main():
     arm_clearances(args.demos, sets["held_out"], models["neural"][0], dmp, shipped)
     emit("coupling_family", demos=args.demos, model="hand_tuned", trials_from="held_out",
          alone=figures(sets["held_out"], hand, dmp, alone), shipped=figures(sets["held_out"], hand, dmp, shipped))
+    barrier_overhead = []
     emit("coupling_family", demos=args.demos, model="barrier_only", trials_from="held_out", alone=None,
-         shipped=figures(sets["held_out"], BARRIER_ONLY, dmp, shipped),
+         shipped=figures(sets["held_out"], BARRIER_ONLY, dmp, shipped, barrier_overhead),
          shipped_tool_alone=figures(sets["held_out"], BARRIER_ONLY, dmp, tool_alone))
+    # a term that reproduced every demonstration would execute the demonstrated paths
+    demonstrated = 100 * demonstrated_overheads(sets["held_out"], dmp)
+    longer = demonstrated - barrier_overhead[0]
+    emit("coupling_family_demonstrated_overhead", demos=args.demos, trials=len(demonstrated),
+         overhead_pct_median=round(float(np.median(demonstrated)), 2),
+         overhead_pct_p90=round(float(np.percentile(demonstrated, 90)), 2),
+         barrier_only_overhead_pct_median=round(float(np.median(barrier_overhead[0])), 2),
+         demonstration_minus_barrier_only_pct_median=round(float(np.median(longer)), 2),
+         share_demonstration_longer=round(float(np.mean(longer > 0)), 3))
 
 
 if __name__ == "__main__":
