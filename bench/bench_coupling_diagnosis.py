@@ -16,8 +16,12 @@ On the default workspace demonstration set (every 5th obstacle trial held out, a
   cheapest detour and the next one (over, left or right), and the size of the detour.
 * ``--variants``: ``neural_variant``, the default learning options with more epochs or a
   looser curvature bound, learnt again and judged alone on the held-out trials.
+* ``--output-gains G ...``: ``neural_output_gain``, the shipped default model alone with its
+  network's output multiplied by each ``G`` (its last, linear layer scaled: a term that is right
+  in direction and too small everywhere would stop touching), per held-out trial and per 4th
+  training trial: the trials touched (their indices), the half-clearance share, NMSE and overhead.
 
-    .venv/bin/python bench/bench_coupling_diagnosis.py [--variants]
+    .venv/bin/python bench/bench_coupling_diagnosis.py [--variants] [--output-gains 1 1.5 2]
 """
 import argparse
 import time
@@ -36,7 +40,7 @@ from dmp_obstacle_avoidance.learning.held_out import unroll_trials
 from dmp_obstacle_avoidance.learning.neural_fit import NetworkFit, Samples, learn_neural_coupling
 from dmp_obstacle_avoidance.learning.workspace_demos import (OVER_PREFERENCE, SAMPLES_ALONG, detour_directions,
                                                              required_shift)
-from bench_coupling_families import demo_set
+from bench_coupling_families import demo_set, overheads
 
 SIZES = (([64, 64], 30), ([64, 64], 100), ([128, 128], 60), ([256, 256], 60))
 MARGIN_BINS = ((0.0, 0.02), (0.02, 0.05), (0.05, np.inf))
@@ -143,10 +147,39 @@ def variants(train, held):
              nmse_median=[round(float(v), 4) for v in np.median([run.nmse for run in runs], axis=0)])
 
 
+def output_gains(train, held, model, dmp, gains):
+    """The model alone (barrier off) with its network's output times each gain."""
+    last_weights, last_bias = model.network.weights[-1].copy(), model.network.biases[-1].copy()
+    alone = replace(ControllerConfig(), barrier=False)
+    try:
+        for gain in gains:
+            model.network.weights[-1], model.network.biases[-1] = gain * last_weights, gain * last_bias
+            for split, trials in (("held_out", held.with_obstacles()), ("training_every_4th", train.with_obstacles()[::4])):
+                runs = unroll_trials(trials, model, dmp, alone)
+                demonstrated = np.array([float(t.obstacles[0].signed_distance(derivatives(t.t, t.y)[0]).min())
+                                         for t in trials])
+                reached = np.array([r.min_clearance for r in runs])
+                kept = demonstrated > 0.0
+                emit("neural_output_gain", gain=gain, trials_from=split, trials=len(trials),
+                     touched=np.flatnonzero(kept & (reached <= 0.0)).tolist(),
+                     half_clearance_share=round(float(np.mean(reached[kept] >= 0.5 * demonstrated[kept])), 3),
+                     nmse_median=[round(float(v), 4) for v in np.median([r.nmse for r in runs], axis=0)],
+                     overhead_pct_median=round(100 * float(np.median(overheads(runs, dmp))), 2))
+    finally:
+        model.network.weights[-1], model.network.biases[-1] = last_weights, last_bias
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--variants", action="store_true", help="also learn and judge the variants (~10 min)")
+    parser.add_argument("--output-gains", type=float, nargs="+", default=None, metavar="G",
+                        help="only the shipped model alone with its network's output times each G")
     args = parser.parse_args()
+    if args.output_gains:
+        train, held = demo_set("workspace").split(5)
+        dmp_file, model = load_model_file(default_model_path(), family="neural")
+        output_gains(train, held, model, dmp_file, args.output_gains)
+        return
     train, held = demo_set("workspace").split(5)
     inflation = LEARN_OPTIONS["obstacle_inflation"]
     dmp_file, model = load_model_file(default_model_path(), family="neural")
