@@ -19,7 +19,8 @@ On the default workspace demonstration set (every 5th obstacle trial held out, a
 * ``--output-gains G ...``: ``neural_output_gain``, the shipped default model alone with its
   network's output multiplied by each ``G`` (its last, linear layer scaled: a term that is right
   in direction and too small everywhere would stop touching), per held-out trial and per 4th
-  training trial: the trials touched (their indices), the half-clearance share, NMSE and overhead.
+  training trial: the trials touched (their indices, and the demonstrator's decision for each: the
+  margin to its next detour and the detour's size), the half-clearance share, NMSE and overhead.
 
     .venv/bin/python bench/bench_coupling_diagnosis.py [--variants] [--output-gains 1 1.5 2]
 """
@@ -160,8 +161,11 @@ def output_gains(train, held, model, dmp, gains):
                                          for t in trials])
                 reached = np.array([r.min_clearance for r in runs])
                 kept = demonstrated > 0.0
-                emit("neural_output_gain", gain=gain, trials_from=split, trials=len(trials),
-                     touched=np.flatnonzero(kept & (reached <= 0.0)).tolist(),
+                touched = np.flatnonzero(kept & (reached <= 0.0))
+                decisions = [decision(trials[i]) for i in touched]  # (margin, detour, clearance) each
+                emit("neural_output_gain", gain=gain, trials_from=split, trials=len(trials), touched=touched.tolist(),
+                     touched_mode_margin_cm=[round(100 * m, 1) for m, _, _ in decisions],
+                     touched_detour_cm=[round(100 * d, 1) for _, d, _ in decisions],
                      half_clearance_share=round(float(np.mean(reached[kept] >= 0.5 * demonstrated[kept])), 3),
                      nmse_median=[round(float(v), 4) for v in np.median([r.nmse for r in runs], axis=0)],
                      overhead_pct_median=round(100 * float(np.median(overheads(runs, dmp))), 2))
