@@ -23,6 +23,7 @@ On the default workspace demonstration set (every 5th obstacle trial held out, a
   margin to its next detour and the detour's size), the half-clearance share, NMSE and overhead.
 
     .venv/bin/python bench/bench_coupling_diagnosis.py [--variants] [--output-gains 1 1.5 2]
+                                                       [--extra-demo-seeds 1 2 3]
 """
 import argparse
 import time
@@ -36,12 +37,13 @@ from dmp_obstacle_avoidance.coupling.model_files import load_model_file, default
 from dmp_obstacle_avoidance.coupling.neural import NeuralConfig, obstacle_inputs
 from dmp_obstacle_avoidance.dmp import derivatives
 from dmp_obstacle_avoidance.learning.coupling_fit import baseline_dmp, coupling_targets
-from dmp_obstacle_avoidance.learning.default_model import LEARN_OPTIONS
+from dmp_obstacle_avoidance.learning.default_model import LEARN_OPTIONS, learn_default
+from dmp_obstacle_avoidance.learning.demonstrations import DemoSet
 from dmp_obstacle_avoidance.learning.held_out import unroll_trials
 from dmp_obstacle_avoidance.learning.neural_fit import NetworkFit, Samples, learn_neural_coupling
 from dmp_obstacle_avoidance.learning.workspace_demos import (OVER_PREFERENCE, SAMPLES_ALONG, detour_directions,
-                                                             required_shift)
-from bench_coupling_families import demo_set, overheads
+                                                             generate_workspace_trials, required_shift)
+from bench_coupling_families import demo_set, figures, overheads
 
 SIZES = (([64, 64], 30), ([64, 64], 100), ([128, 128], 60), ([256, 256], 60))
 MARGIN_BINS = ((0.0, 0.02), (0.02, 0.05), (0.05, np.inf))
@@ -173,12 +175,39 @@ def output_gains(train, held, model, dmp, gains):
         model.network.weights[-1], model.network.biases[-1] = last_weights, last_bias
 
 
+def more_demonstrations(train, held, seeds):
+    """Learnt on ``train`` plus the workspace sets of ``seeds``, judged on ``held``."""
+    trials = list(train.trials)
+    for seed in seeds:
+        trials += [replace(trial, file=f"seed{seed}_{trial.file}")
+                   for trial in generate_workspace_trials(seed=seed, n_subjects=4, scenes_per_subject=60)]
+    larger = DemoSet(trials, train.root)
+    begin = time.perf_counter()
+    dmp, model = learn_default(larger, options=LEARN_OPTIONS)
+    seconds = time.perf_counter() - begin
+    alone = replace(ControllerConfig(), barrier=False)
+    rows = {split: figures(judged, model, dmp, alone)
+            for split, judged in (("held_out", held.with_obstacles()), ("training_every_4th", train.with_obstacles()[::4]))}
+    shipped = figures(held.with_obstacles(), model, dmp, ControllerConfig())
+    emit("neural_more_demonstrations", extra_seeds=list(seeds), training_trials=len(larger.with_obstacles()),
+         learn_seconds=round(seconds, 1),
+         **{f"alone_{split}": {k: row[k] for k in ("touched_of_kept_clear", "half_clearance_share", "nmse_median",
+                                                  "overhead_pct_median")} for split, row in rows.items()},
+         shipped_held_out={k: shipped[k] for k in ("nmse_median", "overhead_pct_median", "goal_misses")})
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--variants", action="store_true", help="also learn and judge the variants (~10 min)")
     parser.add_argument("--output-gains", type=float, nargs="+", default=None, metavar="G",
                         help="only the shipped model alone with its network's output times each G")
+    parser.add_argument("--extra-demo-seeds", type=int, nargs="+", default=None, metavar="S",
+                        help="only: learn with the workspace sets of these seeds added to the training trials")
     args = parser.parse_args()
+    if args.extra_demo_seeds:
+        train, held = demo_set("workspace").split(5)
+        more_demonstrations(train, held, args.extra_demo_seeds)
+        return
     if args.output_gains:
         train, held = demo_set("workspace").split(5)
         dmp_file, model = load_model_file(default_model_path(), family="neural")
