@@ -19,13 +19,16 @@ grown by 4 cm), in one of two forms:
   the goal (``classifier_goal_line``: its centre in that line's frame, how far it
   reaches over, left and right of the line, the distance to the goal), trained on
   every 10th state of each demonstration past 5 cm/s.
+* ``--inputs start``: three more, the movement's start seen from the current state in the local
+  frame (the DMP knows its start; the demonstrator plans its detour on the straight path from
+  it). Judged with the trial's own start.
 
 Each trial is unrolled through the DMP alone (``DMP.rollout``, 2 ms steps for 1.3 tau;
 the corrective iterations' unroll, 4 ms), the term alone, no barrier: touched (of the
 obstacles the demonstration kept clear), the share of trials keeping at least half
 the demonstrated clearance, NMSE per axis against the demonstration.
 
-    .venv/bin/python bench/bench_side_commitment.py --inputs base|side   (10-15 min each)
+    .venv/bin/python bench/bench_side_commitment.py --inputs base|side|start   (10-15 min each)
 """
 import argparse
 import time
@@ -80,14 +83,22 @@ def commit_features(kind, Y, YD, obstacle, goal, tau):
 
 
 class Inputs:
-    def __init__(self, with_side: bool):
-        self.with_side = with_side
+    """The shipped inputs, and with ``kind`` ``side`` or ``start`` three more from ``extra``: the side's
+    unit vector, or the movement's start point, in the local frame."""
 
-    def __call__(self, Y, YD, obstacle, goal, tau, side):
+    def __init__(self, kind: str):
+        self.kind = kind
+        self.with_side = kind == "side"
+
+    def __call__(self, Y, YD, obstacle, goal, tau, extra):
         X, scale, ay, az, ax = obstacle_inputs(CONFIG, Y, YD, obstacle, goal, tau)
-        if self.with_side:
+        if self.kind != "base":
             fx, fy, fz, _ = local_frames(YD - obstacle.velocity, np.asarray(CONFIG.up_axis))
-            X = np.column_stack([X, fy @ side, fz @ side, fx @ side])
+            if self.kind == "side":
+                X = np.column_stack([X, fy @ extra, fz @ extra, fx @ extra])
+            else:
+                towards = extra - np.atleast_2d(Y)
+                X = np.column_stack([X] + [np.einsum("ij,ij->i", towards, f) for f in (fy, fz, fx)])
         return X, scale, ay, az, ax
 
 
@@ -155,10 +166,10 @@ def unroll(dmp, net, inputs, tt, obstacle, side_at, dt, duration_factor):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--inputs", choices=["base", "side"], default="side")
+    parser.add_argument("--inputs", choices=["base", "side", "start"], default="side")
     args = parser.parse_args()
     begin = time.perf_counter()
-    inputs = Inputs(args.inputs == "side")
+    inputs = Inputs(args.inputs)
     inflation = LEARN_OPTIONS["obstacle_inflation"]
     folder = default_demos_dir()
     if not (folder / "manifest.yaml").is_file():
@@ -170,7 +181,7 @@ def main():
     trials = [tr for tr in train.with_obstacles() if len(tr.obstacles) == 1]
     targets = [coupling_targets(dmp, grown[id(tr)]) for tr in trials]
     labels = [demonstrated_side(tr) for tr in trials]
-    sides = [directions[SIDES[k]] for k, directions in labels]
+    sides = [directions[SIDES[k]] for k, directions in labels] if args.inputs != "start" else [tt.y[0] for tt in targets]
     samples = Samples(inputs)
     for tt, side in zip(targets, sides):
         samples.add(tt.y, tt.yd, tt.target, tt.trial.obstacles[0], tt.goal, tt.tau, side)
@@ -200,7 +211,7 @@ def main():
             classifiers[kind] = (MLPClassifier(hidden_layer_sizes=(32,), activation="tanh", alpha=1e-3,
                                                max_iter=3000, random_state=0).fit((X - mean) / scale, y), mean, scale)
     learn_seconds = time.perf_counter() - begin
-    judged = ["oracle", *classifiers] if inputs.with_side else ["none"]
+    judged = ["oracle", *classifiers] if inputs.with_side else (["start"] if args.inputs == "start" else ["none"])
     for split, chosen in (("held_out", held.with_obstacles()), ("training_every_4th", train.with_obstacles()[::4])):
         for side_from in judged:
             touched, half, agree, nmse = 0, [], 0, []
@@ -213,6 +224,8 @@ def main():
                 def side_at(y, yd):
                     if side_from == "none":
                         return np.zeros(3)
+                    if side_from == "start":
+                        return tt.y[0]
                     if side_from == "oracle":
                         held_side["k"] = shown
                     elif "k" not in held_side:
@@ -232,7 +245,7 @@ def main():
                 nmse.append(((y - tt.y) ** 2).mean(0) / np.maximum(tt.y.var(0), 1e-12))
             emit("side_commitment", inputs=args.inputs, side_from=side_from, trials_from=split, trials=len(chosen),
                  touched=touched, half_clearance_share=round(float(np.mean(half)), 3),
-                 side_as_demonstrated=agree if side_from != "none" else None,
+                 side_as_demonstrated=agree if inputs.with_side else None,
                  nmse_median=[round(float(v), 4) for v in np.median(nmse, axis=0)],
                  learn_seconds=round(learn_seconds, 1))
 
