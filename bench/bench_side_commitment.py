@@ -6,7 +6,7 @@ fit of a reactive term averages. This bench tests that explanation directly, on 
 default workspace set (every 5th obstacle trial held out), with the shipped structure
 and training (``coupling.neural``, ``learning.neural_fit``: 64 x 64 ``tanh``,
 the targets' curvature with weights ``s^2``, three corrective iterations, obstacles
-grown by 4 cm), in one of two forms:
+grown by 4 cm), in one of three forms:
 
 * ``--inputs base``: the shipped 14 inputs;
 * ``--inputs side``: three more, the side the demonstration passed on (over, left or
