@@ -43,7 +43,7 @@ from dmp_obstacle_avoidance.learning.held_out import unroll_trials
 from dmp_obstacle_avoidance.learning.neural_fit import NetworkFit, Samples, learn_neural_coupling
 from dmp_obstacle_avoidance.learning.workspace_demos import (OVER_PREFERENCE, SAMPLES_ALONG, detour_directions,
                                                              generate_workspace_trials, required_shift)
-from bench_coupling_families import demo_set, figures, overheads
+from bench_coupling_families import demo_set, figures
 
 SIZES = (([64, 64], 30), ([64, 64], 100), ([128, 128], 60), ([256, 256], 60))
 MARGIN_BINS = ((0.0, 0.02), (0.02, 0.05), (0.05, np.inf))
@@ -158,19 +158,13 @@ def output_gains(train, held, model, dmp, gains):
         for gain in gains:
             model.network.weights[-1], model.network.biases[-1] = gain * last_weights, gain * last_bias
             for split, trials in (("held_out", held.with_obstacles()), ("training_every_4th", train.with_obstacles()[::4])):
-                runs = unroll_trials(trials, model, dmp, alone)
-                demonstrated = np.array([float(t.obstacles[0].signed_distance(derivatives(t.t, t.y)[0]).min())
-                                         for t in trials])
-                reached = np.array([r.min_clearance for r in runs])
-                kept = demonstrated > 0.0
-                touched = np.flatnonzero(kept & (reached <= 0.0))
-                decisions = [decision(trials[i]) for i in touched]  # (margin, detour, clearance) each
-                emit("neural_output_gain", gain=gain, trials_from=split, trials=len(trials), touched=touched.tolist(),
-                     touched_mode_margin_cm=[round(100 * m, 1) for m, _, _ in decisions],
+                row = figures(trials, model, dmp, alone)
+                decisions = [decision(trials[i]) for i in row["touched_trials"]]  # (margin, detour, clearance)
+                emit("neural_output_gain", gain=gain, trials_from=split, trials=len(trials),
+                     touched=row["touched_trials"], touched_mode_margin_cm=[round(100 * m, 1) for m, _, _ in decisions],
                      touched_detour_cm=[round(100 * d, 1) for _, d, _ in decisions],
-                     half_clearance_share=round(float(np.mean(reached[kept] >= 0.5 * demonstrated[kept])), 3),
-                     nmse_median=[round(float(v), 4) for v in np.median([r.nmse for r in runs], axis=0)],
-                     overhead_pct_median=round(100 * float(np.median(overheads(runs, dmp))), 2))
+                     half_clearance_share=row["half_clearance_share"], nmse_median=row["nmse_median"],
+                     overhead_pct_median=row["overhead_pct_median"])
     finally:
         model.network.weights[-1], model.network.biases[-1] = last_weights, last_bias
 

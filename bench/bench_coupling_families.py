@@ -64,7 +64,7 @@ def path_length(y) -> float:
     return float(np.linalg.norm(np.diff(y, axis=0), axis=1).sum())
 
 
-_FREE_LENGTHS = {}
+_FREE_LENGTHS = {}   # (id(trial), id(dmp)) -> (trial, dmp, length): holding both keeps their ids unique
 
 
 def obstacle_free_length(trial, dmp) -> float:
@@ -75,8 +75,8 @@ def obstacle_free_length(trial, dmp) -> float:
         scene = trial_scene(trial)
         free = Scene(scene.start, scene.goal, scene.duration, [], name="obstacle-free")
         run = rollout_scene(free, BARRIER_ONLY, dmp, ControllerConfig(barrier=False), settle=0.0)
-        _FREE_LENGTHS[key] = path_length(run.y)
-    return _FREE_LENGTHS[key]
+        _FREE_LENGTHS[key] = (trial, dmp, path_length(run.y))
+    return _FREE_LENGTHS[key][2]
 
 
 def overheads(runs, dmp) -> np.ndarray:
@@ -88,13 +88,14 @@ def demonstrated_overheads(trials, dmp) -> np.ndarray:
     return np.array([path_length(derivatives(t.t, t.y)[0]) / obstacle_free_length(t, dmp) - 1.0 for t in trials])
 
 
-def figures(trials, coupling, dmp, config, overhead_out=None):
-    """The figures of ``trials`` unrolled through ``config``; ``overhead_out`` (a list) receives the
-    per-trial overheads (%)."""
-    runs = unroll_trials(trials, coupling, dmp, config)
+def figures(trials, coupling, dmp, config):
+    """The figures of ``trials`` unrolled through ``config``."""
+    return run_figures(unroll_trials(trials, coupling, dmp, config), dmp)
+
+
+def run_figures(runs, dmp):
+    """The figures of unrolled trials (``learning.held_out.unroll_trials``)."""
     overhead = 100 * overheads(runs, dmp)
-    if overhead_out is not None:
-        overhead_out.append(overhead)
     demo = np.array([float(min_signed_distance(r.trial.obstacles, derivatives(r.trial.t, r.trial.y)[0]).min())
                      for r in runs])
     clearance = np.array([r.min_clearance for r in runs])
@@ -103,7 +104,8 @@ def figures(trials, coupling, dmp, config, overhead_out=None):
     shapes = np.array([r.trial.obstacles[0].kind for r in runs])
     by_shape = {kind: [round(float(v), 4) for v in np.median(nmse[shapes == kind], axis=0)]
                 for kind in sorted(set(shapes))}
-    return {"trials": len(runs), "touched_of_kept_clear": int(np.sum((clearance <= 0) & kept_clear)),
+    touched = np.flatnonzero((clearance <= 0) & kept_clear)
+    return {"trials": len(runs), "touched_of_kept_clear": len(touched), "touched_trials": touched.tolist(),
             "kept_clear": int(kept_clear.sum()),
             "half_clearance_share": round(float(np.mean(clearance[kept_clear] >= 0.5 * demo[kept_clear])), 3),
             "clearance_median_mm": round(1000 * float(np.median(clearance)), 1),
@@ -186,17 +188,18 @@ def main():
     arm_clearances(args.demos, sets["held_out"], models["neural"][0], dmp, shipped)
     emit("coupling_family", demos=args.demos, model="hand_tuned", trials_from="held_out",
          alone=figures(sets["held_out"], hand, dmp, alone), shipped=figures(sets["held_out"], hand, dmp, shipped))
-    barrier_overhead = []
+    barrier_runs = unroll_trials(sets["held_out"], BARRIER_ONLY, dmp, shipped)
     emit("coupling_family", demos=args.demos, model="barrier_only", trials_from="held_out", alone=None,
-         shipped=figures(sets["held_out"], BARRIER_ONLY, dmp, shipped, barrier_overhead),
+         shipped=run_figures(barrier_runs, dmp),
          shipped_tool_alone=figures(sets["held_out"], BARRIER_ONLY, dmp, tool_alone))
     # a term that reproduced every demonstration would execute the demonstrated paths
     demonstrated = 100 * demonstrated_overheads(sets["held_out"], dmp)
-    longer = demonstrated - barrier_overhead[0]
+    barrier_overhead = 100 * overheads(barrier_runs, dmp)
+    longer = demonstrated - barrier_overhead
     emit("coupling_family_demonstrated_overhead", demos=args.demos, trials=len(demonstrated),
          overhead_pct_median=round(float(np.median(demonstrated)), 2),
          overhead_pct_p90=round(float(np.percentile(demonstrated, 90)), 2),
-         barrier_only_overhead_pct_median=round(float(np.median(barrier_overhead[0])), 2),
+         barrier_only_overhead_pct_median=round(float(np.median(barrier_overhead)), 2),
          demonstration_minus_barrier_only_pct_median=round(float(np.median(longer)), 2),
          share_demonstration_longer=round(float(np.mean(longer > 0)), 3))
 

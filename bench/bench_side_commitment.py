@@ -106,8 +106,8 @@ class Samples:
     def __init__(self, inputs):
         self.inputs, self.X, self.K, self.W = inputs, [], [], []
 
-    def add(self, Y, YD, C, obstacle, goal, tau, side):
-        X, s, ay, az, ax = self.inputs(Y, YD, obstacle, goal, tau, side)
+    def add(self, Y, YD, C, obstacle, goal, tau, extra):
+        X, s, ay, az, ax = self.inputs(Y, YD, obstacle, goal, tau, extra)
         keep = s > 0
         if np.any(keep):
             k = np.column_stack([np.einsum("ij,ij->i", C[keep], a[keep]) for a in (ay, az, ax)]) / s[keep, None]
@@ -181,21 +181,22 @@ def main():
     trials = [tr for tr in train.with_obstacles() if len(tr.obstacles) == 1]
     targets = [coupling_targets(dmp, grown[id(tr)]) for tr in trials]
     labels = [demonstrated_side(tr) for tr in trials]
-    sides = [directions[SIDES[k]] for k, directions in labels] if args.inputs != "start" else [tt.y[0] for tt in targets]
+    # what each trial's three more inputs come from: its side's direction, or its start
+    extras = [directions[SIDES[k]] for k, directions in labels] if args.inputs != "start" else [tt.y[0] for tt in targets]
     samples = Samples(inputs)
-    for tt, side in zip(targets, sides):
-        samples.add(tt.y, tt.yd, tt.target, tt.trial.obstacles[0], tt.goal, tt.tau, side)
+    for tt, extra in zip(targets, extras):
+        samples.add(tt.y, tt.yd, tt.target, tt.trial.obstacles[0], tt.goal, tt.tau, extra)
     net = Network()
     net.fit(*samples.arrays())
     for _ in range(LEARN_OPTIONS["corrective_iterations"]):
-        for tt, side in zip(targets, sides):
+        for tt, extra in zip(targets, extras):
             obstacle = tt.trial.obstacles[0]
-            run = unroll(dmp, net, inputs, tt, obstacle, lambda y, yd, s=side: s, 0.004, 1.0)
+            run = unroll(dmp, net, inputs, tt, obstacle, lambda y, yd, s=extra: s, 0.004, 1.0)
             if not np.all(np.isfinite(run.y)):
                 continue
             at = lambda a: np.column_stack([np.interp(run.t, tt.t, a[:, j]) for j in range(3)])
             C = at(tt.target) + tt.tau ** 2 * (GAIN * (at(tt.y) - run.y) + 2 * np.sqrt(GAIN) * (at(tt.yd) - run.yd))
-            samples.add(run.y, run.yd, C, obstacle, tt.goal, tt.tau, side)
+            samples.add(run.y, run.yd, C, obstacle, tt.goal, tt.tau, extra)
         net.fit(*samples.arrays())
     classifiers = {}
     if inputs.with_side:
