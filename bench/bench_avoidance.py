@@ -59,7 +59,10 @@ is the share of the others, and ``avoidance_arm_feasible`` repeats the figures o
 postures are on another branch of the arm's inverse kinematics (elbow, shoulder or wrist
 flipped), which a null-space motion cannot reach: ``avoidance_arm_feasible_on_branch``
 repeats the figures over the scenes where a posture of the IK's own self-motion at the goal
-(``arm_clearance_along_self_motion``) is within the same tolerance.
+(``arm_clearance_along_self_motion``) is within the same tolerance. ``avoidance_arm_clear_at_goal``
+reads "arm-feasible" to the letter: the arm stands *at* the goal (in reach with no tolerance) with no
+link inside the obstacle in some posture, and the obstacle does not appear on it; the arm-feasible
+scenes it leaves out are those a run can only succeed on by stopping up to the 1 cm tolerance short.
 
 Run: ``.venv/bin/python bench/bench_avoidance.py [--scenes 500] [--seed 1] [--jobs 2]``
 (the controller defaults were tuned on ``random_scenes.TUNING_SEED`` only).
@@ -90,7 +93,9 @@ nearer the shoulder than the elbow's limit allows); ``avoidance_sim_feasible`` r
 over the others. ``avoidance_sim_arm_feasible`` repeats them over the *arm-feasible* scenes: the
 obstacle does not appear on the arm, the goal is in reach, and some posture of the real arm holds
 the goal with the tool down and no link more than the goal tolerance inside the obstacle
-(``arm_clearance_at_goal_any_posture``, as ``avoidance_arm_ceiling`` offline).
+(``arm_clearance_at_goal_any_posture``, as ``avoidance_arm_ceiling`` offline);
+``avoidance_sim_arm_clear_at_goal`` over those where it stands at the goal with no link inside
+(as ``avoidance_arm_clear_at_goal`` offline).
 """
 import argparse
 import multiprocessing
@@ -221,6 +226,14 @@ def _init_arm():
     _STATE["reach"] = wrist_reach(_STATE["arm"].simulator)
 
 
+def arm_clear_at_goal(at_goal, on_arm: bool, beyond_reach: bool) -> bool:
+    """The stricter reading of arm-feasible: the arm stands *at* the goal (in the flange-down reach
+    with no tolerance), tool down, with no link inside the obstacle (some posture's clearance is not
+    negative), and the obstacle does not appear on it. ``arm_feasible`` allows the goal tolerance
+    (1 cm) both in the reach and inside the obstacle: a run may stop that far short."""
+    return at_goal.best >= 0.0 and not (on_arm or beyond_reach)
+
+
 def run_arm_at_goal(item):
     """The real arm's clearance at the goal (any posture; along the IK's own self-motion), in the
     modelled arm's posture when the obstacle appears (``arm_run``, a run's ``(t, q)``) its links'
@@ -228,9 +241,11 @@ def run_arm_at_goal(item):
     rs_index, rs, arm_run = item
     sim = _STATE["arm"].simulator
     at_appearance = np.inf if arm_run is None else arm_clearance_at_appearance(sim, rs.scene, *arm_run)
-    return rs_index, (arm_clearance_at_goal_any_posture(sim, rs.scene, seed=rs_index),
+    # sampled until a posture is clear, not only within the goal tolerance: both verdicts come from it
+    return rs_index, (arm_clearance_at_goal_any_posture(sim, rs.scene, tolerance=0.0, seed=rs_index),
                       arm_clearance_along_self_motion(sim, rs.scene), at_appearance,
-                      goal_out_of_reach(rs.scene, _STATE["reach"]))
+                      goal_out_of_reach(rs.scene, _STATE["reach"]),
+                      goal_out_of_reach(rs.scene, _STATE["reach"], tolerance=0.0))
 
 
 def run_scene_sim(item):
@@ -258,9 +273,12 @@ def run_scene_sim(item):
     shipped = _STATE["sim"][SIM_CONFIGS[0]][0].simulator
     goal_clearance = arm_clearance_at_goal(shipped, rs.scene)
     # the arm can stand at the goal, tool down, with no link inside the obstacle (any yaw, any swivel)
-    arm_feasible = arm_clearance_at_goal_any_posture(shipped, rs.scene, seed=rs_index).best >= -0.01
+    # (sampled until a posture is clear, not only within the goal tolerance: both verdicts come from it)
+    at_goal = arm_clearance_at_goal_any_posture(shipped, rs.scene, tolerance=0.0, seed=rs_index)
+    arm_feasible = at_goal.best >= -0.01
     flange_blocked = flange_blocked_at_goal(shipped, rs.scene)
     out_of_reach = goal_out_of_reach(rs.scene, _STATE["reach"])
+    beyond_reach = goal_out_of_reach(rs.scene, _STATE["reach"], tolerance=0.0)
     # before the obstacle appears every configuration moves alike: touching then is nobody's doing
     contact_at_appearance = rows[SIM_CONFIGS[1]]["arm_clearance_at_appearance"] <= 0.0
     for row in rows.values():
@@ -270,6 +288,7 @@ def run_scene_sim(item):
         row["goal_out_of_reach"] = out_of_reach
         row["feasible"] = not (contact_at_appearance or flange_blocked or out_of_reach)
         row["arm_feasible"] = arm_feasible and not (contact_at_appearance or out_of_reach)
+        row["arm_clear_at_goal"] = arm_clear_at_goal(at_goal, contact_at_appearance, beyond_reach)
     return SceneResult(rs_index, rs.shape, rs.fair, None, rows)
 
 
@@ -308,6 +327,7 @@ def main_sim(args, scenes, started):
          infeasible_goal_out_of_reach=sum(r.rows[SIM_CONFIGS[0]]["goal_out_of_reach"] for r in fair),
          infeasible=sum(not r.rows[SIM_CONFIGS[0]]["feasible"] for r in fair),
          arm_feasible=sum(r.rows[SIM_CONFIGS[0]]["arm_feasible"] for r in fair),
+         arm_clear_at_goal=sum(r.rows[SIM_CONFIGS[0]]["arm_clear_at_goal"] for r in fair),
          success_upper_bound=round(sum(r.rows[SIM_CONFIGS[0]]["feasible"] for r in fair) / max(len(fair), 1), 4),
          moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
          seconds=round(time.monotonic() - started, 1))
@@ -319,6 +339,8 @@ def main_sim(args, scenes, started):
              **summary_sim([r.rows[name] for r in fair if r.rows[name]["feasible"]]))
         emit("avoidance_sim_arm_feasible", configuration=name, seed=args.seed,
              **summary_sim([r.rows[name] for r in fair if r.rows[name]["arm_feasible"]]))
+        emit("avoidance_sim_arm_clear_at_goal", configuration=name, seed=args.seed,
+             **summary_sim([r.rows[name] for r in fair if r.rows[name]["arm_clear_at_goal"]]))
         emit("avoidance_sim_arm_goal_free", configuration=name, seed=args.seed,
              **summary_sim([r.rows[name] for r in fair if r.rows[name]["arm_fair"] and r.rows[name]["arm_goal_free"]]))
         for kind in SHAPES:
@@ -400,18 +422,21 @@ def main():
     with multiprocessing.Pool(args.jobs, initializer=_init_arm) as pool:
         items = [(r.index, scenes[r.index], r.arm_run) for r in fair]
         at_goal = dict(pool.imap_unordered(run_arm_at_goal, items, chunksize=4))
-    arm = {index: any_posture for index, (any_posture, _, _, _) in at_goal.items()}
+    arm = {index: any_posture for index, (any_posture, *_) in at_goal.items()}
     # an obstacle that appears on the arm is touched by every controller (as --sim's contact_at_appearance),
     # and a goal out of the elbow's reach is reached by none
-    on_arm = {index: appearing <= 0.0 for index, (_, _, appearing, _) in at_goal.items()}
-    out_of_reach = {index: out for index, (_, _, _, out) in at_goal.items()}
+    on_arm = {index: appearing <= 0.0 for index, (_, _, appearing, *_) in at_goal.items()}
+    out_of_reach = {index: out for index, (_, _, _, out, _) in at_goal.items()}
     feasible_at = {index: arm[index].best >= -0.01 and not (on_arm[index] or out_of_reach[index]) for index in arm}
     on_branch = {index: along >= -0.01 and not (on_arm[index] or out_of_reach[index])
-                 for index, (_, along, _, _) in at_goal.items()}
+                 for index, (_, along, *_) in at_goal.items()}
+    clear_at = {index: arm_clear_at_goal(arm[index], on_arm[index], beyond)
+                for index, (*_, beyond) in at_goal.items()}
     for r in fair:
         for row in r.rows.values():
             row["arm_feasible"] = feasible_at[r.index]
             row["arm_feasible_on_branch"] = on_branch[r.index]
+            row["arm_clear_at_goal"] = clear_at[r.index]
     feasible = sum(feasible_at[r.index] for r in fair)
     emit("avoidance_arm_ceiling", seed=args.seed, fair=len(fair),
          arm_inside_at_goal_own_posture=sum(arm[r.index].own < 0.0 for r in fair),
@@ -421,6 +446,7 @@ def main():
          goal_out_of_reach=sum(out_of_reach[r.index] for r in fair),
          arm_infeasible=len(fair) - feasible,
          arm_blocked_at_goal_along_the_self_motion=sum(not on_branch[r.index] for r in fair),
+         arm_clear_at_goal=sum(clear_at[r.index] for r in fair),
          success_upper_bound_arm_clear=round(feasible / max(len(fair), 1), 4),
          seconds=round(time.monotonic() - started, 1))
     for name in CONFIGS:
@@ -429,6 +455,8 @@ def main():
              **summary([r.rows[name] for r in fair if r.rows[name]["arm_feasible"]]))
         emit("avoidance_arm_feasible_on_branch", configuration=name, seed=args.seed,
              **summary([r.rows[name] for r in fair if r.rows[name]["arm_feasible_on_branch"]]))
+        emit("avoidance_arm_clear_at_goal", configuration=name, seed=args.seed,
+             **summary([r.rows[name] for r in fair if r.rows[name]["arm_clear_at_goal"]]))
         emit("avoidance_goal_free", configuration=name, seed=args.seed,
              **summary([r.rows[name] for r in fair if r.rows[name]["goal_free"]]))
         emit("avoidance_arm_goal_free", configuration=name, seed=args.seed,
