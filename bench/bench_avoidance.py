@@ -74,8 +74,9 @@ success is no contact of any link with the obstacle and the end effector within
 1 cm of the goal. Configurations: the shipped defaults (the links' rows in the
 controller from the measured joint states, link avoidance in the IK's null
 space), whole-arm avoidance off (the controlled point alone avoids) and the
-IK's link avoidance alone off (the controller's link rows still on), to tell
-what each part buys. Figures as offline plus the minimum arm clearance, the
+IK's link avoidance alone off (the controller's link rows still on), and the
+barrier alone (the shipped loop with no coupling term), to tell what each part
+buys. Figures as offline plus the minimum arm clearance, the
 link that came closest (per failure), the contacts per link, the runs that end
 with a link in contact (``ended_in_contact``) and the longest time any run spent
 in contact (``longest_contact_s``), the peak
@@ -200,7 +201,8 @@ def run_scene(item):
     return SceneResult(rs_index, rs.shape, rs.fair, bounds, rows, arm_run)
 
 
-SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "null-space link avoidance off (link rows on)")
+SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "null-space link avoidance off (link rows on)",
+               "barrier alone (no coupling term, whole arm)")
 
 
 def _init_sim():
@@ -211,10 +213,14 @@ def _init_sim():
     on = defaults(IIWA_SIM)
     off = dict(on, link_avoidance=False)
     point = ControllerConfig(**POINT_ONLY)
-    _STATE["dmp"], _STATE["coupling"] = choice.dmp, choice.coupling
-    _STATE["sim"] = {SIM_CONFIGS[0]: (ClosedLoop(sim_config(on)), ControllerConfig()),
-                     SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point),
-                     SIM_CONFIGS[2]: (ClosedLoop(sim_config(off)), ControllerConfig())}
+    _STATE["dmp"] = choice.dmp
+    # (loop, controller config, coupling term); a loop of its own each: the feasibility tests place the
+    # shipped one's arm from where its last run left it
+    _STATE["sim"] = {SIM_CONFIGS[0]: (ClosedLoop(sim_config(on)), ControllerConfig(), choice.coupling),
+                     SIM_CONFIGS[1]: (ClosedLoop(sim_config(off)), point, choice.coupling),
+                     SIM_CONFIGS[2]: (ClosedLoop(sim_config(off)), ControllerConfig(), choice.coupling),
+                     SIM_CONFIGS[3]: (ClosedLoop(sim_config(on)), ControllerConfig(),
+                                      CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)))}
     _STATE["reach"] = wrist_reach(_STATE["sim"][SIM_CONFIGS[0]][0].simulator)
 
 
@@ -253,9 +259,9 @@ def run_scene_sim(item):
     timed = rs.scene.obstacles[0]
     nominal_length = float(np.linalg.norm(np.diff(rs.nominal_y, axis=0), axis=1).sum())
     rows = {}
-    for name, (loop, config) in _STATE["sim"].items():
+    for name, (loop, config, coupling) in _STATE["sim"].items():
         started = time.perf_counter()
-        run = loop.run(rs.scene, _STATE["coupling"], _STATE["dmp"], config)
+        run = loop.run(rs.scene, coupling, _STATE["dmp"], config)
         wall = time.perf_counter() - started
         finite = bool(np.all(np.isfinite(run.y)))
         appear = min(int(np.searchsorted(run.t, timed.appear)), len(run.t) - 1)
