@@ -90,6 +90,22 @@ def test_a_goal_out_of_the_flange_down_arms_reach_is_one_the_ik_cannot_reach_eit
             assert (error > 0.01) if out else (error < 1e-3), (goal, error)
 
 
+def test_a_goal_just_inside_the_elbows_limit_is_in_reach_only_with_the_goal_tolerance():
+    """``avoidance_arm_clear_at_goal`` reads the reach with no tolerance: a goal whose wrist would be
+    5 mm nearer the shoulder than the elbow's limit allows is within the 1 cm goal tolerance (the
+    IK stops millimetres short of it), but the arm cannot stand at it."""
+    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
+    with ClosedLoop(judge_process=False) as loop:
+        reach = wrist_reach(loop.simulator)
+        direction = np.array([0.4, 0.1, -0.2]) / np.linalg.norm([0.4, 0.1, -0.2])
+        goal = reach.shoulder + (reach.nearest - 0.005) * direction - reach.wrist_from_point
+        scene = Scene(START, goal, 1.0, [], name="edge_of_reach")
+        assert goal_out_of_reach(scene, reach) is False
+        assert goal_out_of_reach(scene, reach, tolerance=0.0) is True
+        error = loop.simulator.place_at(goal)
+        assert 0.004 < error < 0.01, error
+
+
 def test_the_acceleration_bound_is_the_braking_deceleration_head_on():
     """Heading at 1 m/s straight at a sphere 3 cm away: no acceleration below v^2 / 2D (16.7 m/s^2)
     keeps the point out; heading away, none is needed."""
