@@ -75,6 +75,28 @@ def real_arm():
     sim.close()
 
 
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_the_slide_goes_over_the_top_or_round_the_nearest_rim_as_configured(backend):
+    """A level reach meets a box just off its line: its nearest rim is to the side (-y), its top
+    3 cm higher. With ``barrier_over_the_top`` 1 the slide takes the point over the top, in the
+    vertical plane of the reach; with 0 round the nearest rim, to the side. Both keep the tool's
+    clearance and reach the goal."""
+    zero = CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0))
+    start, goal = np.array([0.35, 0.0, 0.35]), np.array([0.75, 0.0, 0.35])
+    box = Box([0.55, 0.02, 0.35], [0.04, 0.05, 0.05])
+    scene = Scene(start, goal, 1.5, [TimedObstacle(box, 0.0)], name="box_just_off_the_line")
+    inflated = ControllerConfig().obstacle_inflation
+    paths = {}
+    for over_the_top in (1.0, 0.0):
+        config = ControllerConfig(barrier_over_the_top=over_the_top, backend=backend, **POINT_ONLY)
+        run = rollout_scene(scene, zero, None, config)
+        assert clearance_along(scene.obstacles[0], run.t, run.y).min() > inflated
+        assert np.linalg.norm(run.y[-1] - goal) < 0.002
+        paths[over_the_top] = run.y
+    assert np.abs(paths[1.0][:, 1]).max() < 1e-3 and paths[1.0][:, 2].max() > 0.41  # over the box
+    assert paths[0.0][:, 1].min() < -0.04 and paths[0.0][:, 2].max() < 0.36         # beside it
+
+
 @pytest.mark.parametrize("obstacle", [Sphere([0.5, 0.0, 0.45], 0.06),
                                       Box([0.5, 0.0, 0.45], [0.1, 0.08, 0.12]),
                                       Cylinder([0.5, 0.0, 0.45], 0.04, 0.3)], ids=lambda o: o.kind)

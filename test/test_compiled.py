@@ -305,14 +305,17 @@ def _no_links():
             np.zeros(1, np.int64))
 
 
-def test_barrier_filters_agree():
+@pytest.mark.parametrize("over_the_top", [1.0, 0.4, 0.0])
+def test_barrier_filters_agree(over_the_top):
     """control.barrier (numpy) and compiled.barrier on random states near every shape, with one to
-    four obstacles, moving or not: the same filtered acceleration and flags."""
+    four obstacles, moving or not, the slide over the top, round the nearest rim or a blend: the
+    same filtered acceleration and flags."""
     from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
     from dmp_obstacle_avoidance.control.barrier import ACTIVATION, filter_acceleration
     from dmp_obstacle_avoidance.control.moving_step import barrier_config
     rng = np.random.default_rng(21)
-    config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=100.0, barrier_k1=20.0))
+    config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=100.0, barrier_k1=20.0,
+                                             barrier_over_the_top=over_the_top))
     acted = braked = 0
     for trial in range(400):
         obstacles = [ob.rounded(0.03) if rng.random() < 0.3 else ob for ob in _random_obstacles(rng, 4)]
@@ -326,7 +329,8 @@ def test_barrier_filters_agree():
         acc = a_nominal.copy()
         flags = barrier_filter(acc, y, yd, goal, pob.obstacle_codes, pob.obstacle_rows, pob.n, config.margin, config.k0,
                                config.k1,
-                               config.slide, pob.n if config.curvature else 0, ACTIVATION, 10.0, *_no_links())
+                               config.slide, config.over_the_top, pob.n if config.curvature else 0, ACTIVATION, 10.0,
+                               *_no_links())
         np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-9, err_msg=f"trial {trial}")
         assert flags == int(ref_flags), trial
         acted += bool(flags)
@@ -383,7 +387,8 @@ def test_link_rows_agree_and_brake_for_the_link():
         np.testing.assert_allclose(bounds[:m], links[1], rtol=0, atol=1e-9)
         acc = a_nominal.copy()
         flags = barrier_filter(acc, y, yd, goal, pob.obstacle_codes, pob.obstacle_rows, 0, config.margin, config.k0,
-                               config.k1, config.slide, 0, ACTIVATION, 10.0, normals, bounds, m, braked, points,
+                               config.k1, config.slide, config.over_the_top, 0, ACTIVATION, 10.0, normals, bounds, m,
+                               braked, points,
                                pob.obstacle_rows, of_row)
         np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-9, err_msg=f"trial {trial}")
         assert flags == int(ref_flags), trial

@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit
 
 from dmp_obstacle_avoidance.common.barrier_constants import (CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
-                                                              GRADIENT_STEP, NORMAL_MIN, SWEEPS)
+                                                              GRADIENT_STEP, NORMAL_MIN, SWEEPS, UP)
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, closest_point, signed_distance
 
@@ -68,26 +68,36 @@ def curvature_term(kind, row, y, u, d):
 
 
 @njit(cache=True)
-def _add_tangential(v, n, out):
+def _add_tangential(v, n, weight, out):
     size = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if size < 1e-12:
         return
     dot = (v[0] * n[0] + v[1] * n[1] + v[2] * n[2]) / size
     for j in range(3):
-        out[j] += v[j] / size - dot * n[j]
+        out[j] += weight * (v[j] / size - dot * n[j])
 
 
 @njit(cache=True)
-def escape_tangent(n, y, center, goal, out):
+def escape_tangent(n, y, center, goal, over_the_top, out):
     """``control.barrier.escape_tangent``."""
     out[0], out[1], out[2] = 0.0, 0.0, 0.0
+    way = np.empty(3)
+    for j in range(3):
+        way[j] = goal[j] - y[j]
+    _add_tangential(way, n, 1.0, out)
+    length = math.sqrt(way[0] * way[0] + way[1] * way[1] + way[2] * way[2])
+    over = np.zeros(3)
+    if length >= 1e-12:
+        along = (UP[0] * way[0] + UP[1] * way[1] + UP[2] * way[2]) / length
+        for j in range(3):
+            over[j] = UP[j] - along * way[j] / length
+    weight = over_the_top * math.sqrt(over[0] * over[0] + over[1] * over[1] + over[2] * over[2])
+    if weight > 0.0:
+        _add_tangential(over, n, weight, out)
     v = np.empty(3)
     for j in range(3):
         v[j] = y[j] - center[j]
-    _add_tangential(v, n, out)
-    for j in range(3):
-        v[j] = goal[j] - y[j]
-    _add_tangential(v, n, out)
+    _add_tangential(v, n, 1.0 - weight, out)
     size = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
     if size >= ESCAPE_MIN:
         for j in range(3):
@@ -125,7 +135,8 @@ def _project(acc, normals, bounds, m):
 
 
 @njit(cache=True)
-def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margin, k0, k1, slide, curvature_rows,
+def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margin, k0, k1, slide, over_the_top,
+                   curvature_rows,
                    activation, max_acc, link_normals, link_bounds, n_links, braked, link_points, link_obstacles,
                    link_capsules_obstacle):
     """Filter ``acc`` in place; returns the barrier flags. The first ``curvature_rows`` obstacles get
@@ -212,7 +223,7 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
         for i in range(m):
             push = bounds[i] - (normals[i, 0] * nominal[0] + normals[i, 1] * nominal[1] + normals[i, 2] * nominal[2])
             if push > 0.0 and i < m_obstacles:
-                escape_tangent(normals[i], y, centers[i], goal, tangent)
+                escape_tangent(normals[i], y, centers[i], goal, over_the_top, tangent)
             elif push > 0.0 and slides[i]:  # a link's row: round the obstacle from the link's point, towards the goal
                 size = math.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
                 if size * size < NORMAL_MIN:
@@ -220,7 +231,7 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
                 for j in range(3):
                     unit[j] = normals[i, j] / size
                     towards[j] = goal[j] + (origins[i, j] - y[j])
-                escape_tangent(unit, origins[i], centers[i], towards, tangent)
+                escape_tangent(unit, origins[i], centers[i], towards, over_the_top, tangent)
             else:
                 continue
             for j in range(3):

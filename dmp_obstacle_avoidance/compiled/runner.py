@@ -15,7 +15,7 @@ from dmp_obstacle_avoidance.common.barrier_constants import ACTIVATION, LR_MAP, 
 from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
 from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_CURVATURE,
                    CF_BARRIER_GOAL_MARGIN, CF_BARRIER_GOAL_RADIUS, CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN,
-                   CF_BARRIER_SLIDE, CF_BARRIER_SLOWDOWN,
+                   CF_BARRIER_SLIDE, CF_BARRIER_OVER_THE_TOP, CF_BARRIER_SLOWDOWN,
                    CF_BARRIER_SLOWDOWN_CORRECTION, CF_BARRIER_SLOWDOWN_RETURN, CF_MAX_JERK, CF_COUPLING_MAX,
                    CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
@@ -99,6 +99,7 @@ class CompiledTick:
             cfg[CF_BARRIER_K1] = config.barrier_k1
             cfg[CF_BARRIER_ACTIVATION] = ACTIVATION
             cfg[CF_BARRIER_SLIDE] = config.barrier_slide
+            cfg[CF_BARRIER_OVER_THE_TOP] = config.barrier_over_the_top
             cfg[CF_BARRIER_SLOWDOWN] = config.barrier_slowdown
             cfg[CF_BARRIER_SLOWDOWN_RETURN] = config.barrier_slowdown_return
             cfg[CF_BARRIER_SLOWDOWN_CORRECTION] = config.barrier_slowdown_correction

@@ -50,7 +50,8 @@ CF_BARRIER_CURVATURE = 26   # the first this many barrier rows keep the curvatur
 CF_BARRIER_SLOWDOWN, CF_BARRIER_SLOWDOWN_RETURN, CF_BARRIER_SLOWDOWN_CORRECTION = 27, 28, 29
 CF_BARRIER_GOAL_MARGIN, CF_BARRIER_GOAL_RADIUS = 30, 31
 CF_JOINT_LIMIT_MARGIN = 32  # rad the joint-limit rows keep inside each limit
-CF_WIDTH = 33
+CF_BARRIER_OVER_THE_TOP = 33  # the slide's weight of the way over the top (control.barrier.escape_tangent)
+CF_WIDTH = 34
 
 # LimitFlag's bits as plain ints: numba compiles a module global in as a constant
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE = (int(LimitFlag.ACCELERATION), int(LimitFlag.VELOCITY),
@@ -197,7 +198,8 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
         barrier_flags = barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3],
                                 obstacle_codes[first:], obstacle_rows[first:], n_obs - first, cfg[CF_BARRIER_MARGIN],
                                 cfg[CF_BARRIER_K0],
-                                cfg[CF_BARRIER_K1], cfg[CF_BARRIER_SLIDE], int(cfg[CF_BARRIER_CURVATURE]),
+                                cfg[CF_BARRIER_K1], cfg[CF_BARRIER_SLIDE], cfg[CF_BARRIER_OVER_THE_TOP],
+                                int(cfg[CF_BARRIER_CURVATURE]),
                                 cfg[CF_BARRIER_ACTIVATION], max_acc, link_normals, link_bounds, m_links, braked,
                                 link_points, link_obstacles, link_of_row)
         if braked[0] >= 0:

@@ -51,7 +51,7 @@ import numpy as np
 from dmp_obstacle_avoidance.common.barrier_constants import (ACTIVATION, CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
                                                               GRADIENT_STEP, JOINT_ACTIVATION, LR_CAPSULE, LR_EE,
                                                               LR_JOINT_LIMIT, LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS,
-                                                              LR_WIDTH, NORMAL_MIN, SWEEPS)
+                                                              LR_WIDTH, NORMAL_MIN, SWEEPS, UP)
 from dmp_obstacle_avoidance.common.barrier_margin import link_margin
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
@@ -65,6 +65,7 @@ class BarrierConfig:
     k0: float           # 1/s^2 (lambda^2)
     k1: float           # 1/s   (2 lambda)
     slide: float        # the blocked push turned into tangential acceleration (0 = pure projection)
+    over_the_top: float  # weight of the slide's way over the top (escape_tangent); 0 = the nearest rim
     curvature: bool     # keep the u^T (Hess d) u term of h'' (exact), not only n . a (sufficient)
     goal_margin: float  # m: the links' margin near the goal (common.barrier_margin)
     goal_radius: float  # m: where the links' margin starts to fall towards goal_margin
@@ -162,20 +163,37 @@ def project_onto_conditions(a_nominal, normals, bounds, sweeps: int = SWEEPS) ->
     return a
 
 
-def escape_tangent(n, y, center, goal) -> np.ndarray:
+def escape_tangent(n, y, center, goal, over_the_top: float = 1.0) -> np.ndarray:
     """Unit tangent of the barrier surface (``_|_ n``) to slide along: the sum
-    of the tangential parts of ``(y - centre) / |y - centre|`` (away from the
-    obstacle's middle, towards its nearest rim) and ``(goal - y) / |goal - y|``
-    (towards the goal); both vanish head-on, where world z (over the top),
-    else world x, is taken. It depends on the position only, never on the
-    velocity, so sliding cannot pump itself up."""
+    of the tangential parts of ``(goal - y) / |goal - y|`` (towards the goal)
+    and of a way round. The way round is over the top: world up less its part
+    along the way to the goal, ``o = z - (z . w) w`` with ``w`` that way's
+    unit, weighted by ``over_the_top |o|`` (``|o|`` is the sine of the way's
+    angle from the vertical); the rest of the weight goes to ``(y - centre) / |y - centre|``
+    (away from the obstacle's middle, towards its nearest rim), which alone
+    decides the side of a way that runs straight up or down. Over the top, a
+    point that meets an obstacle head-on in the arm's workspace needs the
+    shortest detour in most scenes: on the tuning seed's 79 fair scenes the
+    barrier alone's median overhead is 10.4 % this way and 12.1 % with the
+    rim alone, with the same 74 successes; an arm's links are above its tool,
+    and over the top they pass higher still (docs/avoidance.md). Where the sum
+    vanishes, world z (over the top), else world x, is taken. It depends on
+    the position only, never on the velocity, so sliding cannot pump itself
+    up."""
     def tangential(v):
         size = float(np.sqrt(v @ v))
         if size < 1e-12:
             return np.zeros(3)
         v = v / size
         return v - float(v @ n) * n
-    escape = tangential(y - center) + tangential(goal - y)
+    way = goal - y
+    length = float(np.sqrt(way @ way))
+    over = np.zeros(3)
+    if length >= 1e-12:
+        up, unit = np.array(UP), way / length
+        over = up - float(up @ unit) * unit
+    weight = over_the_top * float(np.sqrt(over @ over))
+    escape = tangential(way) + weight * tangential(over) + (1.0 - weight) * tangential(y - center)
     size = float(np.sqrt(escape @ escape))
     if size >= ESCAPE_MIN:
         return escape / size
@@ -267,13 +285,14 @@ def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config:
             if push <= 0.0:
                 continue
             if i < m_obstacles:
-                tangent = escape_tangent(n, y, centers[i], goal)
+                tangent = escape_tangent(n, y, centers[i], goal, config.over_the_top)
             else:  # a link's row: round the obstacle from the link's point, towards the goal
                 size = float(np.sqrt(n @ n))
                 r = i - m_obstacles
                 if size * size < NORMAL_MIN or np.isnan(link_centers[r, 0]):  # a joint limit: nothing to go round
                     continue
-                tangent = escape_tangent(n / size, link_points[r], link_centers[r], goal + (link_points[r] - y))
+                tangent = escape_tangent(n / size, link_points[r], link_centers[r], goal + (link_points[r] - y),
+                                         config.over_the_top)
             start = start + (config.slide * push) * tangent
     a = project_onto_conditions(start, normals, bounds)
     if start is not a_nominal and float(a @ a) > max_acceleration ** 2:
