@@ -29,7 +29,7 @@ dmp_controller:
     barrier_k0: 225.0                       # 1/s^2, [0, 100000], live
     barrier_k1: 30.0                        # 1/s, [0, 1000], live
     barrier_slide: 1.0                      # [0, 10], live
-    barrier_over_the_top: 1.0               # [0, 1], live
+    barrier_over_the_top: 0.0               # [0, 1], live
     barrier_curvature: true                 # live
     barrier_slowdown: 1.0                   # [1, 10], live
     barrier_slowdown_correction: 0.0        # m/s^2, [0, 100], live

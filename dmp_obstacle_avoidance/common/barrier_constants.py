@@ -17,7 +17,7 @@ ACTIVATION = 0.3
 CURVATURE_STEP = 1e-3
 #: Below this size of the escape direction (dimensionless), the fallback axes are used.
 ESCAPE_MIN = 0.02
-#: World up: the slide's way round an obstacle is over the top of it (``control.barrier.escape_tangent``).
+#: World up: the slide's way over the top of an obstacle (``barrier_over_the_top``, ``control.barrier.escape_tangent``).
 UP = (0.0, 0.0, 1.0)
 #: The escape direction's fallbacks, in order: world z (over the obstacle), then world x.
 FALLBACK_AXES = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0))

@@ -163,23 +163,23 @@ def project_onto_conditions(a_nominal, normals, bounds, sweeps: int = SWEEPS) ->
     return a
 
 
-def escape_tangent(n, y, center, goal, over_the_top: float = 1.0) -> np.ndarray:
+def escape_tangent(n, y, center, goal, over_the_top: float) -> np.ndarray:
     """Unit tangent of the barrier surface (``_|_ n``) to slide along: the sum
     of the tangential parts of ``(goal - y) / |goal - y|`` (towards the goal)
-    and of a way round. The way round is over the top: world up less its part
-    along the way to the goal, ``o = z - (z . w) w`` with ``w`` that way's
-    unit, weighted by ``over_the_top |o|`` (``|o|`` is the sine of the way's
-    angle from the vertical); the rest of the weight goes to ``(y - centre) / |y - centre|``
-    (away from the obstacle's middle, towards its nearest rim), which alone
-    decides the side of a way that runs straight up or down. Over the top, a
-    point that meets an obstacle head-on in the arm's workspace needs the
-    shortest detour in most scenes: on the tuning seed's 79 fair scenes the
-    barrier alone's median overhead is 10.4 % this way and 12.1 % with the
-    rim alone, with the same 74 successes; an arm's links are above its tool,
-    and over the top they pass higher still (docs/avoidance.md). Where the sum
-    vanishes, world z (over the top), else world x, is taken. It depends on
-    the position only, never on the velocity, so sliding cannot pump itself
-    up."""
+    and of a way round. The way round is towards the obstacle's nearest rim,
+    ``(y - centre) / |y - centre|`` (away from its middle), and, weighted by
+    ``over_the_top |o|``, over the top: world up less its part along the way
+    to the goal, ``o = z - (z . w) w`` with ``w`` that way's unit (``|o|`` is
+    the sine of the way's angle from the vertical, so a way straight up or
+    down keeps the rim alone); the rim has the rest of the weight. Over the
+    top (``over_the_top`` 1), the barrier alone detours less on the tuning
+    seed (median overhead 10.6 % against 12.1 %, the same 74 of 79
+    successes): an arm's links are above its tool, and over an obstacle they
+    pass higher still. Through the physics it missed one more goal on a
+    held-out seed, so the default is the rim (docs/avoidance.md). Where the
+    sum vanishes, world z (over the top), else world x, is taken. It depends
+    on the position only, never on the velocity, so sliding cannot pump
+    itself up."""
     def tangential(v):
         size = float(np.sqrt(v @ v))
         if size < 1e-12:

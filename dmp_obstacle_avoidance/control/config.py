@@ -63,10 +63,10 @@ CONTROLLER = parameter_table(
     P("barrier_k1", 30.0, "barrier gain k1 (2 lambda)", "1/s", (0.0, 1e3), live=True, group="controller"),
     P("barrier_slide", 1.0, "share of the push the barrier blocks that becomes sliding along the obstacle "
       "(towards the goal; no deadlock behind an obstacle); 0 = the plain projection", "", (0.0, 10.0), live=True, group="controller"),
-    P("barrier_over_the_top", 1.0, "the way round an obstacle the slide takes: 1 = over the top where the way to "
-      "the goal is not vertical (an arm reaching down, whose links are above its tool, keeps them clear), "
-      "0 = towards the obstacle's nearest rim; between, the blend", "", (0.0, 1.0), live=True,
-      group="controller"),
+    P("barrier_over_the_top", 0.0, "the way round an obstacle the slide takes: 0 = towards the obstacle's "
+      "nearest rim; 1 = over the top where the way to the goal is not vertical (shorter detours for the "
+      "barrier alone, measured in docs/avoidance.md, but one more goal missed through the physics); "
+      "between, the blend", "", (0.0, 1.0), live=True, group="controller"),
     P("barrier_curvature", True, "the barrier's condition keeps the curvature term u^T (Hess d) u of h'' (exact "
       "for convex obstacles: the point may curve round an obstacle as its surface curves away) for the "
       "controlled point and the tool points, which move with it; false = n . a alone, sufficient, but it "
