@@ -81,20 +81,19 @@ def _add_tangential(v, n, weight, out):
 def escape_tangent(n, y, center, goal, over_the_top, out):
     """``control.barrier.escape_tangent``."""
     out[0], out[1], out[2] = 0.0, 0.0, 0.0
-    way = np.empty(3)
+    v = np.empty(3)  # the way to the goal, then over the top, then to the rim
     for j in range(3):
-        way[j] = goal[j] - y[j]
-    _add_tangential(way, n, 1.0, out)
-    length = math.sqrt(way[0] * way[0] + way[1] * way[1] + way[2] * way[2])
-    over = np.zeros(3)
+        v[j] = goal[j] - y[j]
+    _add_tangential(v, n, 1.0, out)
+    length = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    weight = 0.0
     if length >= 1e-12:
-        along = (UP[0] * way[0] + UP[1] * way[1] + UP[2] * way[2]) / length
+        along = (UP[0] * v[0] + UP[1] * v[1] + UP[2] * v[2]) / length
         for j in range(3):
-            over[j] = UP[j] - along * way[j] / length
-    weight = over_the_top * math.sqrt(over[0] * over[0] + over[1] * over[1] + over[2] * over[2])
+            v[j] = UP[j] - along * v[j] / length
+        weight = over_the_top * math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if weight > 0.0:
-        _add_tangential(over, n, weight, out)
-    v = np.empty(3)
+        _add_tangential(v, n, weight, out)
     for j in range(3):
         v[j] = y[j] - center[j]
     _add_tangential(v, n, 1.0 - weight, out)
