@@ -87,7 +87,7 @@ def escape_tangent(n, y, center, goal, over_the_top, out):
     _add_tangential(v, n, 1.0, out)
     length = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     weight = 0.0
-    if length >= 1e-12:
+    if length >= 1e-12 and over_the_top > 0.0:  # the default (0): the rim alone, no way over to work out
         along = (UP[0] * v[0] + UP[1] * v[1] + UP[2] * v[2]) / length
         for j in range(3):
             v[j] = UP[j] - along * v[j] / length

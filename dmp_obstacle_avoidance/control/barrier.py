@@ -189,7 +189,7 @@ def escape_tangent(n, y, center, goal, over_the_top: float) -> np.ndarray:
     way = goal - y
     length = float(np.sqrt(way @ way))
     over = np.zeros(3)
-    if length >= 1e-12:
+    if length >= 1e-12 and over_the_top > 0.0:
         up, unit = np.array(UP), way / length
         over = up - float(up @ unit) * unit
     weight = over_the_top * float(np.sqrt(over @ over))
