@@ -28,6 +28,8 @@ dmp_controller:
     barrier_goal_radius: 0.03               # m, [0, 0.5], live
     barrier_k0: 225.0                       # 1/s^2, [0, 100000], live
     barrier_k1: 30.0                        # 1/s, [0, 1000], live
+    barrier_emergency_gain: 50.0            # 1/s, [0, 1000], live
+    barrier_emergency_acceleration: 40.0    # m/s^2, [0, 500], live
     barrier_slide: 1.0                      # [0, 10], live
     barrier_over_the_top: 0.0               # [0, 1], live
     barrier_curvature: true                 # live

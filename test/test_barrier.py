@@ -49,7 +49,7 @@ def test_the_barrier_keeps_the_point_out_of_random_scenes_against_a_coupling_tha
     contacts, acted = [], 0
     for s in sample_scenes:
         run = rollout_scene(s.scene, INTO, config=config, settle=0.5)
-        assert np.all(np.isfinite(run.y)) and np.linalg.norm(run.ydd, axis=1).max() <= config.max_acceleration + 1e-9
+        assert np.all(np.isfinite(run.y)) and np.linalg.norm(run.ydd, axis=1).max() <= max(config.max_acceleration, config.barrier_emergency_acceleration) + 1e-9
         clearance = float(clearance_along(s.scene.obstacles[0], run.t, run.y).min())
         acted += bool(run.limit_counts.get("barrier"))
         if clearance <= 0.0:
@@ -311,3 +311,23 @@ def test_the_links_margin_falls_near_the_goal_alike_in_both_backends():
     no_goal = link_conditions(row, [sphere], y, np.zeros(3), config)[1]
     np.testing.assert_allclose(away, no_goal)
     np.testing.assert_allclose(away - at_goal, 225.0 * 0.003, rtol=1e-9)
+
+
+def test_the_stiff_bound_takes_over_only_where_the_soft_condition_has_not_held():
+    """``common.barrier_bound``: inside the soft condition's invariant set (``h >= 0``, ``h' >=
+    -lambda h``) the soft bound holds, on random states, and for a link row's small excursion past
+    its margin; a point inside the margin and fast towards the obstacle gets the stiff one; a zero
+    gain is the soft bound alone."""
+    from dmp_obstacle_avoidance.common.barrier_bound import condition_bound
+    c = ControllerConfig()
+    k0, k1, gain = c.barrier_k0, c.barrier_k1, c.barrier_emergency_gain
+    lam = 0.5 * k1
+    rng = np.random.default_rng(3)
+    for h, rate in zip(rng.uniform(0.0, 0.2, 2000), rng.uniform(0.0, 3.0, 2000)):
+        hdot = -lam * h + rate - 1.0 if rate > 1.0 else -lam * h * rate  # h' >= -lambda h
+        bound, stiff = condition_bound(h, hdot, 0.005, k0, k1, gain)
+        assert not stiff and bound == -k1 * hdot - k0 * h
+    assert not condition_bound(-0.0005, -0.05, 0.005, k0, k1, gain)[1]  # least h -1.6 mm: the soft one holds
+    bound, stiff = condition_bound(-0.0019, -0.3, 0.005, k0, k1, gain)  # 3 mm from a 5 mm margin at 0.3 m/s
+    assert stiff and bound == pytest.approx(2 * gain * 0.3 + gain ** 2 * 0.0019)
+    assert condition_bound(-0.0019, -0.3, 0.005, k0, k1, 0.0) == (pytest.approx(k1 * 0.3 + k0 * 0.0019), False)

@@ -456,3 +456,25 @@ def test_the_judge_gets_every_shape_and_timeline_back():
     assert back.name == "all_shapes" and back.duration == 1.5 and np.array_equal(back.goal, GOAL)
     for a, b in zip(scene.obstacles, back.obstacles):
         assert a.obstacle.same_as(b.obstacle) and a.appear == b.appear and a.vanish == b.vanish
+
+
+def test_a_sphere_appearing_beside_a_fast_flange_is_avoided_with_the_emergency_bound(loop):
+    """A sphere appears 3 mm from the flange of an arm moving at 0.3 m/s towards it (tool
+    inflation left to the links' own shapes). Braking at max_acceleration takes 6 mm, and the
+    soft barrier lets the link go 8.8 mm further: the flange touches. The stiff bound
+    (``common.barrier_bound``) with its emergency acceleration keeps it clear, and only then
+    exceeds max_acceleration."""
+    start, goal = np.array([0.5902, -0.2893, 0.6159]), np.array([0.4657, 0.2465, 0.4864])
+    sphere = Sphere([0.5403, -0.0800, 0.5720], 0.0561)
+    scene = Scene(start, goal, 2.214, [TimedObstacle(sphere, 0.7482)], name="sphere_by_the_flange")
+    runs = {gain: loop.run(scene, NO_COUPLING, config=ControllerConfig(barrier_emergency_gain=gain))
+            for gain in (ControllerConfig().barrier_emergency_gain, 0.0)}
+    on, off = runs[ControllerConfig().barrier_emergency_gain], runs[0.0]
+    appeared = int(np.searchsorted(on.t, 0.7482))
+    assert 0.0 < on.clearance[appeared] < 0.005  # the sphere appears within the links' margin
+    assert off.contact and off.closest_link == "lbr_iiwa_link_7", (off.min_clearance, off.closest_link)
+    assert not on.contact and on.min_clearance > 0.0 and on.success, (on.min_clearance, on.goal_error)
+    config = ControllerConfig()
+    peak = float(np.linalg.norm(on.setpoint_acceleration, axis=1).max())
+    assert config.max_acceleration < peak <= config.barrier_emergency_acceleration + 1e-9
+    assert float(np.linalg.norm(off.setpoint_acceleration, axis=1).max()) <= config.max_acceleration + 1e-9

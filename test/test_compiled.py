@@ -299,10 +299,10 @@ def _random_obstacles(rng, most):
     return [ob.moved(velocity=rng.normal(0, 0.1, 3)) if rng.random() < 0.3 else ob for ob in obstacles]
 
 
-def _no_links():
-    """``barrier_filter``'s link arguments for no link rows."""
+def _no_links(config):
+    """``barrier_filter``'s link arguments for no link rows, and the emergency's settings of ``config``."""
     return (np.zeros((1, 3)), np.zeros(1), 0, np.full(1, -1, np.int64), np.zeros((1, 3)), np.zeros((1, 20)),
-            np.zeros(1, np.int64))
+            np.zeros(1, np.int64), config.emergency_gain, config.emergency_acceleration, np.zeros(1, np.int64))
 
 
 @pytest.mark.parametrize("over_the_top", [1.0, 0.4, 0.0])
@@ -330,8 +330,8 @@ def test_barrier_filters_agree(over_the_top):
         flags = barrier_filter(acc, y, yd, goal, pob.obstacle_codes, pob.obstacle_rows, pob.n, config.margin, config.k0,
                                config.k1,
                                config.slide, config.over_the_top, pob.n if config.curvature else 0, ACTIVATION, 10.0,
-                               *_no_links())
-        np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-9, err_msg=f"trial {trial}")
+                               *_no_links(config))
+        np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-8, err_msg=f"trial {trial}")  # stiff bounds: larger sums
         assert flags == int(ref_flags), trial
         acted += bool(flags)
         braked += bool(flags & 256)
@@ -352,7 +352,7 @@ def test_link_rows_agree_and_brake_for_the_link():
     rng = np.random.default_rng(5)
     config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=100.0, barrier_k1=20.0,
                                              joint_limit_margin=0.05))
-    acted = braked_for_link = braked_for_joint = joint_conditions = 0
+    acted = braked_for_link = braked_for_joint = joint_conditions = stiff_rows = 0
     for trial in range(300):
         obstacles = _random_obstacles(rng, 2)
         y = rng.uniform([0.3, -0.3, 0.6], [0.7, 0.3, 0.8])
@@ -380,17 +380,21 @@ def test_link_rows_agree_and_brake_for_the_link():
         n = len(rows)
         normals, bounds, capsules = np.zeros((n, 3)), np.zeros(n), np.zeros(n, np.int64)
         points, of_row, braked = np.zeros((n, 3)), np.zeros(n, np.int64), np.full(1, -1, np.int64)
+        stiff = np.zeros(n, np.int64)
         m = compiled_links(rows, n, kinds, pob.obstacle_rows, y, yd, config.margin, config.joint_limit_margin,
-                           config.k0, config.k1, ACTIVATION, normals, bounds, capsules, points, of_row, 0)
+                           config.k0, config.k1, config.emergency_gain, ACTIVATION, normals, bounds, capsules, points,
+                           of_row, stiff, 0)
         assert m == len(links[1]), trial
         np.testing.assert_allclose(normals[:m], links[0], rtol=0, atol=1e-9)  # inside: finite differences
         np.testing.assert_allclose(bounds[:m], links[1], rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(stiff[:m].astype(bool), links[5])
+        stiff_rows += int(np.sum(links[5]))
         acc = a_nominal.copy()
         flags = barrier_filter(acc, y, yd, goal, pob.obstacle_codes, pob.obstacle_rows, 0, config.margin, config.k0,
                                config.k1, config.slide, config.over_the_top, 0, ACTIVATION, 10.0, normals, bounds, m,
                                braked, points,
-                               pob.obstacle_rows, of_row)
-        np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-9, err_msg=f"trial {trial}")
+                               pob.obstacle_rows, of_row, config.emergency_gain, config.emergency_acceleration, stiff)
+        np.testing.assert_allclose(acc, ref, rtol=0, atol=1e-8, err_msg=f"trial {trial}")  # stiff bounds: larger sums
         assert flags == int(ref_flags), trial
         assert (capsules[braked[0]] if braked[0] >= 0 else -1) == ref_braked, trial
         acted += bool(flags)
@@ -398,6 +402,7 @@ def test_link_rows_agree_and_brake_for_the_link():
         braked_for_joint += ref_braked >= 12
         joint_conditions += int(np.sum(links[2] >= 12))
     assert acted > 50 and braked_for_link > 5 and braked_for_joint > 5 and joint_conditions > 50  # every branch
+    assert stiff_rows > 20  # the emergency's stiff bound compared too
 
 
 @pytest.mark.system

@@ -10,10 +10,13 @@ from numba import njit
 
 from dmp_obstacle_avoidance.common.barrier_constants import (CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
                                                               GRADIENT_STEP, NORMAL_MIN, SWEEPS, UP)
+from dmp_obstacle_avoidance.common.barrier_bound import condition_bound
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, closest_point, signed_distance
 
 F_BARRIER, F_BARRIER_BRAKE = int(LimitFlag.BARRIER), int(LimitFlag.BARRIER_BRAKE)
+
+bound_step = njit(cache=True)(condition_bound)
 
 
 @njit(cache=True)
@@ -137,7 +140,7 @@ def _project(acc, normals, bounds, m):
 def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margin, k0, k1, slide, over_the_top,
                    curvature_rows,
                    activation, max_acc, link_normals, link_bounds, n_links, braked, link_points, link_obstacles,
-                   link_capsules_obstacle):
+                   link_capsules_obstacle, emergency_gain, emergency_acc, link_stiff):
     """Filter ``acc`` in place; returns the barrier flags. The first ``curvature_rows`` obstacles get
     the curvature term (``control.barrier.barrier_conditions``). The links' conditions
     (``compiled.links.link_conditions``) join the projection, without sliding; when no command
@@ -146,7 +149,9 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
     ``link_points[r]`` round the centre of obstacle ``link_capsules_obstacle[r]`` (a row of
     ``link_obstacles``), towards the goal as the controlled point sees it; a joint-limit row
     (obstacle -1) does not slide, and when it is the one no command within the limit meets, the
-    command backs away from the limit at the limit (along the row's normal) instead of braking."""
+    command backs away from the limit at the limit (along the row's normal) instead of braking.
+    While a row's stiff bound is in force (``common.barrier_bound``; ``link_stiff[r]`` for a link
+    row) the limit is ``emergency_acc`` if that is higher."""
     braked[0] = -1
     size = max(n_obs + n_links, 1)
     normals = np.empty((size, 3))
@@ -158,6 +163,7 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
     distances = np.empty(size)
     m = 0
     violated = False
+    stiff = False
     n = np.empty(3)
     relative = np.empty(3)
     for i in range(n_obs):
@@ -176,7 +182,9 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
             relative[j] = yd[j] - obstacle_rows[i, OB_VELOCITY + j]
             hdot += n[j] * relative[j]
             na += n[j] * acc[j]
-        b = -k1 * hdot - k0 * h
+        b, is_stiff = bound_step(h, hdot, margin, k0, k1, emergency_gain)
+        if is_stiff:
+            stiff = True
         owed[m], distances[m] = -1, d
         if i < curvature_rows:
             if na < b:
@@ -197,6 +205,8 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
         na = link_normals[r, 0] * acc[0] + link_normals[r, 1] * acc[1] + link_normals[r, 2] * acc[2]
         if na < link_bounds[r]:
             violated = True
+        if link_stiff[r]:
+            stiff = True
         i = link_capsules_obstacle[r]
         slides[m] = i >= 0
         for j in range(3):
@@ -208,6 +218,8 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
         m += 1
     if not violated:
         return 0
+    if stiff and emergency_acc > max_acc:  # a stiff bound in force: the emergency's allowance
+        max_acc = emergency_acc
     for r in range(m):
         i = owed[r]
         if i >= 0:

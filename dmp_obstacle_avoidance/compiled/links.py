@@ -36,7 +36,7 @@ from numba import njit
 
 from dmp_obstacle_avoidance.common.barrier_constants import (JOINT_ACTIVATION, LR_CAPSULE, LR_EE, LR_JOINT_LIMIT,
                                                               LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS)
-from dmp_obstacle_avoidance.compiled.barrier import distance_and_normal
+from dmp_obstacle_avoidance.compiled.barrier import bound_step, distance_and_normal
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, signed_distance
 
 #: Golden-section steps for a witness point: the signed distance of a convex obstacle is convex
@@ -227,13 +227,14 @@ def joint_limit_condition(row, y, yd, joint_margin, k0, k1, normal):
 
 
 @njit(cache=True)
-def link_conditions(link_rows, n_links, kinds, rows, y, yd, margin, joint_margin, k0, k1, activation, normals,
-                    bounds, capsules, points, obstacles, first):
+def link_conditions(link_rows, n_links, kinds, rows, y, yd, margin, joint_margin, k0, k1, emergency_gain, activation,
+                    normals, bounds, capsules, points, obstacles, stiff, first):
     """Write the links' conditions ``normals[r] . a >= bounds[r]`` from row ``first`` on, with the
     row's capsule index in ``capsules``, its obstacle's in ``obstacles`` and its point ``points[r]`` (the witness carried with the
     setpoint: where the barrier's slide starts from); returns the index after the last row written.
     A joint-limit row (``LR_JOINT_LIMIT``) gets ``joint_limit_condition``'s, with obstacle -1 (no slide)
-    and the setpoint as its point."""
+    and the setpoint as its point. ``stiff[r]``: row ``r``'s stiff bound (``common.barrier_bound``) is in
+    force (never for a joint limit)."""
     m = first
     p = np.empty(3)
     n = np.empty(3)
@@ -245,6 +246,7 @@ def link_conditions(link_rows, n_links, kinds, rows, y, yd, margin, joint_margin
                 bounds[m] = bound
                 capsules[m] = int(link_rows[r, LR_CAPSULE])
                 obstacles[m] = -1
+                stiff[m] = 0
                 for a in range(3):
                     points[m, a] = y[a]
                 m += 1
@@ -271,7 +273,9 @@ def link_conditions(link_rows, n_links, kinds, rows, y, yd, margin, joint_margin
                 normal += link_rows[r, LR_MAP + 3 * b + a] * n[b]   # (M^T n)_a
             hdot += n[a] * (velocity - rows[i, OB_VELOCITY + a])
             normals[m, a] = normal
-        bounds[m] = -k1 * hdot - k0 * h
+        bound, is_stiff = bound_step(h, hdot, margin, k0, k1, emergency_gain)
+        bounds[m] = bound
+        stiff[m] = 1 if is_stiff else 0
         capsules[m] = int(link_rows[r, LR_CAPSULE])
         obstacles[m] = i
         for a in range(3):

@@ -15,7 +15,8 @@ from dmp_obstacle_avoidance.common.barrier_constants import ACTIVATION, LR_MAP, 
 from dmp_obstacle_avoidance.compiled.packing import PackedCoupling, PackedDMP, PackedObstacles, pack_coupling
 from dmp_obstacle_avoidance.compiled.tick import (CF_BARRIER, CF_BARRIER_ACTIVATION, CF_BARRIER_CURVATURE,
                    CF_BARRIER_GOAL_MARGIN, CF_BARRIER_GOAL_RADIUS, CF_BARRIER_K0, CF_BARRIER_K1, CF_BARRIER_MARGIN,
-                   CF_BARRIER_SLIDE, CF_BARRIER_OVER_THE_TOP, CF_BARRIER_SLOWDOWN,
+                   CF_BARRIER_SLIDE, CF_BARRIER_OVER_THE_TOP, CF_BARRIER_SLOWDOWN, CF_BARRIER_EMERGENCY_GAIN,
+                   CF_BARRIER_EMERGENCY_ACCELERATION,
                    CF_BARRIER_SLOWDOWN_CORRECTION, CF_BARRIER_SLOWDOWN_RETURN, CF_MAX_JERK, CF_COUPLING_MAX,
                    CF_DT, CF_GOAL_TOLERANCE, CF_INFLUENCE_BAND,
                    CF_INFLUENCE_RADIUS, CF_MAX_ACCELERATION, CF_MAX_VELOCITY, CF_MEASURED_FEATURES,
@@ -51,6 +52,7 @@ class CompiledTick:
         self._link_normals, self._link_bounds = np.zeros((1, 3)), np.zeros(1)
         self._link_capsules, self._link_obstacles = np.zeros(1, np.int64), np.zeros(1, np.int64)
         self._link_points = np.zeros((1, 3))
+        self._link_stiff = np.zeros(1, np.int64)
         self.braked = np.full(1, -1, np.int64)
 
     @classmethod
@@ -100,6 +102,8 @@ class CompiledTick:
             cfg[CF_BARRIER_ACTIVATION] = ACTIVATION
             cfg[CF_BARRIER_SLIDE] = config.barrier_slide
             cfg[CF_BARRIER_OVER_THE_TOP] = config.barrier_over_the_top
+            cfg[CF_BARRIER_EMERGENCY_GAIN] = config.barrier_emergency_gain
+            cfg[CF_BARRIER_EMERGENCY_ACCELERATION] = config.barrier_emergency_acceleration
             cfg[CF_BARRIER_SLOWDOWN] = config.barrier_slowdown
             cfg[CF_BARRIER_SLOWDOWN_RETURN] = config.barrier_slowdown_return
             cfg[CF_BARRIER_SLOWDOWN_CORRECTION] = config.barrier_slowdown_correction
@@ -141,6 +145,7 @@ class CompiledTick:
             self._link_normals, self._link_bounds = np.zeros((n_links, 3)), np.zeros(n_links)
             self._link_capsules, self._link_obstacles = np.zeros(n_links, np.int64), np.zeros(n_links, np.int64)
             self._link_points = np.zeros((n_links, 3))
+            self._link_stiff = np.zeros(n_links, np.int64)
         packed = controller.link_rows
         flags = moving_tick(d.weights, d.centers, d.widths, d.params, st, self.setpoint, self.measured, self.cfg,
                             c.model_options, c.model_scalars, c.distance_decays, c.angle_decays, c.phi3_decays,
@@ -149,7 +154,7 @@ class CompiledTick:
                             self.out, c.phi, self.scratch, d.psi,
                             link_rows if n_links else self._no_links, n_links, packed.kinds, packed.obstacle_rows,
                             self._link_normals, self._link_bounds, self._link_capsules, self._link_points,
-                            self._link_obstacles, self.braked)
+                            self._link_obstacles, self._link_stiff, self.braked)
         controller.record_brake(int(self.braked[0]))
         state.x, state.t, state.time_scale = float(st[ST_X]), float(st[ST_T]), float(st[ST_TIME_SCALE])
         controller.last_coupling = self.out.copy()
@@ -184,4 +189,5 @@ class CompiledTick:
         rows[0, LR_MAP:LR_MAP + 9] = np.eye(3).reshape(-1)
         rows[0, LR_RADIUS] = 0.05
         return (rows, 1, packed.obstacle_codes[:, 0].copy(), packed.obstacle_rows, np.zeros((1, 3)), np.zeros(1),
-                np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64))
+                np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64),
+                np.zeros(1, np.int64))

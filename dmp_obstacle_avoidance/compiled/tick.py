@@ -13,7 +13,7 @@ tick, the reference; the two are held equal by ``test/test_compiled.py``. Arrays
   collision barrier of ``compiled.barrier`` (``control.barrier``) on the obstacles;
 * the links' rows and the joint-limit rows (``compiled.links``: ``link_rows`` (L, ``LR_WIDTH``), the
   obstacles they refer to, ``link_kinds`` / ``link_obstacles``) and their scratch
-  (``link_normals`` (L, 3), ``link_bounds`` (L), ``link_capsules`` (L) int);
+  (``link_normals`` (L, 3), ``link_bounds`` (L), ``link_capsules`` (L) int, ``link_stiff`` (L) int);
   ``braked[0]`` is set to the capsule the tick braked for (-1: none).
 
 Returns the limit flags (``limits.LimitFlag`` bits).
@@ -51,7 +51,9 @@ CF_BARRIER_SLOWDOWN, CF_BARRIER_SLOWDOWN_RETURN, CF_BARRIER_SLOWDOWN_CORRECTION 
 CF_BARRIER_GOAL_MARGIN, CF_BARRIER_GOAL_RADIUS = 30, 31
 CF_JOINT_LIMIT_MARGIN = 32  # rad the joint-limit rows keep inside each limit
 CF_BARRIER_OVER_THE_TOP = 33  # the slide's weight of the way over the top (control.barrier.escape_tangent)
-CF_WIDTH = 34
+CF_BARRIER_EMERGENCY_GAIN = 34  # the stiff bound's pole (common.barrier_bound); 0 = off
+CF_BARRIER_EMERGENCY_ACCELERATION = 35  # the limit while a stiff bound is in force
+CF_WIDTH = 36
 
 # LimitFlag's bits as plain ints: numba compiles a module global in as a constant
 F_ACCELERATION, F_VELOCITY, F_WORKSPACE, F_NONFINITE = (int(LimitFlag.ACCELERATION), int(LimitFlag.VELOCITY),
@@ -138,7 +140,7 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
                 model_options, model_scalars, distance_decays, angle_decays, phi3_decays, model_weights, network,
                 activations, obstacle_codes, obstacle_rows, surface_points, n_obs, coupling, phi, scratch, psi,
                 link_rows, n_links, link_kinds, link_obstacles, link_normals, link_bounds, link_capsules, link_points,
-                link_of_row, braked):
+                link_of_row, link_stiff, braked):
     dt = cfg[CF_DT]
     flags = 0
     if cfg[CF_MEASURED_FEATURES] != 0.0:
@@ -193,15 +195,16 @@ def moving_tick(dmp_w, dmp_c, dmp_h, dmp_p, state, setpoint, measured, cfg,
                                   goal_distance)
         m_links = link_conditions(link_rows, n_links, link_kinds, link_obstacles, setpoint[0:3], setpoint[3:6],
                                   margin, cfg[CF_JOINT_LIMIT_MARGIN], cfg[CF_BARRIER_K0], cfg[CF_BARRIER_K1],
-                                  cfg[CF_BARRIER_ACTIVATION], link_normals, link_bounds, link_capsules, link_points,
-                                  link_of_row, 0)
+                                  cfg[CF_BARRIER_EMERGENCY_GAIN], cfg[CF_BARRIER_ACTIVATION], link_normals,
+                                  link_bounds, link_capsules, link_points, link_of_row, link_stiff, 0)
         barrier_flags = barrier_filter(acc, setpoint[0:3], setpoint[3:6], state[ST_GOAL_TARGET:ST_GOAL_TARGET + 3],
                                 obstacle_codes[first:], obstacle_rows[first:], n_obs - first, cfg[CF_BARRIER_MARGIN],
                                 cfg[CF_BARRIER_K0],
                                 cfg[CF_BARRIER_K1], cfg[CF_BARRIER_SLIDE], cfg[CF_BARRIER_OVER_THE_TOP],
                                 int(cfg[CF_BARRIER_CURVATURE]),
                                 cfg[CF_BARRIER_ACTIVATION], max_acc, link_normals, link_bounds, m_links, braked,
-                                link_points, link_obstacles, link_of_row)
+                                link_points, link_obstacles, link_of_row, cfg[CF_BARRIER_EMERGENCY_GAIN],
+                                cfg[CF_BARRIER_EMERGENCY_ACCELERATION], link_stiff)
         if braked[0] >= 0:
             braked[0] = link_capsules[braked[0]]
         flags |= barrier_flags

@@ -34,7 +34,9 @@ half-space projection for one active obstacle, Hildreth's dual coordinate
 ascent (a few sweeps over the active set) for several. It must also respect
 ``|a| <= max_acceleration``: if the projection is longer, it is shortened when
 that still meets the conditions, else the command brakes at the limit along
-the normal of the most violated condition. Far from obstacles the conditions
+the normal of the most violated condition. A point the condition has not held
+(an obstacle appearing close to it, fast towards it) gets a stiffer bound
+(``common.barrier_bound``), and the limit is then ``emergency_acceleration``. Far from obstacles the conditions
 are slack and the nominal acceleration (DMP plus learnt or hand-tuned
 coupling) passes unchanged; the steering coupling supplies the tangential
 motion, so a goal straight behind an obstacle does not deadlock.
@@ -52,6 +54,7 @@ from dmp_obstacle_avoidance.common.barrier_constants import (ACTIVATION, CURVATU
                                                               GRADIENT_STEP, JOINT_ACTIVATION, LR_CAPSULE, LR_EE,
                                                               LR_JOINT_LIMIT, LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS,
                                                               LR_WIDTH, NORMAL_MIN, SWEEPS, UP)
+from dmp_obstacle_avoidance.common.barrier_bound import condition_bound
 from dmp_obstacle_avoidance.common.barrier_margin import link_margin
 from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.geometry.shapes import Obstacle
@@ -70,6 +73,8 @@ class BarrierConfig:
     goal_margin: float  # m: the links' margin near the goal (common.barrier_margin)
     goal_radius: float  # m: where the links' margin starts to fall towards goal_margin
     joint_limit_margin: float  # rad the joint-limit rows keep inside each limit
+    emergency_gain: float = 0.0  # 1/s: the stiff bound near contact (common.barrier_bound); 0 = off
+    emergency_acceleration: float = 0.0  # m/s^2 the filter may use while a stiff bound is in force
 
 
 def distance_and_normal(obstacle: Obstacle, y: np.ndarray):
@@ -116,9 +121,10 @@ def curvature_term(obstacle: Obstacle, y, u, d: float) -> float:
 
 
 def barrier_conditions(obstacles: Sequence[Obstacle], y, yd, config: BarrierConfig, centers=None,
-                       curvature_rows: Optional[int] = None):
+                       curvature_rows: Optional[int] = None, stiff=None):
     """``(normals (m, 3), bounds (m,))`` of the conditions ``n . a >= b``; the
-    obstacles' centres are appended to ``centers`` when it is a list. The
+    obstacles' centres are appended to ``centers`` when it is a list, and whether each
+    row's stiff bound is in force (``common.barrier_bound``) to ``stiff``. The
     curvature term (``config.curvature``) is kept for the first
     ``curvature_rows`` obstacles (all when ``None``): those whose point moves
     with ``yd``."""
@@ -134,7 +140,9 @@ def barrier_conditions(obstacles: Sequence[Obstacle], y, yd, config: BarrierConf
         relative = yd - ob.velocity
         hdot = float(n @ relative)
         normals.append(n)
-        bound = -config.k1 * hdot - config.k0 * h
+        bound, is_stiff = condition_bound(h, hdot, config.margin, config.k0, config.k1, config.emergency_gain)
+        if stiff is not None:
+            stiff.append(is_stiff)
         if config.curvature and (curvature_rows is None or index < curvature_rows):
             bound -= curvature_term(ob, y, relative, d)
         bounds.append(bound)
@@ -207,14 +215,15 @@ def escape_tangent(n, y, center, goal, over_the_top: float) -> np.ndarray:
 
 
 def link_conditions(link_rows, obstacles: Sequence[Obstacle], y, yd, config: BarrierConfig, goal=None):
-    """``(normals (m, 3), bounds (m,), capsules (m,), points (m, 3), centers (m, 3))``: the links'
+    """``(normals (m, 3), bounds (m,), capsules (m,), points (m, 3), centers (m, 3), stiff (m,))``: the links'
     conditions ``(M^T n) . a >= b`` (``compiled.links``) for the rows ``link_rows`` (``LR_*``) on
     ``obstacles`` (their ``LR_OBSTACLE`` indices), with each row's witness point carried with the
     setpoint ``y`` (``points``) and its obstacle's centre (where the row's slide goes round). The
     margin is ``common.barrier_margin.link_margin``'s for the setpoint's distance to ``goal``.
     A joint-limit row (``LR_JOINT_LIMIT``: ``compiled.links.joint_limit_condition``) has the
-    setpoint as its point and no centre (NaN: it does not slide)."""
-    normals, bounds, capsules, points, centers = [], [], [], [], []
+    setpoint as its point and no centre (NaN: it does not slide). ``stiff``: the row's stiff bound
+    (``common.barrier_bound``) is in force (never for a joint limit)."""
+    normals, bounds, capsules, points, centers, stiff = [], [], [], [], [], []
     goal_distance = -1.0 if goal is None else float(np.linalg.norm(np.asarray(y, float) - np.asarray(goal, float)))
     margin = link_margin(config.margin, config.goal_margin, config.goal_radius, goal_distance)
     for row in np.asarray(link_rows, float).reshape(-1, LR_WIDTH):
@@ -225,6 +234,7 @@ def link_conditions(link_rows, obstacles: Sequence[Obstacle], y, yd, config: Bar
                 continue
             normals.append(rate.copy())
             bounds.append(-config.k1 * float(rate @ yd) - config.k0 * h)
+            stiff.append(False)
             capsules.append(int(row[LR_CAPSULE]))
             points.append(np.array(y, float))
             centers.append(np.full(3, np.nan))
@@ -240,12 +250,15 @@ def link_conditions(link_rows, obstacles: Sequence[Obstacle], y, yd, config: Bar
         if h > ACTIVATION:
             continue
         normals.append(M.T @ n)
-        bounds.append(-config.k1 * float(n @ (M @ yd - ob.velocity)) - config.k0 * h)
+        bound, is_stiff = condition_bound(h, float(n @ (M @ yd - ob.velocity)), margin, config.k0, config.k1,
+                                          config.emergency_gain)
+        bounds.append(bound)
+        stiff.append(is_stiff)
         capsules.append(int(row[LR_CAPSULE]))
         points.append(p)
         centers.append(ob.center)
     return (np.array(normals).reshape(-1, 3), np.array(bounds), np.array(capsules, int),
-            np.array(points).reshape(-1, 3), np.array(centers).reshape(-1, 3))
+            np.array(points).reshape(-1, 3), np.array(centers).reshape(-1, 3), np.array(stiff, bool))
 
 
 def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config: BarrierConfig,
@@ -263,19 +276,23 @@ def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config:
     command within the limit cannot meet them, it brakes the setpoint to a stop (against its
     velocity) and ``braked`` is the capsule index of that link (else -1); for a joint-limit row
     it backs away from the limit at the limit instead (along the row's normal: stopping where a
-    joint is already past its margin would hold it there)."""
+    joint is already past its margin would hold it there). While some row's stiff bound is in
+    force (``common.barrier_bound``: a point close to contact and fast towards it) the limit is
+    ``config.emergency_acceleration`` if that is higher."""
     a_nominal = np.asarray(a_nominal, float)
-    link_normals, link_bounds, link_capsules, link_points, link_centers = links if links is not None else \
-        (np.zeros((0, 3)), np.zeros(0), (), np.zeros((0, 3)), np.zeros((0, 3)))
+    link_normals, link_bounds, link_capsules, link_points, link_centers, link_stiff = links if links is not None \
+        else (np.zeros((0, 3)), np.zeros(0), (), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool))
     if not config.enabled or (not obstacles and not len(link_bounds)):
         return a_nominal, LimitFlag.NONE, -1
     y, yd = np.asarray(y, float), np.asarray(yd, float)
-    centers = []
-    normals, bounds = barrier_conditions(obstacles, y, yd, config, centers, curvature_rows)
+    centers, stiff = [], []
+    normals, bounds = barrier_conditions(obstacles, y, yd, config, centers, curvature_rows, stiff)
     m_obstacles = len(bounds)
     normals, bounds = np.vstack([normals, link_normals]), np.concatenate([bounds, link_bounds])
     if len(bounds) == 0 or np.all(normals @ a_nominal >= bounds):
         return a_nominal, LimitFlag.NONE, -1
+    if any(stiff) or np.any(link_stiff):  # a stiff bound in force: the emergency's allowance
+        max_acceleration = max(max_acceleration, config.emergency_acceleration)
     start = a_nominal
     if config.slide > 0.0 and goal is not None:
         start = a_nominal.copy()

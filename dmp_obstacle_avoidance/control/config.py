@@ -61,6 +61,12 @@ CONTROLLER = parameter_table(
     P("barrier_k0", 225.0, "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (lambda^2)", "1/s^2", (0.0, 1e5),
       live=True, group="controller"),
     P("barrier_k1", 30.0, "barrier gain k1 (2 lambda)", "1/s", (0.0, 1e3), live=True, group="controller"),
+    P("barrier_emergency_gain", 50.0, "the barrier's stiff bound near contact: each condition also keeps the "
+      "distance to contact with a double pole at -this, and the larger bound holds (common/barrier_bound.py: "
+      "an obstacle appearing close to a fast link); 0 = off", "1/s", (0.0, 1e3), live=True, group="controller"),
+    P("barrier_emergency_acceleration", 40.0, "the acceleration the barrier may use while a stiff bound is in "
+      "force (above max_acceleration; at or below it: max_acceleration)", "m/s^2", (0.0, 500.0), live=True,
+      group="controller"),
     P("barrier_slide", 1.0, "share of the push the barrier blocks that becomes sliding along the obstacle "
       "(towards the goal; no deadlock behind an obstacle); 0 = the plain projection", "", (0.0, 10.0), live=True, group="controller"),
     P("barrier_over_the_top", 0.0, "the way round an obstacle the slide takes: 0 = towards the obstacle's "

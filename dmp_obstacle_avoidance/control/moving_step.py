@@ -139,7 +139,9 @@ def barrier_config(c) -> BarrierConfig:
     return BarrierConfig(enabled=c.barrier, margin=c.barrier_margin, k0=c.barrier_k0, k1=c.barrier_k1,
                          slide=c.barrier_slide, over_the_top=c.barrier_over_the_top, curvature=c.barrier_curvature,
                          goal_margin=c.barrier_goal_margin,
-                         goal_radius=c.barrier_goal_radius, joint_limit_margin=c.joint_limit_margin)
+                         goal_radius=c.barrier_goal_radius, joint_limit_margin=c.joint_limit_margin,
+                         emergency_gain=c.barrier_emergency_gain,
+                         emergency_acceleration=c.barrier_emergency_acceleration)
 
 
 def compiled_step(controller, dt: float) -> int:
