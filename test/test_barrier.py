@@ -331,3 +331,4 @@ def test_the_stiff_bound_takes_over_only_where_the_soft_condition_has_not_held()
     bound, stiff = condition_bound(-0.0019, -0.3, 0.005, k0, k1, gain)  # 3 mm from a 5 mm margin at 0.3 m/s
     assert stiff and bound == pytest.approx(2 * gain * 0.3 + gain ** 2 * 0.0019)
     assert condition_bound(-0.0019, -0.3, 0.005, k0, k1, 0.0) == (pytest.approx(k1 * 0.3 + k0 * 0.0019), False)
+    assert not condition_bound(-0.006, -0.3, 0.005, k0, k1, gain)[1]  # touching already: the soft one
