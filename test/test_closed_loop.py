@@ -478,3 +478,4 @@ def test_a_sphere_appearing_beside_a_fast_flange_is_avoided_with_the_emergency_b
     peak = float(np.linalg.norm(on.setpoint_acceleration, axis=1).max())
     assert config.max_acceleration < peak <= config.barrier_emergency_acceleration + 1e-9
     assert float(np.linalg.norm(off.setpoint_acceleration, axis=1).max()) <= config.max_acceleration + 1e-9
+    assert on.limit_counts.get("barrier_emergency", 0) > 0 and "barrier_emergency" not in off.limit_counts

@@ -19,6 +19,8 @@ class LimitFlag(enum.IntFlag):
     BARRIER = 128             # the collision barrier changed the acceleration
     BARRIER_BRAKE = 256       # ... and could not meet its condition within max_acceleration: braking
     JERK = 512                # the acceleration's change clipped to max_jerk * dt
+    BARRIER_EMERGENCY = 1024  # a barrier condition's stiff bound in force (common.barrier_bound): up to
+                              # barrier_emergency_acceleration
 
     def __contains__(self, other):
         """``"velocity" in flags`` as well as ``LimitFlag.VELOCITY in flags``."""

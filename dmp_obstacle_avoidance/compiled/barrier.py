@@ -15,6 +15,7 @@ from dmp_obstacle_avoidance.common.limits import LimitFlag
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, closest_point, signed_distance
 
 F_BARRIER, F_BARRIER_BRAKE = int(LimitFlag.BARRIER), int(LimitFlag.BARRIER_BRAKE)
+F_BARRIER_EMERGENCY = int(LimitFlag.BARRIER_EMERGENCY)
 
 bound_step = njit(cache=True)(condition_bound)
 
@@ -218,8 +219,11 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
         m += 1
     if not violated:
         return 0
-    if stiff and emergency_acc > max_acc:  # a stiff bound in force: the emergency's allowance
-        max_acc = emergency_acc
+    acted = F_BARRIER
+    if stiff:  # a stiff bound in force: the emergency's allowance
+        acted |= F_BARRIER_EMERGENCY
+        if emergency_acc > max_acc:
+            max_acc = emergency_acc
     for r in range(m):
         i = owed[r]
         if i >= 0:
@@ -254,7 +258,7 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
         _project(acc, normals, bounds, m)
     norm = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
     if norm <= max_acc:
-        return F_BARRIER
+        return acted
     scale = max_acc / norm
     worst, worst_gap, feasible = 0, -math.inf, True
     for i in range(m):
@@ -266,18 +270,18 @@ def barrier_filter(acc, y, yd, goal, obstacle_codes, obstacle_rows, n_obs, margi
     if feasible:
         for j in range(3):
             acc[j] *= scale
-        return F_BARRIER
+        return acted
     if worst >= m_obstacles:  # a link: stop the end effector, which stops the link
         braked[0] = worst - m_obstacles
         size = math.sqrt(normals[worst, 0] ** 2 + normals[worst, 1] ** 2 + normals[worst, 2] ** 2)
         if not slides[worst] and size * size >= NORMAL_MIN:  # a joint limit: back along its rate map
             for j in range(3):
                 acc[j] = max_acc * normals[worst, j] / size
-            return F_BARRIER | F_BARRIER_BRAKE
+            return acted | F_BARRIER_BRAKE
         speed = math.sqrt(yd[0] * yd[0] + yd[1] * yd[1] + yd[2] * yd[2])
         for j in range(3):
             acc[j] = -max_acc * yd[j] / speed if speed > 1e-12 else 0.0
-        return F_BARRIER | F_BARRIER_BRAKE
+        return acted | F_BARRIER_BRAKE
     for j in range(3):
         acc[j] = max_acc * normals[worst, j]
-    return F_BARRIER | F_BARRIER_BRAKE
+    return acted | F_BARRIER_BRAKE

@@ -291,7 +291,9 @@ def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config:
     normals, bounds = np.vstack([normals, link_normals]), np.concatenate([bounds, link_bounds])
     if len(bounds) == 0 or np.all(normals @ a_nominal >= bounds):
         return a_nominal, LimitFlag.NONE, -1
+    acted = LimitFlag.BARRIER
     if any(stiff) or np.any(link_stiff):  # a stiff bound in force: the emergency's allowance
+        acted |= LimitFlag.BARRIER_EMERGENCY
         max_acceleration = max(max_acceleration, config.emergency_acceleration)
     start = a_nominal
     if config.slide > 0.0 and goal is not None:
@@ -316,18 +318,18 @@ def filter_acceleration(a_nominal, y, yd, obstacles: Sequence[Obstacle], config:
         a = project_onto_conditions(a_nominal, normals, bounds)  # no room to slide: the plain projection
     norm = float(np.sqrt(a @ a))
     if norm <= max_acceleration:
-        return a, LimitFlag.BARRIER, -1
+        return a, acted, -1
     shortened = a * (max_acceleration / norm)
     if np.all(normals @ shortened >= bounds - 1e-9):
-        return shortened, LimitFlag.BARRIER, -1
+        return shortened, acted, -1
     worst = int(np.argmax(bounds - normals @ shortened))
     if worst >= m_obstacles:  # a link: stop the end effector, which stops the link
         r = worst - m_obstacles
         size = float(np.sqrt(normals[worst] @ normals[worst]))
         if np.isnan(link_centers[r, 0]) and size * size >= NORMAL_MIN:  # a joint limit: back along its rate map
-            return (max_acceleration / size) * normals[worst], LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, \
+            return (max_acceleration / size) * normals[worst], acted | LimitFlag.BARRIER_BRAKE, \
                 int(link_capsules[r])
         speed = float(np.sqrt(yd @ yd))
         stop = -max_acceleration * yd / speed if speed > 1e-12 else np.zeros(3)
-        return stop, LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, int(link_capsules[r])
-    return max_acceleration * normals[worst], LimitFlag.BARRIER | LimitFlag.BARRIER_BRAKE, -1
+        return stop, acted | LimitFlag.BARRIER_BRAKE, int(link_capsules[r])
+    return max_acceleration * normals[worst], acted | LimitFlag.BARRIER_BRAKE, -1
