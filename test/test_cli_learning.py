@@ -96,14 +96,16 @@ def test_errors_are_reported_without_traceback(tmp_path):
 
 
 def test_learn_refuses_a_model_whose_held_out_trials_collide_through_the_controller(tmp_path, capsys):
-    """The check runs the controller as configured: with an acceleration limit of 0.1 m/s^2
-    the barrier cannot brake in time, a held-out trial collides, and nothing is written."""
+    """The check runs the controller as configured: with an acceleration limit of 0.1 m/s^2 (the
+    emergency's too) the barrier cannot brake in time, a held-out trial collides, and nothing is
+    written."""
     from dmp_obstacle_avoidance.tools.cli import main as cli_main
     demos, model = tmp_path / "demos", tmp_path / "model.npz"
     assert dmp_oa("generate-demos", "--out", demos, "--subjects", 1, "--shapes", "sphere", "--seed", 4,
                   "--scenes", 20).returncode == 0
     slow = tmp_path / "slow.yaml"
-    slow.write_text("dmp_controller:\n  ros__parameters:\n    max_acceleration: 0.1\n")
+    slow.write_text("dmp_controller:\n  ros__parameters:\n    max_acceleration: 0.1\n"
+                    "    barrier_emergency_acceleration: 0.1\n")
     r = dmp_oa("learn", demos, "--out", model, "--params", slow, "--corrective", 0, "--structure", "per_axis")
     assert r.returncode == 1 and "held-out trials collide" in r.stderr and "collides: s01_" in r.stderr
     assert not model.exists() and not list(tmp_path.glob("*.npz"))
