@@ -49,7 +49,8 @@ def test_the_barrier_keeps_the_point_out_of_random_scenes_against_a_coupling_tha
     contacts, acted = [], 0
     for s in sample_scenes:
         run = rollout_scene(s.scene, INTO, config=config, settle=0.5)
-        assert np.all(np.isfinite(run.y)) and np.linalg.norm(run.ydd, axis=1).max() <= max(config.max_acceleration, config.barrier_emergency_acceleration) + 1e-9
+        limit = max(config.max_acceleration, config.barrier_emergency_acceleration)  # the emergency's at most
+        assert np.all(np.isfinite(run.y)) and np.linalg.norm(run.ydd, axis=1).max() <= limit + 1e-9
         clearance = float(clearance_along(s.scene.obstacles[0], run.t, run.y).min())
         acted += bool(run.limit_counts.get("barrier"))
         if clearance <= 0.0:

@@ -308,15 +308,16 @@ def _no_links(config):
 @pytest.mark.parametrize("over_the_top", [1.0, 0.4, 0.0])
 def test_barrier_filters_agree(over_the_top):
     """control.barrier (numpy) and compiled.barrier on random states near every shape, with one to
-    four obstacles, moving or not, the slide over the top, round the nearest rim or a blend: the
-    same filtered acceleration and flags."""
+    four obstacles, moving or not, the slide over the top, round the nearest rim or a blend, the
+    stiff bound in force or not: the same filtered acceleration and flags."""
+    from dmp_obstacle_avoidance.common.limits import LimitFlag
     from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
     from dmp_obstacle_avoidance.control.barrier import ACTIVATION, filter_acceleration
     from dmp_obstacle_avoidance.control.moving_step import barrier_config
     rng = np.random.default_rng(21)
     config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=100.0, barrier_k1=20.0,
                                              barrier_over_the_top=over_the_top))
-    acted = braked = 0
+    acted = braked = emergency = 0
     for trial in range(400):
         obstacles = [ob.rounded(0.03) if rng.random() < 0.3 else ob for ob in _random_obstacles(rng, 4)]
         target = obstacles[0]
@@ -335,7 +336,8 @@ def test_barrier_filters_agree(over_the_top):
         assert flags == int(ref_flags), trial
         acted += bool(flags)
         braked += bool(flags & 256)
-    assert acted > 100 and braked > 5  # both branches compared
+        emergency += bool(flags & int(LimitFlag.BARRIER_EMERGENCY))
+    assert acted > 100 and braked > 5 and emergency > 5  # both branches and the stiff bound compared
 
 
 def test_link_rows_agree_and_brake_for_the_link():
