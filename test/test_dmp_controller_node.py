@@ -408,10 +408,13 @@ def test_joint_states_measure_the_arm_and_malformed_ones_are_refused(client, tmp
                       tmp_path / "c.log") as proc:
         assert client.wait(lambda: len(client.setpoints) > 20 and pub.get_subscription_count() > 0)
         assert client.wait(lambda: client.statuses and client.status_value("arm") == "measured", 10.0)
-        for bad in ((names[:-1], list(DEFAULT_Q)[:-1]), (["x"] * 7, list(DEFAULT_Q)),
-                    (names, [float("nan")] * 7), "old"):
+        log_file = tmp_path / "c.log"
+        for bad, said in (((names[:-1], list(DEFAULT_Q)[:-1]), "missing"), ((["x"] * 7, list(DEFAULT_Q)), "named twice"),
+                          ((names, [float("nan")] * 7), "not finite"), ("old", "out of order")):
             feed["bad"] = bad
-            client.spin(1.1)  # the node logs a refusal at most once a second
+            # the node logs a refusal at most once a second: each kind until its message is logged (a
+            # fixed second and a bit missed one when two busy loops delayed the messages)
+            assert client.wait(lambda: said in log_file.read_text(), 10.0), said
         feed["bad"] = None
         client.spin(0.3)
         assert client.status_value("arm") == "measured"
