@@ -13,7 +13,7 @@ Every run is ``control.rollout.rollout_scene`` -- ``ReactiveController.tick`` at
 inflation, coupling safety, barrier) -- so the figures are the node's.
 Configurations: the shipped default controller (learnt model, barrier on,
 the links' rows of the arm the IK puts along the path); the same with the controlled point only; the learnt model alone and the hand-tuned eq. 5.1b
-alone (barrier off); the barrier alone (no coupling); the Pastor steering term
+alone (barrier off; clamped at ``ALONE_COUPLING_MAX``, not the shipped ``coupling_max``); the barrier alone (no coupling); the Pastor steering term
 at gamma 1,000 and 10,000 (barrier off).
 
 Per configuration and per shape: success (no contact of the controlled point
@@ -147,15 +147,21 @@ class Pastor:
         return c
 
 
+#: the terms alone (barrier off) are judged with the clamp at 100 m/s^2, as the thesis' terms act, not the
+#: shipped ``coupling_max``, which is chosen for a term beside the barrier (docs/avoidance.md)
+ALONE_COUPLING_MAX = 100.0
+
+
 def configurations():
     choice = build_coupling()
-    _, learnt = load_model_file(default_model_path(), choice.coupling.safety)
+    alone = CouplingParameters(coupling_max=ALONE_COUPLING_MAX)
+    _, learnt = load_model_file(default_model_path(), alone.safety())
     off = ControllerConfig(barrier=False)
     return choice.dmp, {
         "shipped default controller": (choice.coupling, ControllerConfig()),
         "shipped, controlled point only": (choice.coupling, ControllerConfig(**POINT_ONLY)),
         "learnt alone": (learnt, off),
-        "hand-tuned alone": (CouplingParameters().hand_tuned(), off),
+        "hand-tuned alone": (alone.hand_tuned(), off),
         "barrier alone": (CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)), ControllerConfig()),
         "Pastor gamma 1000": (Pastor(1000.0), ControllerConfig(barrier=False, backend="numpy")),
         "Pastor gamma 10000": (Pastor(10000.0), ControllerConfig(barrier=False, backend="numpy")),

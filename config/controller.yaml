@@ -15,7 +15,7 @@ dmp_controller:
     gamma: [4000.0, 4000.0, 40.0]           # [0, 1e+06], restart-only
     k: 2.0                                  # 1/m, [0, 100], restart-only
     beta: 6.366197723675814                 # 1/rad, [0, 100], restart-only
-    coupling_max: 100.0                     # m/s^2, [0, 1e+06], live
+    coupling_max: 4.0                       # m/s^2, [0, 1e+06], live
     project_orthogonal: true                # live
     feature_source: dmp                     # dmp | measured, live
     phase_stop_gain: 0.0                    # 1/m^2, [0, 1e+06], live

@@ -38,7 +38,10 @@ CONTROLLER = parameter_table(
     P("gamma", [4000.0, 4000.0, 40.0], "hand-tuned gamma_1..3 (eq. 5.1b)", "", (0.0, 1e6), length=3, group="coupling"),
     P("k", 2.0, "hand-tuned distance decay k", "1/m", (0.0, 100.0), group="coupling"),
     P("beta", 20.0 / math.pi, "hand-tuned angular decay beta", "1/rad", (0.0, 100.0), group="coupling"),
-    P("coupling_max", 100.0, "clamp on |C_t|; 0 = none", "m/s^2", (0.0, 1e6), live=True, group="coupling"),
+    P("coupling_max", 4.0, "clamp on |C_t| (it acts as C_t / tau^2 on the acceleration); 0 = none. 4: the coupling "
+      "steers early and gently and the barrier keeps the clearance (docs/avoidance.md: shorter paths through the physics "
+      "and offline, the same successes); the thesis' unclamped term, with the barrier, detours further",
+      "m/s^2", (0.0, 1e6), live=True, group="coupling"),
     P("project_orthogonal", True, "project C_t orthogonal to ydot (ch. 6 convergence)", live=True, group="coupling"),
     P("feature_source", "dmp", "state the features see: dmp | measured", choices=("dmp", "measured"), live=True, group="controller"),
     P("phase_stop_gain", 0.0, "phase stopping alpha (eq. 3.2); 0 = off", "1/m^2", (0.0, 1e6), live=True, group="controller"),
