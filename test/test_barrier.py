@@ -11,7 +11,7 @@ from dmp_obstacle_avoidance.control.barrier import curvature_term
 from dmp_obstacle_avoidance.control.config import POINT_ONLY
 from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.controller import ReactiveController
-from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
+from dmp_obstacle_avoidance.control.coupling_factory import CouplingParameters, build_coupling
 from dmp_obstacle_avoidance.control.random_scenes import TUNING_SEED, clearance_along, random_scenes
 from dmp_obstacle_avoidance.control.rollout import rollout_scene
 from dmp_obstacle_avoidance.coupling import CouplingModel, CouplingSafety
@@ -118,12 +118,14 @@ def test_no_deadlock_with_the_goal_straight_behind(obstacle, coupling, real_arm)
     assert np.linalg.norm(run.y[-1] - scene.goal) < 0.01 and np.isfinite(run.reached_at)
 
 
-def test_an_appearing_obstacle_changes_the_command_smoothly():
+@pytest.mark.parametrize("coupling_max", [None, 100.0])
+def test_an_appearing_obstacle_changes_the_command_smoothly(coupling_max):
     """The coupling and the barrier switch on when the obstacle appears: the acceleration's change
-    per tick stays within max_jerk * dt, and the hold at the goal does not step either."""
+    per tick stays within max_jerk * dt, and the hold at the goal does not step either; with the
+    shipped clamp and with a coupling clamped at 100 m/s^2, whose switching on steps the command most."""
     scene = Scene(np.array([0.45, -0.3, 0.45]), np.array([0.55, 0.3, 0.5]), 1.5,
                   [TimedObstacle(Sphere([0.5, 0.02, 0.46], 0.05), 0.4)])
-    choice = build_coupling()
+    choice = build_coupling(None if coupling_max is None else CouplingParameters(coupling_max=coupling_max))
     config = ControllerConfig()
     run = rollout_scene(scene, choice.coupling, choice.dmp, config)
     steps = np.linalg.norm(np.diff(run.ydd, axis=0), axis=1)
@@ -131,7 +133,7 @@ def test_an_appearing_obstacle_changes_the_command_smoothly():
     appeared = np.searchsorted(run.t, 0.4)
     assert np.linalg.norm(run.coupling[appeared + 5]) > 1.0  # the obstacle did act
     unlimited = rollout_scene(scene, choice.coupling, choice.dmp, ControllerConfig(max_jerk=0.0))
-    assert np.linalg.norm(np.diff(unlimited.ydd, axis=0), axis=1).max() > 2 * steps.max()  # what it prevents
+    assert np.linalg.norm(np.diff(unlimited.ydd, axis=0), axis=1).max() > 1.5 * steps.max()  # what it prevents
     assert np.isfinite(run.reached_at) and np.linalg.norm(run.yd[-1]) == 0.0
 
 

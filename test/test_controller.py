@@ -374,6 +374,24 @@ def test_without_joint_states_it_runs_with_the_tool_alone_unless_they_are_requir
     assert off.update_joint_state(["anything"], [np.nan], 0.0) is None  # no arm: ignored
 
 
+def test_with_the_tool_alone_the_point_keeps_the_tools_radius():
+    """Before the first joint states the links have no rows, so the point's own rows keep the tool's
+    radius (``obstacle_inflation``), as with ``arm_rows`` off; once the arm is measured the links' rows
+    keep the flange and the wrist, and the point's keep ``point_clearance``."""
+    config = ControllerConfig()
+    sphere = Sphere([0.5, 0.0, 0.5], 0.08)
+    c = fresh()
+    c.upsert_obstacle(("scene", 0), sphere, 0.0)
+    c.set_goal(GOAL)
+    ys = np.array([sp.position for sp in run(c, 6.0)])
+    assert c.arm_status.startswith("tool alone")
+    assert c.obstacle_set.point_clearance() == config.obstacle_inflation
+    assert min_signed_distance([sphere], ys).min() > config.obstacle_inflation
+    assert np.linalg.norm(ys[-1] - GOAL) < 0.003
+    measured, _, _ = _arm_controller()
+    assert measured.arm_status == "measured" and measured.obstacle_set.point_clearance() == config.point_clearance
+
+
 def test_late_ticks_do_not_change_the_movement():
     """A timer that fires late (every fourth tick 6 ms after the last) integrates each gap in one
     step: past a sphere the path stays within 1 mm of a punctual 1 kHz timer's (0.6 mm here). The

@@ -32,7 +32,8 @@ def test_default_is_the_shipped_model_for_every_shape():
     # the default set has all four shapes: none goes to the hand-tuned fallback
     assert set(choice.coupling.models) == {"sphere", "ellipsoid", "cylinder", "box"}
     assert choice.coupling.fallback.metadata["method"] == "hand_tuned"
-    assert choice.coupling.safety.max_norm == 100.0 and choice.coupling.safety.project_orthogonal
+    assert choice.coupling.safety.max_norm == CouplingParameters().coupling_max and choice.coupling.safety.project_orthogonal
+    assert build_coupling(CouplingParameters(coupling_max=100.0)).coupling.safety.max_norm == 100.0  # the parameter's clamp
     y, yd, goal = np.array([0.5, -0.2, 0.45]), np.array([0.0, 0.4, 0.0]), np.array([0.5, 0.3, 0.45])
     cylinder, sphere = Cylinder([0.5, -0.1, 0.4], 0.04, 0.2), Sphere([0.5, -0.1, 0.46], 0.05)
     hand = CouplingParameters().hand_tuned()

@@ -244,9 +244,12 @@ class ObstacleSet:
     def point_clearance(self) -> float:
         """The growth of the controlled point's own barrier rows: ``point_clearance`` while the
         measured arm's links have rows (they keep the flange and the wrist), else
-        ``obstacle_inflation`` (the tool's radius covers the flange)."""
+        ``obstacle_inflation`` (the tool's radius covers the flange). Before the first joint
+        states the links have no rows (the tool alone), so the tool's radius is kept then too."""
         c = self.config
-        return c.point_clearance if c.arm_rows and self.measured_arm is not None else c.obstacle_inflation
+        arm = self.measured_arm
+        measured = c.arm_rows and arm is not None and arm.q is not None
+        return c.point_clearance if measured else c.obstacle_inflation
 
     def objects(self):
         """Every row of ``layout()`` as an obstacle object, in row order (the numpy
