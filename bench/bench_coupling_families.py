@@ -9,8 +9,10 @@ every 4th training trial, through ``ReactiveController.tick`` (``learning.held_o
 
 * the learnt term alone (barrier off): trials touched that the demonstration kept clear,
   the share whose minimum clearance is at least half the demonstrated one, NMSE;
-* through the shipped controller (barrier and arm points on): NMSE of the executed path, and
-  with the barrier for the tool alone (``arm_rows`` off: what the links' rows change);
+* through the shipped controller (barrier and arm points on, the term clamped at the shipped
+  ``coupling_max``, as the node loads a model file): NMSE of the executed path, the same with the
+  clamp at 100 m/s^2 (``shipped_clamp_100``), and with the barrier for the tool alone (``arm_rows``
+  off: what the links' rows change);
 * beside them, the hand-tuned eq. 5.1b term and the barrier with no coupling;
 * every executed path's overhead (its length over the obstacle-free path's, the model's DMP from
   the trial's start to its goal in its duration), beside the demonstration's own: what a term that
@@ -22,6 +24,7 @@ every 4th training trial, through ``ReactiveController.tick`` (``learning.held_o
     .venv/bin/python bench/bench_coupling_families.py [--demos workspace|fig7_3]
 """
 import argparse
+import copy
 import tempfile
 import time
 from dataclasses import replace
@@ -86,6 +89,14 @@ def overheads(runs, dmp) -> np.ndarray:
 
 def demonstrated_overheads(trials, dmp) -> np.ndarray:
     return np.array([path_length(derivatives(t.t, t.y)[0]) / obstacle_free_length(t, dmp) - 1.0 for t in trials])
+
+
+def with_clamp(model, parameters: CouplingParameters):
+    """``model`` with the coupling filter of ``parameters`` (clamp, projection), as the controller
+    loads a model file (``load_model_file(path, parameters.safety())``)."""
+    clamped = copy.copy(model)
+    clamped.safety = parameters.safety()
+    return clamped
 
 
 def figures(trials, coupling, dmp, config):
@@ -181,13 +192,19 @@ def main():
     hand = CouplingParameters().hand_tuned()
     sets = {"held_out": held.with_obstacles(), "training_every_4th": train.with_obstacles()[::4]}
     for name, (model, seconds) in models.items():
+        # alone: the clamp the model was learnt with; through the controller: the controller's coupling_max
+        # (as the node loads a model file), and beside it the clamp at 100 m/s^2
+        clamped, at_100 = with_clamp(model, CouplingParameters()), with_clamp(model, CouplingParameters(coupling_max=100.0))
         for split, trials in sets.items():
             emit("coupling_family", demos=args.demos, model=name, trials_from=split, learn_seconds=round(seconds, 1),
-                 alone=figures(trials, model, dmp, alone), shipped=figures(trials, model, dmp, shipped),
-                 shipped_tool_alone=figures(trials, model, dmp, tool_alone))
-    arm_clearances(args.demos, sets["held_out"], models["neural"][0], dmp, shipped)
+                 learnt_clamp=model.safety.max_norm, shipped_clamp=clamped.safety.max_norm,
+                 alone=figures(trials, model, dmp, alone), shipped=figures(trials, clamped, dmp, shipped),
+                 shipped_clamp_100=figures(trials, at_100, dmp, shipped),
+                 shipped_tool_alone=figures(trials, clamped, dmp, tool_alone))
+    arm_clearances(args.demos, sets["held_out"], with_clamp(models["neural"][0], CouplingParameters()), dmp, shipped)
+    hand_alone = CouplingParameters(coupling_max=100.0).hand_tuned()
     emit("coupling_family", demos=args.demos, model="hand_tuned", trials_from="held_out",
-         alone=figures(sets["held_out"], hand, dmp, alone), shipped=figures(sets["held_out"], hand, dmp, shipped))
+         alone=figures(sets["held_out"], hand_alone, dmp, alone), shipped=figures(sets["held_out"], hand, dmp, shipped))
     barrier_runs = unroll_trials(sets["held_out"], BARRIER_ONLY, dmp, shipped)
     emit("coupling_family", demos=args.demos, model="barrier_only", trials_from="held_out", alone=None,
          shipped=run_figures(barrier_runs, dmp),
