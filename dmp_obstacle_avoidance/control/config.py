@@ -107,8 +107,8 @@ CONTROLLER = parameter_table(
       "(the iiwa flange reaches ~4 cm beyond the controlled point)", "m", (0.0, 0.5), live=True, group="controller"),
     P("point_clearance", 0.01, "the clearance the barrier keeps round the controlled point itself: what the "
       "tool adds beyond the arm's last link (the links' rows keep the arm itself clear; the coupling's "
-      "features still see obstacles grown by obstacle_inflation); with arm_rows off the barrier keeps "
-      "obstacle_inflation", "m", (0.0, 0.5), live=True, group="controller"),
+      "features still see obstacles grown by obstacle_inflation); with arm_rows off, or before the first "
+      "joint_states, the barrier keeps obstacle_inflation", "m", (0.0, 0.5), live=True, group="controller"),
     P("arm_rows", True, "a barrier row for every link of the measured arm (joint_states, the URDF's collision "
       "geometry as capsules) besides the controlled point; false = the tool alone", live=True, group="controller"),
     P("joint_limit_rows", True, "with arm_rows, a barrier row for every joint of the measured arm near one of "
