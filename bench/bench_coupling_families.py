@@ -91,6 +91,10 @@ def demonstrated_overheads(trials, dmp) -> np.ndarray:
     return np.array([path_length(derivatives(t.t, t.y)[0]) / obstacle_free_length(t, dmp) - 1.0 for t in trials])
 
 
+#: the coupling filter of the rows beside the shipped clamp, and of the hand-tuned term alone
+CLAMP_100 = CouplingParameters(coupling_max=100.0)
+
+
 def with_clamp(model, parameters: CouplingParameters):
     """``model`` with the coupling filter of ``parameters`` (clamp, projection), as the controller
     loads a model file (``load_model_file(path, parameters.safety())``)."""
@@ -194,7 +198,7 @@ def main():
     for name, (model, seconds) in models.items():
         # alone: the clamp the model was learnt with; through the controller: the controller's coupling_max
         # (as the node loads a model file), and beside it the clamp at 100 m/s^2
-        clamped, at_100 = with_clamp(model, CouplingParameters()), with_clamp(model, CouplingParameters(coupling_max=100.0))
+        clamped, at_100 = with_clamp(model, CouplingParameters()), with_clamp(model, CLAMP_100)
         for split, trials in sets.items():
             emit("coupling_family", demos=args.demos, model=name, trials_from=split, learn_seconds=round(seconds, 1),
                  learnt_clamp=model.safety.max_norm, shipped_clamp=clamped.safety.max_norm,
@@ -202,7 +206,7 @@ def main():
                  shipped_clamp_100=figures(trials, at_100, dmp, shipped),
                  shipped_tool_alone=figures(trials, clamped, dmp, tool_alone))
     arm_clearances(args.demos, sets["held_out"], with_clamp(models["neural"][0], CouplingParameters()), dmp, shipped)
-    hand_alone = CouplingParameters(coupling_max=100.0).hand_tuned()
+    hand_alone = CLAMP_100.hand_tuned()
     emit("coupling_family", demos=args.demos, model="hand_tuned", trials_from="held_out",
          alone=figures(sets["held_out"], hand_alone, dmp, alone), shipped=figures(sets["held_out"], hand, dmp, shipped))
     barrier_runs = unroll_trials(sets["held_out"], BARRIER_ONLY, dmp, shipped)
