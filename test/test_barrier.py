@@ -118,8 +118,8 @@ def test_no_deadlock_with_the_goal_straight_behind(obstacle, coupling, real_arm)
     assert np.linalg.norm(run.y[-1] - scene.goal) < 0.01 and np.isfinite(run.reached_at)
 
 
-@pytest.mark.parametrize("coupling_max", [None, 100.0])
-def test_an_appearing_obstacle_changes_the_command_smoothly(coupling_max):
+@pytest.mark.parametrize("coupling_max, prevented", [(None, 1.5), (100.0, 2.0)])
+def test_an_appearing_obstacle_changes_the_command_smoothly(coupling_max, prevented):
     """The coupling and the barrier switch on when the obstacle appears: the acceleration's change
     per tick stays within max_jerk * dt, and the hold at the goal does not step either; with the
     shipped clamp and with a coupling clamped at 100 m/s^2, whose switching on steps the command most."""
@@ -133,7 +133,7 @@ def test_an_appearing_obstacle_changes_the_command_smoothly(coupling_max):
     appeared = np.searchsorted(run.t, 0.4)
     assert np.linalg.norm(run.coupling[appeared + 5]) > 1.0  # the obstacle did act
     unlimited = rollout_scene(scene, choice.coupling, choice.dmp, ControllerConfig(max_jerk=0.0))
-    assert np.linalg.norm(np.diff(unlimited.ydd, axis=0), axis=1).max() > 1.5 * steps.max()  # what it prevents
+    assert np.linalg.norm(np.diff(unlimited.ydd, axis=0), axis=1).max() > prevented * steps.max()  # what it prevents
     assert np.isfinite(run.reached_at) and np.linalg.norm(run.yd[-1]) == 0.0
 
 
