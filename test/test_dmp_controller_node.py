@@ -286,9 +286,13 @@ def test_parameters_services_and_stale_state(client, tmp_path):
                     if stamp_seconds(m) > stopped]
         assert client.wait(lambda: any(speed == 0.0 for _, speed in since_stop()), 5.0)
         rest = next(t for t, speed in since_stop() if speed == 0.0)
-        client.spin(0.3)
-        held = [(round(t - stopped, 4), speed) for t, speed in since_stop() if t >= rest]
-        assert len(held) > 50 and all(speed == 0.0 for _, speed in held), [x for x in held if x[1]][:10]
+
+        def held():
+            return [(round(t - stopped, 4), speed) for t, speed in since_stop() if t >= rest]
+        # more than 50 setpoints from rest on, waited for: with two busy loops 0.3 s of spinning
+        # brought this client 33 of them
+        assert client.wait(lambda: len(held()) > 50, 5.0), len(held())
+        assert all(speed == 0.0 for _, speed in held()), [x for x in held() if x[1]][:10]
         assert client.status_value("stale_ee_state") == "true"
         assert client.statuses[-1].level == DiagnosticStatus.WARN
         # the feed returns: the movement resumes towards the default goal
