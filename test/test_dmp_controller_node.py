@@ -14,6 +14,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from dmp_obstacle_avoidance.control.config import ControllerConfig
 from dmp_obstacle_avoidance.control.modes import Reason
 from ros_helpers import ROOT, node_process, ros_env, spin_until, unique_domain
 
@@ -228,11 +229,20 @@ def test_fuzzed_inputs_never_crash_or_break_limits(client, tmp_path):
         assert proc.poll() is None, "controller died"
         assert client.setpoints, "no setpoint received"
         assert node_ticks(client) - ticks > 100, (ticks, node_ticks(client))
+        shipped = ControllerConfig()
+        peak = 0.0
         for _, m in client.setpoints:
             p, v, a = position(m), velocity(m), acceleration(m)
             assert np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and np.all(np.isfinite(a))
-            assert np.linalg.norm(v) <= 1.0 + 1e-9 and np.linalg.norm(a) <= 7.5 + 1e-9
+            assert np.linalg.norm(v) <= shipped.max_velocity + 1e-9
             assert np.all(p >= [-0.9, -0.9, 0.05]) and np.all(p <= [0.9, 0.9, 1.2])
+            peak = max(peak, float(np.linalg.norm(a)))
+        # past max_acceleration only while a stiff barrier bound is in force (an obstacle appearing close
+        # to the moving point: a starved core lets the point move further between the fuzzed markers),
+        # and never past the emergency's limit
+        assert peak <= max(shipped.max_acceleration, shipped.barrier_emergency_acceleration) + 1e-9, peak
+        if peak > shipped.max_acceleration + 1e-9:
+            assert "barrier_emergency=" in client.status_value("limits_hit"), (peak, client.status_value("limits_hit"))
         assert int(client.status_value("active_obstacles")) >= 200
     log = (tmp_path / "c.log").read_text()
     assert "refused" in log and "Traceback" not in log
