@@ -479,3 +479,24 @@ def test_a_sphere_appearing_beside_a_fast_flange_is_avoided_with_the_emergency_b
     assert config.max_acceleration < peak <= config.barrier_emergency_acceleration + 1e-9
     assert float(np.linalg.norm(off.setpoint_acceleration, axis=1).max()) <= config.max_acceleration + 1e-9
     assert on.limit_counts.get("barrier_emergency", 0) > 0 and "barrier_emergency" not in off.limit_counts
+
+
+@pytest.mark.parametrize("name", ["cylinder_around", "moving_obstacle"])
+def test_a_busy_simulator_node_stepping_the_physics_in_batches_leaves_the_arm_clear(loop, name):
+    """``iiwa_sim`` behind real time steps the physics in batches (4-9 ms, and 15-44 ms in one of
+    seven: what its ee_state gaps read with two busy loops on its core), and takes the newest setpoint
+    only between them. The simulator carries a setpoint on at its velocity until ``command_timeout``.
+    Carried for 10 ms and then held, the arm stopped short of the setpoints for the rest of a long
+    batch: link 6 touched cylinder_around's cylinder (12.5 mm on time) in each of four seeds, and
+    moving_obstacle's sphere (18.5 mm on time) was passed at 1-9 mm, touched by the flange in one of
+    six."""
+    choice = build_coupling()
+    scene = load_scene(scenario_path(name))
+    on_time = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig())
+    for seed in (0, 2):
+        rng = np.random.default_rng(seed)
+        batches = np.where(rng.random(3000) < 0.15, rng.integers(15, 45, 3000), rng.integers(4, 10, 3000))
+        run = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig(), physics_batches=batches)
+        assert run.success and not run.contact, (seed, run.contact_link, run.min_clearance)
+        assert run.min_clearance > (0.003 if name == "cylinder_around" else 0.012), (seed, run.min_clearance)
+        assert on_time.min_clearance - run.min_clearance < 0.01, (seed, on_time.min_clearance, run.min_clearance)

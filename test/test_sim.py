@@ -202,22 +202,26 @@ def test_a_joint_held_at_its_limit_leaves_the_task_to_the_other_joints(sim):
         assert np.linalg.norm(J @ qd - twist) < 0.5 * np.linalg.norm(J @ cut - twist)
 
 
-def test_a_setpoint_not_yet_refreshed_is_carried_on_at_its_velocity():
+def test_a_setpoint_not_yet_refreshed_is_carried_on_at_its_velocity_until_it_times_out():
     """Between setpoints (the node steps the physics in batches; a late controller sends fewer) the
-    IK's target moves on at the setpoint's velocity instead of pulling the arm back to it, for 10 ms
-    at the most (``CARRY_ON``: a controller that stops sending does not drive the arm on blind). 40 ms
-    after a setpoint at 0.2 m/s the IK's reference (position gain 50/s, the velocity fed forward) is
-    5.1 mm on: a target held at the setpoint would leave it 3.5 mm on (at most v / gain = 4 mm), one
-    carried on without end 8 mm."""
+    IK's target moves on at the setpoint's velocity instead of pulling the arm back to it, until the
+    setpoint is older than ``command_timeout`` (50 ms): then the reference holds where it is, and a
+    controller that stops sending leaves the arm there. 40 ms after a setpoint at 0.2 m/s the IK's
+    reference is 8 mm on; from 50 ms on it stays 10 mm on."""
     simulator = ArmSimulator(SimConfig())
     try:
         start = simulator.state().ee_position
         velocity = np.array([0.0, 0.2, 0.0])
         assert simulator.command(start, velocity, stamp=simulator.t) is None
-        for _ in range(40):
+        moved = []
+        for k in range(1, 121):
             simulator.step()
-        reference = simulator.arm.ee_position(simulator.ik.q_ref)
-        moved = reference - start
-        assert 0.0045 < moved[1] < 0.0065 and abs(moved[0]) < 1e-4 and abs(moved[2]) < 1e-4, moved
+            if k in (40, 50, 120):
+                moved.append(simulator.arm.ee_position(simulator.ik.q_ref) - start)
+                assert simulator.holding == (k > 50), k
+        at_40, at_50, at_120 = moved
+        assert 0.0075 < at_40[1] < 0.0085 and abs(at_40[0]) < 1e-4 and abs(at_40[2]) < 1e-4, at_40
+        assert 0.0095 < at_50[1] < 0.0105, at_50
+        np.testing.assert_allclose(at_120, at_50, atol=1e-6)
     finally:
         simulator.close()

@@ -11,6 +11,10 @@ marker rate) while the physics world holds their exact pose every step. The
 run is judged on the arm, not a point: every millisecond the clearance of any
 link to any obstacle and the contact count.
 
+``physics_batches`` replays how the ``iiwa_sim`` node exchanges messages on a
+busy machine: it steps the physics in batches, so the setpoints reach the
+physics, and the states the controller, only between batches.
+
 ``dmp-oa simulate`` and ``bench/bench_avoidance.py --sim`` use this path.
 """
 from __future__ import annotations
@@ -18,7 +22,7 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -125,11 +129,16 @@ class ClosedLoop:
     def run(self, scene: Scene, coupling=None, dmp=None, config: Optional[ControllerConfig] = None,
             controller_rate_hz: float = 1000.0, state_rate_hz: float = 250.0, obstacle_rate_hz: float = 50.0,
             settle: Optional[float] = None, hold_after: float = 0.3,
-            clearance_max_distance: float = 0.2) -> SimulatedRun:
+            clearance_max_distance: float = 0.2,
+            physics_batches: Optional[Sequence[int]] = None) -> SimulatedRun:
         """Place the arm at ``scene.start`` at rest, send ``scene.goal`` and run
         until the controller has settled there plus ``hold_after`` s (the arm
         catches up), or ``settle`` s (default ``1 + duration / 2``) past the
-        movement's nominal end."""
+        movement's nominal end.
+
+        ``physics_batches`` (physics steps each, cycled): the simulator takes the latest setpoint,
+        and the controller the simulator's state, only at the start of each batch (``iiwa_sim``
+        behind real time on a busy machine); ``None``: at every step and at ``state_rate_hz``."""
         sim = self.simulator
         dt = sim.config.time_step
         config = ControllerConfig(**{k: v for k, v in vars(config or ControllerConfig()).items()
@@ -163,6 +172,8 @@ class ClosedLoop:
         reached, stop_at = np.inf, n_max
         closest, closest_link = np.inf, ""
         setpoint, acceleration = np.asarray(scene.start, float), np.zeros(3)
+        batches = None if physics_batches is None else [max(1, int(n)) for n in physics_batches]
+        next_batch, batch, pending = 0, 0, None
         for i in range(n_max + 1):
             now = i * dt
             changed = False
@@ -181,13 +192,24 @@ class ClosedLoop:
                     present[k] = ob
             if changed:
                 sim.set_obstacles({("scene", k): ob for k, ob in world.items()})
-            if i % state_every == 0 and i > 0:
-                feed(now)
+            if batches is None:
+                if i % state_every == 0 and i > 0:
+                    feed(now)
+            elif i == next_batch:
+                if i > 0:
+                    feed(now)
+                if pending is not None:
+                    sim.command(pending.position, pending.velocity, stamp=now)
+                    pending = None
+                next_batch, batch = i + batches[batch % len(batches)], batch + 1
             if i % tick_every == 0:
                 sp = controller.tick(now, dt * tick_every)
                 if sp is not None:
                     setpoint, acceleration = sp.position, sp.acceleration
-                    sim.command(sp.position, sp.velocity, stamp=now)
+                    if batches is None:
+                        sim.command(sp.position, sp.velocity, stamp=now)
+                    else:
+                        pending = sp
                 if reached == np.inf and controller.mode is Mode.HOLDING and controller.reason is Reason.GOAL_REACHED:
                     reached = now
                     stop_at = min(n_max, i + int(round(hold_after / dt)))

@@ -20,12 +20,6 @@ from dmp_obstacle_avoidance.sim.physics import PyBulletArm
 from dmp_obstacle_avoidance.arm.kinematics import ArmModel, joint_positions, quaternion_xyzw
 
 
-
-#: s: how long a Cartesian setpoint is carried on at its velocity before the IK holds its position
-#: (until ``command_timeout`` holds the arm): a few setpoint periods, the physics' batches and a late tick.
-CARRY_ON = 0.01
-
-
 @dataclass
 class SimConfig:
     q_init: list = field(default_factory=lambda: list(DEFAULT_Q))
@@ -247,11 +241,14 @@ class ArmSimulator:
             self.limits = ()
             self.holding = False
         elif fresh:
-            # the setpoint carried on at its velocity: between setpoints (the node steps the physics
-            # in batches; a late controller sends fewer) the IK's target moves on, not back; for
-            # CARRY_ON at most, so a controller that stops sending does not drive the arm on blind
+            # The setpoint carried on at its velocity until it times out: between setpoints (the node
+            # steps the physics in batches on a busy machine; a late controller sends fewer) the IK's
+            # target moves on, not back. That velocity is one the controller's barrier let through:
+            # it keeps h' >= -lambda h (lambda = 15 1/s), so over command_timeout (50 ms < 1 / lambda)
+            # a point carried on keeps h >= (1 - lambda t) h > 0 from an obstacle at its own velocity,
+            # where a target held still would wait in a moving obstacle's way.
             position, velocity, stamp = self._command
-            target = position + velocity * min(max(now - stamp, 0.0), CARRY_ON)
+            target = position + velocity * max(now - stamp, 0.0)
             q_d, qd_d, qdd_d, self.limits = self.ik.step(target, velocity, c.time_step)
             self.holding = False
         else:
