@@ -500,3 +500,22 @@ def test_a_busy_simulator_node_stepping_the_physics_in_batches_leaves_the_arm_cl
         assert run.success and not run.contact, (seed, run.contact_link, run.min_clearance)
         assert run.min_clearance > (0.003 if name == "cylinder_around" else 0.012), (seed, run.min_clearance)
         assert on_time.min_clearance - run.min_clearance < 0.01, (seed, on_time.min_clearance, run.min_clearance)
+
+
+@pytest.mark.parametrize("name", ["cylinder_around", "moving_obstacle"])
+def test_a_late_controller_keeps_the_outcome_through_the_physics(loop, name):
+    """The controller's timer late: ticks 3-5 ms apart, and 10-25 ms in one of eight (a 1 kHz
+    timer sharing a busy core), each integrating the time since the last. The setpoints reach
+    the simulator as they are made. The arm reaches the same goal as on time with no contact, and
+    its clearance stays within 2 mm of the punctual run's (measured: 0-3 mm more, on all six
+    shipped scenarios)."""
+    choice = build_coupling()
+    scene = load_scene(scenario_path(name))
+    on_time = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig())
+    assert on_time.success
+    rng = np.random.default_rng(1)
+    gaps = np.where(rng.random(3000) < 0.125, rng.integers(10, 26, 3000), rng.integers(3, 6, 3000))
+    late = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig(), tick_gaps=gaps)
+    assert late.success and not late.contact, (late.contact_link, late.min_clearance)
+    assert late.min_clearance > on_time.min_clearance - 0.002, (on_time.min_clearance, late.min_clearance)
+    assert abs(late.goal_error - on_time.goal_error) < 0.001, (on_time.goal_error, late.goal_error)

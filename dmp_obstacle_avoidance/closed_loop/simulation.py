@@ -13,7 +13,8 @@ link to any obstacle and the contact count.
 
 ``physics_batches`` replays how the ``iiwa_sim`` node exchanges messages on a
 busy machine: it steps the physics in batches, so the setpoints reach the
-physics, and the states the controller, only between batches.
+physics, and the states the controller, only between batches; ``tick_gaps``
+replays a late controller, whose ticks come at irregular intervals.
 
 ``dmp-oa simulate`` and ``bench/bench_avoidance.py --sim`` use this path.
 """
@@ -130,7 +131,8 @@ class ClosedLoop:
             controller_rate_hz: float = 1000.0, state_rate_hz: float = 250.0, obstacle_rate_hz: float = 50.0,
             settle: Optional[float] = None, hold_after: float = 0.3,
             clearance_max_distance: float = 0.2,
-            physics_batches: Optional[Sequence[int]] = None) -> SimulatedRun:
+            physics_batches: Optional[Sequence[int]] = None,
+            tick_gaps: Optional[Sequence[int]] = None) -> SimulatedRun:
         """Place the arm at ``scene.start`` at rest, send ``scene.goal`` and run
         until the controller has settled there plus ``hold_after`` s (the arm
         catches up), or ``settle`` s (default ``1 + duration / 2``) past the
@@ -138,7 +140,10 @@ class ClosedLoop:
 
         ``physics_batches`` (physics steps each, cycled): the simulator takes the latest setpoint,
         and the controller the simulator's state, only at the start of each batch (``iiwa_sim``
-        behind real time on a busy machine); ``None``: at every step and at ``state_rate_hz``."""
+        behind real time on a busy machine); ``None``: at every step and at ``state_rate_hz``.
+        ``tick_gaps`` (physics steps each, cycled; instead of ``controller_rate_hz``): the intervals
+        between the controller's ticks, each integrating the time since the last, as the node's
+        timer does when it is late."""
         sim = self.simulator
         dt = sim.config.time_step
         config = ControllerConfig(**{k: v for k, v in vars(config or ControllerConfig()).items()
@@ -174,6 +179,8 @@ class ClosedLoop:
         setpoint, acceleration = np.asarray(scene.start, float), np.zeros(3)
         batches = None if physics_batches is None else [max(1, int(n)) for n in physics_batches]
         next_batch, batch, pending = 0, 0, None
+        gaps = None if tick_gaps is None else [max(1, int(n)) for n in tick_gaps]
+        next_tick, last_tick, gap = 0, -tick_every if gaps is None else -gaps[0], 0
         for i in range(n_max + 1):
             now = i * dt
             changed = False
@@ -202,8 +209,12 @@ class ClosedLoop:
                     sim.command(pending.position, pending.velocity, stamp=now)
                     pending = None
                 next_batch, batch = i + batches[batch % len(batches)], batch + 1
-            if i % tick_every == 0:
-                sp = controller.tick(now, dt * tick_every)
+            if (i % tick_every == 0) if gaps is None else (i == next_tick):
+                if gaps is None:
+                    sp = controller.tick(now, dt * tick_every)
+                else:
+                    sp = controller.tick(now, dt * (i - last_tick))
+                    last_tick, next_tick, gap = i, i + gaps[gap % len(gaps)], gap + 1
                 if sp is not None:
                     setpoint, acceleration = sp.position, sp.acceleration
                     if batches is None:
