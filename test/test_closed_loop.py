@@ -7,6 +7,7 @@ import csv
 import numpy as np
 import pytest
 
+from dmp_obstacle_avoidance.closed_loop.busy_machine import late_ticks, physics_batches
 from dmp_obstacle_avoidance.closed_loop.simulation import CSV_COLUMNS, ClosedLoop
 from dmp_obstacle_avoidance.control.config import POINT_ONLY
 from dmp_obstacle_avoidance.control.config import ControllerConfig
@@ -494,9 +495,7 @@ def test_a_busy_simulator_node_stepping_the_physics_in_batches_leaves_the_arm_cl
     scene = load_scene(scenario_path(name))
     on_time = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig())
     for seed in (0, 2):
-        rng = np.random.default_rng(seed)
-        batches = np.where(rng.random(3000) < 0.15, rng.integers(15, 45, 3000), rng.integers(4, 10, 3000))
-        run = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig(), physics_batches=batches)
+        run = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig(), physics_batches=physics_batches(seed))
         assert run.success and not run.contact, (seed, run.contact_link, run.min_clearance)
         assert run.min_clearance > (0.003 if name == "cylinder_around" else 0.012), (seed, run.min_clearance)
         assert on_time.min_clearance - run.min_clearance < 0.01, (seed, on_time.min_clearance, run.min_clearance)
@@ -513,9 +512,7 @@ def test_a_late_controller_keeps_the_outcome_through_the_physics(loop, name):
     scene = load_scene(scenario_path(name))
     on_time = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig())
     assert on_time.success
-    rng = np.random.default_rng(1)
-    gaps = np.where(rng.random(3000) < 0.125, rng.integers(10, 26, 3000), rng.integers(3, 6, 3000))
-    late = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig(), tick_gaps=gaps)
+    late = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig(), tick_gaps=late_ticks(1))
     assert late.success and not late.contact, (late.contact_link, late.min_clearance)
     assert late.min_clearance > on_time.min_clearance - 0.002, (on_time.min_clearance, late.min_clearance)
     assert abs(late.goal_error - on_time.goal_error) < 0.001, (on_time.goal_error, late.goal_error)
