@@ -489,8 +489,7 @@ def test_a_busy_simulator_node_stepping_the_physics_in_batches_leaves_the_arm_cl
     only between them. The simulator carries a setpoint on at its velocity until ``command_timeout``.
     Carried for 10 ms and then held, the arm stopped short of the setpoints for the rest of a long
     batch: link 6 touched cylinder_around's cylinder (12.5 mm on time) in each of four seeds, and
-    moving_obstacle's sphere (18.5 mm on time) was passed at 1-9 mm, touched by the flange in one of
-    six."""
+    moving_obstacle's sphere (18.5 mm on time) was passed at 1.7-9.8 mm (``bench/bench_busy_machine.py``)."""
     choice = build_coupling()
     scene = load_scene(scenario_path(name))
     on_time = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig())
