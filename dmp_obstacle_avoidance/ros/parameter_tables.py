@@ -32,7 +32,8 @@ IIWA_SIM = parameter_table(
     P("command_interface", "cartesian", "cartesian: setpoint (MultiDOFJointTrajectory) through the IK here | joint: "
       "joint commands as a ros2_control arm takes them, joint_trajectory (JointTrajectory) or commands "
       "(Float64MultiArray, positions), from an arm_bridge", choices=("cartesian", "joint")),
-    P("command_timeout", 0.05, "hold the last joint position when setpoints are older (like MoveIt Servo)",
+    P("command_timeout", 0.05, "hold the last joint position when setpoints are older (like MoveIt Servo); "
+      "until then a Cartesian setpoint is carried on at its velocity",
       "s", (0.001, 10.0), live=True),
     P("obstacle_timeout", 0.0, "drop obstacles not refreshed within this; 0 = keep", "s", (0.0, 3600.0),
       live=True),
