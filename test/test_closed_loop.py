@@ -401,6 +401,24 @@ def test_simulate_cli_writes_one_csv_per_scene(tmp_path):
     assert main(["simulate", "--scene", "box", "--sim-params", str(bad), "--out", str(out)]) == 2
 
 
+def test_simulate_cli_replays_a_busy_machine_on_request(tmp_path, capsys):
+    """``dmp-oa simulate --busy-machine SEED``: the same scene with ``closed_loop.busy_machine``'s
+    timing. The path differs from the punctual one, and still reaches the goal without contact."""
+    from dmp_obstacle_avoidance.tools.cli import main
+    paths = {}
+    for label, extra in (("on_time", []), ("busy", ["--busy-machine", "3"])):
+        assert main(["simulate", "--scene", "cylinder_around", "--out", str(tmp_path / label), *extra]) == 0
+        with (tmp_path / label / "cylinder_around.csv").open() as f:
+            paths[label] = np.array([[float(v) for v in row] for row in list(csv.reader(f))[1:]])
+    assert "busy machine's timing (seed 3)" in capsys.readouterr().out
+    on_time, busy = paths["on_time"], paths["busy"]
+    n = min(len(on_time), len(busy))
+    assert np.abs(busy[:n, 1:4] - on_time[:n, 1:4]).max() > 0.001
+    goal = load_scene(scenario_path("cylinder_around")).goal
+    assert np.linalg.norm(busy[-1, 1:4] - goal) < 0.01
+    assert np.nanmin(busy[:, 11]) > 0.0 and busy[:, 12].max() == 0
+
+
 def test_the_clearance_judge_process_measures_what_the_loop_would():
     """The exact clearance measured in the second process equals the loop's own query, row for row."""
     scene = load_scene(scenario_path("two_obstacles"))

@@ -46,11 +46,14 @@ def rollout_worker(values: dict, model: Optional[str]):
     return run
 
 
-def simulate_worker(values: dict, sim_values: dict, model: Optional[str], arm_points_off: bool):
+def simulate_worker(values: dict, sim_values: dict, model: Optional[str], arm_points_off: bool,
+                    busy_machine: Optional[int] = None):
     """``scene -> TimedRun`` through ``closed_loop.simulation`` with one simulator (and its
-    clearance judge process) per worker."""
+    clearance judge process) per worker; ``busy_machine`` (a seed): with a busy machine's timing
+    (``closed_loop.busy_machine``: the physics in batches, the controller's ticks late)."""
     import atexit
 
+    from dmp_obstacle_avoidance.closed_loop.busy_machine import late_ticks, physics_batches
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
     from dmp_obstacle_avoidance.control.config import POINT_ONLY
     from dmp_obstacle_avoidance.ros.parameter_tables import sim_config
@@ -62,12 +65,14 @@ def simulate_worker(values: dict, sim_values: dict, model: Optional[str], arm_po
         sim_values["link_avoidance"] = False
     loop = ClosedLoop(sim_config(sim_values))
     atexit.register(loop.close)
+    timing = {} if busy_machine is None else {"physics_batches": physics_batches(busy_machine),
+                                              "tick_gaps": late_ticks(busy_machine)}
 
     def run(scene: Scene) -> TimedRun:
         started = time.perf_counter()
         result = loop.run(scene, choice.coupling, choice.dmp, config, controller_rate_hz=values["rate_hz"],
                           state_rate_hz=sim_values["publish_rate_hz"],
-                          clearance_max_distance=sim_values["clearance_max_distance"])
+                          clearance_max_distance=sim_values["clearance_max_distance"], **timing)
         return TimedRun(scene, result, time.perf_counter() - started)
     return run
 
