@@ -209,9 +209,12 @@ def run_scene(item):
 
 SIM_CONFIGS = ("shipped defaults (whole arm)", "whole-arm avoidance off", "null-space link avoidance off (link rows on)",
                "barrier alone (no coupling term, whole arm)")
+#: ``--busy-machine SEED``: the shipped defaults again with a busy machine's timing (closed_loop.busy_machine)
+BUSY_CONFIG = "shipped defaults, a busy machine's timing"
 
 
-def _init_sim():
+def _init_sim(busy_machine=None):
+    from dmp_obstacle_avoidance.closed_loop.busy_machine import late_ticks, physics_batches
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
     from dmp_obstacle_avoidance.common.parameters import defaults
     from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, sim_config
@@ -227,6 +230,11 @@ def _init_sim():
                      SIM_CONFIGS[2]: (ClosedLoop(sim_config(off)), ControllerConfig(), choice.coupling),
                      SIM_CONFIGS[3]: (ClosedLoop(sim_config(on)), ControllerConfig(),
                                       CouplingModel.hand_tuned(gamma=(0.0, 0.0, 0.0)))}
+    _STATE["timing"] = {}
+    if busy_machine is not None:
+        _STATE["sim"][BUSY_CONFIG] = (ClosedLoop(sim_config(on)), ControllerConfig(), choice.coupling)
+        _STATE["timing"][BUSY_CONFIG] = {"physics_batches": physics_batches(busy_machine),
+                                         "tick_gaps": late_ticks(busy_machine)}
     _STATE["reach"] = wrist_reach(_STATE["sim"][SIM_CONFIGS[0]][0].simulator)
 
 
@@ -267,7 +275,7 @@ def run_scene_sim(item):
     rows = {}
     for name, (loop, config, coupling) in _STATE["sim"].items():
         started = time.perf_counter()
-        run = loop.run(rs.scene, coupling, _STATE["dmp"], config)
+        run = loop.run(rs.scene, coupling, _STATE["dmp"], config, **_STATE["timing"].get(name, {}))
         wall = time.perf_counter() - started
         finite = bool(np.all(np.isfinite(run.y)))
         appear = min(int(np.searchsorted(run.t, timed.appear)), len(run.t) - 1)
@@ -328,7 +336,7 @@ def summary_sim(rows):
 
 
 def main_sim(args, scenes, started):
-    with multiprocessing.Pool(args.jobs, initializer=_init_sim) as pool:
+    with multiprocessing.Pool(args.jobs, initializer=_init_sim, initargs=(args.busy_machine,)) as pool:
         results = sorted(pool.imap_unordered(run_scene_sim, list(enumerate(scenes)), chunksize=2))
     fair = [r for r in results if r.fair]
     emit("avoidance_sim_scenes", seed=args.seed, scenes=len(results), fair=len(fair),
@@ -343,7 +351,7 @@ def main_sim(args, scenes, started):
          success_upper_bound=round(sum(r.rows[SIM_CONFIGS[0]]["feasible"] for r in fair) / max(len(fair), 1), 4),
          moving=sum(bool(np.any(s.scene.obstacles[0].obstacle.velocity)) for s in scenes),
          seconds=round(time.monotonic() - started, 1))
-    for name in SIM_CONFIGS:
+    for name in SIM_CONFIGS + ((BUSY_CONFIG,) if args.busy_machine is not None else ()):
         emit("avoidance_sim", configuration=name, seed=args.seed, **summary_sim([r.rows[name] for r in fair]))
         emit("avoidance_sim_arm_fair", configuration=name, seed=args.seed,
              **summary_sim([r.rows[name] for r in fair if r.rows[name]["arm_fair"]]))
@@ -395,6 +403,9 @@ def main():
     parser.add_argument("--jobs", type=int, default=2, help="local processes (the scenes are independent: same figures)")
     parser.add_argument("--sim", action="store_true", help="judge the arm through the closed loop with physics")
     parser.add_argument("--allow-tuning-seed", action="store_true", help="(for tuning only: figures not to report)")
+    parser.add_argument("--busy-machine", type=int, metavar="SEED",
+                        help="--sim: one more row, the shipped defaults with a busy machine's timing "
+                             "(dmp-oa simulate --busy-machine)")
     args = parser.parse_args()
     if not default_model_path().is_file():
         raise SystemExit(f"no default model at {default_model_path()}: run `make model`")
