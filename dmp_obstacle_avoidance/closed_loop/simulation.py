@@ -180,7 +180,7 @@ class ClosedLoop:
         batches = None if physics_batches is None else [max(1, int(n)) for n in physics_batches]
         next_batch, batch, pending = 0, 0, None
         gaps = None if tick_gaps is None else [max(1, int(n)) for n in tick_gaps]
-        next_tick, last_tick, gap = 0, -tick_every if gaps is None else -gaps[0], 0
+        next_tick, last_tick, gap = 0, -gaps[0] if gaps else 0, 0  # the first tick integrates one interval
         for i in range(n_max + 1):
             now = i * dt
             changed = False
@@ -209,11 +209,13 @@ class ClosedLoop:
                     sim.command(pending.position, pending.velocity, stamp=now)
                     pending = None
                 next_batch, batch = i + batches[batch % len(batches)], batch + 1
-            if (i % tick_every == 0) if gaps is None else (i == next_tick):
-                if gaps is None:
-                    sp = controller.tick(now, dt * tick_every)
-                else:
-                    sp = controller.tick(now, dt * (i - last_tick))
+            if gaps is None:
+                due, interval = i % tick_every == 0, tick_every
+            else:
+                due, interval = i == next_tick, i - last_tick
+            if due:
+                sp = controller.tick(now, dt * interval)
+                if gaps is not None:
                     last_tick, next_tick, gap = i, i + gaps[gap % len(gaps)], gap + 1
                 if sp is not None:
                     setpoint, acceleration = sp.position, sp.acceleration
