@@ -214,7 +214,7 @@ BUSY_CONFIG = "shipped defaults, a busy machine's timing"
 
 
 def _init_sim(busy_machine=None):
-    from dmp_obstacle_avoidance.closed_loop.busy_machine import late_ticks, physics_batches
+    from dmp_obstacle_avoidance.closed_loop.busy_machine import timing
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
     from dmp_obstacle_avoidance.common.parameters import defaults
     from dmp_obstacle_avoidance.ros.parameter_tables import IIWA_SIM, sim_config
@@ -233,8 +233,7 @@ def _init_sim(busy_machine=None):
     _STATE["timing"] = {}
     if busy_machine is not None:
         _STATE["sim"][BUSY_CONFIG] = (ClosedLoop(sim_config(on)), ControllerConfig(), choice.coupling)
-        _STATE["timing"][BUSY_CONFIG] = {"physics_batches": physics_batches(busy_machine),
-                                         "tick_gaps": late_ticks(busy_machine)}
+        _STATE["timing"][BUSY_CONFIG] = timing(busy_machine)
     _STATE["reach"] = wrist_reach(_STATE["sim"][SIM_CONFIGS[0]][0].simulator)
 
 

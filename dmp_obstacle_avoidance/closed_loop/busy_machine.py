@@ -13,6 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
+#: what ``timing`` replays, in a line (the command line's help and output)
+SUMMARY = ("iiwa_sim's physics in batches of 4-44 ms (the setpoints reach the physics, and the states the "
+           "controller, only between them), the controller's ticks 3-25 ms apart")
+
 
 def physics_batches(seed: int, n: int = 3000) -> np.ndarray:
     """``n`` batch lengths (physics steps of 1 ms) for ``ClosedLoop.run(physics_batches=...)``."""
@@ -24,3 +28,8 @@ def late_ticks(seed: int, n: int = 3000) -> np.ndarray:
     """``n`` intervals (physics steps of 1 ms) between controller ticks for ``ClosedLoop.run(tick_gaps=...)``."""
     rng = np.random.default_rng(seed)
     return np.where(rng.random(n) < 0.125, rng.integers(10, 26, n), rng.integers(3, 6, n))
+
+
+def timing(seed: int) -> dict:
+    """``ClosedLoop.run``'s keyword arguments for both patterns with ``seed`` (``dmp-oa simulate --busy-machine``)."""
+    return {"physics_batches": physics_batches(seed), "tick_gaps": late_ticks(seed)}

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dmp_obstacle_avoidance.closed_loop.busy_machine import SUMMARY as BUSY_SUMMARY
 from dmp_obstacle_avoidance.common.paths import config_path
 
 
@@ -350,8 +351,7 @@ def cmd_simulate(args) -> int:
     print(f"Coupling: {choice.description}; controller {values['rate_hz']:g} Hz, physics "
           f"{sim_values['physics_rate_hz']:g} Hz; barrier {'on' if config.barrier else 'off'}, {arm}")
     if args.busy_machine is not None:
-        print(f"A busy machine's timing (seed {args.busy_machine}): iiwa_sim's physics in batches of 4-44 ms, "
-              f"the controller's ticks 3-25 ms apart")
+        print(f"A busy machine's timing (seed {args.busy_machine}): {BUSY_SUMMARY}")
     worker_args = (values, sim_values, args.model, args.no_arm_avoidance, args.busy_machine)
     contacts, successes = {}, 0
     for timed in map_in_order(simulate_worker, worker_args, scenes, **_scale_out(args)):
@@ -566,9 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help="no link rows, no tool points and no null-space link avoidance: only the controlled point "
                                "avoids")
     simulate.add_argument("--busy-machine", type=int, metavar="SEED",
-                          help="replay a busy machine's timing, seeded (closed_loop.busy_machine): the setpoints "
-                               "reach the physics, and the states the controller, only between batches of "
-                               "4-44 ms, and the controller ticks 3-25 ms apart")
+                          help="replay a busy machine's timing, seeded (closed_loop.busy_machine): " + BUSY_SUMMARY)
     simulate.add_argument("--out", required=True, help="output directory")
     _scale_out_arguments(simulate)
     simulate.set_defaults(func=cmd_simulate)

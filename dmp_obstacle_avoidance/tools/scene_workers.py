@@ -53,7 +53,7 @@ def simulate_worker(values: dict, sim_values: dict, model: Optional[str], arm_po
     (``closed_loop.busy_machine``: the physics in batches, the controller's ticks late)."""
     import atexit
 
-    from dmp_obstacle_avoidance.closed_loop.busy_machine import late_ticks, physics_batches
+    from dmp_obstacle_avoidance.closed_loop.busy_machine import timing as busy_timing
     from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
     from dmp_obstacle_avoidance.control.config import POINT_ONLY
     from dmp_obstacle_avoidance.ros.parameter_tables import sim_config
@@ -65,8 +65,7 @@ def simulate_worker(values: dict, sim_values: dict, model: Optional[str], arm_po
         sim_values["link_avoidance"] = False
     loop = ClosedLoop(sim_config(sim_values))
     atexit.register(loop.close)
-    timing = {} if busy_machine is None else {"physics_batches": physics_batches(busy_machine),
-                                              "tick_gaps": late_ticks(busy_machine)}
+    timing = {} if busy_machine is None else busy_timing(busy_machine)
 
     def run(scene: Scene) -> TimedRun:
         started = time.perf_counter()
