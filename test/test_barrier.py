@@ -287,7 +287,8 @@ def test_the_links_margin_falls_near_the_goal_alike_in_both_backends():
     ``barrier_goal_margin`` within half of it, linear between; no goal (or the goal margin not
     smaller) keeps the margin. The compiled tick's copy is the same function, and a link row's
     bound moves by exactly ``k0`` times the margin it gives up."""
-    from dmp_obstacle_avoidance.common.barrier_constants import LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_WIDTH
+    from dmp_obstacle_avoidance.common.barrier_constants import (LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS,
+                                                                  LR_SETPOINT, LR_WIDTH)
     from dmp_obstacle_avoidance.common.barrier_margin import link_margin
     from dmp_obstacle_avoidance.compiled.tick import link_margin_step
     from dmp_obstacle_avoidance.control.barrier import link_conditions
@@ -306,7 +307,7 @@ def test_the_links_margin_falls_near_the_goal_alike_in_both_backends():
     row[0, LR_POINT:LR_POINT + 3] = [0.5, 0.0, 0.5 + 0.05 + 0.04 + 0.01]  # 1 cm above the sphere
     row[0, LR_MAP:LR_MAP + 9] = np.eye(3).reshape(-1)
     y = np.array([0.5, 0.0, 0.3])
-    row[0, LR_EE:LR_EE + 3] = y
+    row[0, LR_EE:LR_EE + 3] = row[0, LR_SETPOINT:LR_SETPOINT + 3] = y
     config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=225.0, barrier_goal_margin=0.002,
                                              barrier_goal_radius=0.03))
     away = link_conditions(row, [sphere], y, np.zeros(3), config, goal=y + [0.0, 0.1, 0.0])[1]
@@ -314,6 +315,55 @@ def test_the_links_margin_falls_near_the_goal_alike_in_both_backends():
     no_goal = link_conditions(row, [sphere], y, np.zeros(3), config)[1]
     np.testing.assert_allclose(away, no_goal)
     np.testing.assert_allclose(away - at_goal, 225.0 * 0.003, rtol=1e-9)
+
+
+def test_a_link_row_keeps_the_link_clear_where_the_arm_lags_its_setpoint():
+    """A link row places its link where the arm would be at the setpoint (``p_w + M (y - y_w)``)
+    and where it is, lagging its setpoint as measured, carried with the setpoint's motion since
+    (``p_w + M (y - s_w)``), and bounds the nearer. An arm measured 6 mm past its setpoint towards
+    a sphere (a batch of physics steps carried an old setpoint on) gets the bound of a link 6 mm
+    nearer than the setpoint alone says; lagging away from it, or not at all, the setpoint's. Both
+    ticks alike. (The link 6 of a random scene's arm, held against a cylinder at a goal it cannot
+    reach, rested touching it with the batches of a busy machine:
+    ``test_an_arm_held_short_of_a_blocked_goal_on_a_busy_machine_comes_to_rest_clear``.)"""
+    from dmp_obstacle_avoidance.common.barrier_constants import (LR_EE, LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS,
+                                                                  LR_SETPOINT, LR_WIDTH)
+    from dmp_obstacle_avoidance.compiled.geometry import KIND_CODES
+    from dmp_obstacle_avoidance.compiled.links import link_conditions as compiled_links
+    from dmp_obstacle_avoidance.compiled.packing import obstacle_row
+    from dmp_obstacle_avoidance.control.barrier import ACTIVATION, link_conditions
+    from dmp_obstacle_avoidance.control.moving_step import barrier_config
+    config = barrier_config(ControllerConfig(barrier_margin=0.005, barrier_k0=225.0, barrier_k1=30.0))
+    sphere = Sphere([0.5, 0.0, 0.5], 0.05)
+    setpoint = np.array([0.5, 0.0, 0.3])  # commanded when the joint states came in, and now
+
+    def bounds(lag):
+        """The row's bound with the arm measured ``lag`` (m, along z) from its setpoint; the link
+        1 cm above the sphere where the arm is at the setpoint."""
+        row = np.zeros((1, LR_WIDTH))
+        row[0, LR_OBSTACLE], row[0, LR_RADIUS] = 0, 0.04
+        row[0, LR_POINT:LR_POINT + 3] = [0.5, 0.0, 0.5 + 0.05 + 0.04 + 0.01 + lag]
+        row[0, LR_MAP:LR_MAP + 9] = np.eye(3).reshape(-1)
+        row[0, LR_EE:LR_EE + 3] = setpoint + [0.0, 0.0, lag]
+        row[0, LR_SETPOINT:LR_SETPOINT + 3] = setpoint
+        numpy_bound = link_conditions(row, [sphere], setpoint, np.zeros(3), config)[1]
+        normals, bound, capsules, points = np.zeros((1, 3)), np.zeros(1), np.zeros(1, np.int64), np.zeros((1, 3))
+        m = compiled_links(row, 1, np.array([KIND_CODES["sphere"]], np.int64), np.array([obstacle_row(sphere)]),
+                           setpoint, np.zeros(3), config.margin, config.joint_limit_margin, config.k0, config.k1,
+                           config.emergency_gain, ACTIVATION, normals, bound, capsules, points,
+                           np.zeros(1, np.int64), np.zeros(1, np.int64), 0)
+        assert m == len(numpy_bound) == 1
+        np.testing.assert_allclose(bound, numpy_bound, rtol=0, atol=1e-9)
+        return float(numpy_bound[0]), points[0]
+
+    on_setpoint, at = bounds(0.0)
+    np.testing.assert_allclose(at, [0.5, 0.0, 0.6], atol=1e-12)
+    past, at = bounds(-0.006)       # the arm 6 mm nearer the sphere than its setpoint
+    np.testing.assert_allclose(at, [0.5, 0.0, 0.594], atol=1e-12)
+    assert past - on_setpoint == pytest.approx(225.0 * 0.006, rel=1e-9)
+    behind, at = bounds(0.006)      # 6 mm further from it: the setpoint's placement is the nearer
+    np.testing.assert_allclose(at, [0.5, 0.0, 0.6], atol=1e-12)
+    assert behind == pytest.approx(on_setpoint, abs=1e-12)
 
 
 def test_the_stiff_bound_takes_over_only_where_the_soft_condition_has_not_held():

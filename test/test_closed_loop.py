@@ -518,6 +518,38 @@ def test_a_busy_simulator_node_stepping_the_physics_in_batches_leaves_the_arm_cl
         assert on_time.min_clearance - run.min_clearance < 0.01, (seed, on_time.min_clearance, run.min_clearance)
 
 
+#: A random scene (``bench/bench_avoidance.py --sim --seed 17``, scene 14): a cylinder appears over the
+#: way down to a goal that no posture of the arm holds clear of it.
+BLOCKED_GOAL = {"start": [0.6237223641189414, 0.14906895646952933, 0.5614023171325986],
+                "goal": [0.6324065763307402, -0.0804499192006537, 0.2952042744806298],
+                "duration": 1.224727242647103, "name": "random_17_14",
+                "obstacles": [{"shape": "cylinder", "center": [0.6374584619655803, 0.023009778547014928,
+                                                                0.4342245581443848],
+                               "orientation": [-0.2510590771909035, -0.5401682346733373, 0.37790386453161995,
+                                               -0.7087850782726803],
+                               "velocity": [0.0, 0.0, 0.0], "radius": 0.04528162497367155,
+                               "height": 0.13467587303408107, "appear": 0.3979200081364707}]}
+
+
+def test_an_arm_held_short_of_a_blocked_goal_on_a_busy_machine_comes_to_rest_clear(loop):
+    """The links' rows hold the arm short of a goal it cannot reach clear of a cylinder (4.8 cm
+    short, 4.3 mm clear, on time). With a busy machine's timing (``closed_loop.busy_machine``)
+    the arm lags its setpoints by up to 8 mm, and the rows, which placed each link where the
+    arm would be at the setpoint, let link 6 come to rest on the cylinder (1.5 s in contact, to
+    the end). They also place the link where the arm is, lagging, and bound the nearer
+    (``compiled.links``): the arm comes to rest clear."""
+    from dmp_obstacle_avoidance.closed_loop.busy_machine import timing
+    from dmp_obstacle_avoidance.geometry.scenes import scene_from_dict
+    choice = build_coupling()
+    scene = scene_from_dict(BLOCKED_GOAL, BLOCKED_GOAL["name"])
+    on_time = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig())
+    assert not on_time.contact and on_time.goal_error > 0.03, (on_time.contact_link, on_time.goal_error)
+    busy = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig(), **timing(0))
+    resting = busy.t >= busy.t[-1] - 0.5
+    assert busy.clearance[resting].min() > 0.002, (busy.contact_link, busy.clearance[resting].min())
+    assert busy.goal_error > 0.03, busy.goal_error
+
+
 @pytest.mark.parametrize("name", ["cylinder_around", "moving_obstacle"])
 def test_a_late_controller_keeps_the_outcome_through_the_physics(loop, name):
     """The controller's timer late: ticks 3-5 ms apart, and 10-25 ms in one of eight (a 1 kHz

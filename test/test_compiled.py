@@ -343,10 +343,12 @@ def test_barrier_filters_agree(over_the_top):
 def test_link_rows_agree_and_brake_for_the_link():
     """control.barrier.link_conditions + filter_acceleration (numpy) and compiled.links +
     compiled.barrier on random link rows (witness points near random obstacles, maps near and far
-    from the identity, one that cannot move the link) and joint-limit rows (rooms inside and past
-    the margin, random rate maps): the same command, flags and braked row."""
+    from the identity, one that cannot move the link; the arm on its setpoint or lagging it) and
+    joint-limit rows (rooms inside and past the margin, random rate maps): the same command, flags
+    and braked row."""
     from dmp_obstacle_avoidance.common.barrier_constants import (LR_CAPSULE, LR_EE, LR_JOINT_LIMIT, LR_MAP,
-                                                                  LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_WIDTH)
+                                                                  LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_SETPOINT,
+                                                                  LR_WIDTH)
     from dmp_obstacle_avoidance.compiled.barrier import barrier_filter
     from dmp_obstacle_avoidance.compiled.links import link_conditions as compiled_links
     from dmp_obstacle_avoidance.control.barrier import ACTIVATION, filter_acceleration, link_conditions
@@ -373,6 +375,8 @@ def test_link_rows_agree_and_brake_for_the_link():
             M = np.eye(3) + rng.normal(0, 0.5, (3, 3)) if rng.random() < 0.8 else np.zeros((3, 3))
             r[LR_MAP:LR_MAP + 9] = M.reshape(-1)
             r[LR_EE:LR_EE + 3] = y + rng.normal(0, 0.01, 3)
+            # the arm on its setpoint, or lagging it by up to a centimetre or so either way
+            r[LR_SETPOINT:LR_SETPOINT + 3] = r[LR_EE:LR_EE + 3] + (rng.normal(0, 0.008, 3) if rng.random() < 0.6 else 0.0)
         a_nominal = rng.normal(0, 4, 3)
         goal = rng.uniform([0.3, -0.3, 0.3], [0.7, 0.3, 0.7])
         links = link_conditions(rows, obstacles, y, yd, config)

@@ -30,8 +30,8 @@ import pinocchio as pin
 from dmp_obstacle_avoidance.arm.capsules import LinkCapsule, link_capsules
 from dmp_obstacle_avoidance.arm.collision import LinkHulls
 from dmp_obstacle_avoidance.arm.kinematics import END_EFFECTOR, ArmModel, joint_positions
-from dmp_obstacle_avoidance.common.barrier_constants import (JOINT_REACH, LR_CAPSULE, LR_EE, LR_MAP,
-                                                              LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_WIDTH)
+from dmp_obstacle_avoidance.common.barrier_constants import (JOINT_REACH, LR_CAPSULE, LR_OBSTACLE, LR_SETPOINT,
+                                                              LR_WIDTH)
 from dmp_obstacle_avoidance.compiled.links import hull_rows, place_capsules, place_limit_rows, witness_rows
 
 #: Damping of the end-effector pseudo-inverse (m^2): only against a singular Jacobian. The IK's own
@@ -72,6 +72,7 @@ class MeasuredArm:
         self._n_limit_rows = 0
         self._homogeneous = None          # (J, 4, 4): the joints' placements at the last update
         self.ee_position = np.zeros(3)
+        self.setpoint = np.zeros(3)       # the setpoint last commanded at the last update
         self.q = None
         self.version = 0                  # +1 per update
         self._rows = np.zeros((max(4 * n, 1), LR_WIDTH))
@@ -94,13 +95,17 @@ class MeasuredArm:
         """``(q, None)`` in the model's joint order, or ``(None, reason)`` (``arm.kinematics.joint_positions``)."""
         return joint_positions(self.arm, names, positions)
 
-    def update(self, q) -> None:
-        """The posture ``q`` (model order): the capsules' segments, their maps and the end effector."""
+    def update(self, q, setpoint=None) -> None:
+        """The posture ``q`` (model order): the capsules' segments, their maps and the end effector.
+        ``setpoint``: the end-effector setpoint last commanded (default: the measured end effector);
+        the rows carry it (``LR_SETPOINT``), so that a link is also placed where the arm is, when it
+        lags its setpoint (``compiled.links``)."""
         arm = self.arm
         q = np.asarray(q, float)
         placement, J = arm.placement_and_jacobian(q)
         self.q = q.copy()
         self.ee_position = placement.translation.copy()
+        self.setpoint = self.ee_position.copy() if setpoint is None else np.array(setpoint, float)
         oMi = arm.data.oMi
         jacobians = np.array([arm.joint_jacobian(j) for j in self._joint_ids])       # (J, 6, nq)
         # one read of each joint's placement (a pinocchio accessor costs a microsecond); its rotation
@@ -116,6 +121,7 @@ class MeasuredArm:
         self._origins = origins
         self._n_limit_rows = place_limit_rows(self.q, arm.lower, arm.upper, JOINT_REACH, self.joint_map,
                                               self.ee_position, len(self.names), self._limit_rows)
+        self._limit_rows[:self._n_limit_rows, LR_SETPOINT:LR_SETPOINT + 3] = self.setpoint
         self.version += 1
 
     def joint_limit_rows(self) -> np.ndarray:
@@ -134,6 +140,7 @@ class MeasuredArm:
         m = witness_rows(self.starts, self.ends, self.maps_start, self.maps_end, self.radii, self.ee_position,
                          kinds, rows, n_obs, reach, self._rows)
         if self.hulls is None or m == 0:
+            self._rows[:m, LR_SETPOINT:LR_SETPOINT + 3] = self.setpoint
             return self._rows[:m]
         # the capsules' pairs within reach, asked again of the links' exact shapes
         links_of = self._links_of_capsule
@@ -150,6 +157,7 @@ class MeasuredArm:
             hull_rows(np.array([w[3] for w in found]), links, np.array([w[1] for w in found], np.int64),
                       self._hull_joint_rows[links], self.joint_linear, self.joint_angular, self._origins,
                       self.ee_position, self._hull_rows)
+            self._hull_rows[:k, LR_SETPOINT:LR_SETPOINT + 3] = self.setpoint
         return self._hull_rows[:k]
 
     def _joint_placements(self, joints) -> dict:

@@ -28,9 +28,10 @@ NORMAL_MIN = 1e-10
 #: barrier's activation plus what the arm may move between two joint-state measurements.
 LINK_REACH = ACTIVATION + 0.05
 #: A link row (``compiled.links``): the obstacle's index, the capsule's, the witness point (3), the map
-#: ``M`` (9, row-major), the end effector's position when measured (3), the capsule's radius.
-LR_OBSTACLE, LR_CAPSULE, LR_POINT, LR_MAP, LR_EE, LR_RADIUS = 0, 1, 2, 5, 14, 17
-LR_WIDTH = 18
+#: ``M`` (9, row-major), the end effector's position when measured (3), the capsule's radius, the
+#: setpoint last commanded when the joint states came in (3).
+LR_OBSTACLE, LR_CAPSULE, LR_POINT, LR_MAP, LR_EE, LR_RADIUS, LR_SETPOINT = 0, 1, 2, 5, 14, 17, 18
+LR_WIDTH = 21
 #: ``LR_OBSTACLE`` of a *joint-limit row*: no obstacle, one joint kept off one of its limits, so that the
 #: setpoint goes nowhere the arm cannot follow. Its ``LR_POINT`` holds the joint's room to that limit
 #: when measured (rad, positive inside), ``LR_MAP``'s first three the room's rate per commanded

@@ -8,12 +8,18 @@ commanded end-effector velocity to that point's velocity:
 ``J_ee^#`` the damped pseudo-inverse of the end-effector Jacobian with the
 orientation held, as the IK tracks it; DESIGN.md 5c). A row packs, from
 ``LR_*`` on: the obstacle's index, the capsule's, the witness point, ``M``
-(row-major), the end effector's measured position and the capsule's radius.
+(row-major), the end effector's measured position, the capsule's radius and the setpoint ``s_w``
+last commanded when the joint states came in.
 
 Each tick (``link_conditions``) the point is carried with the setpoint
 (``p = p_w + M (y - y_w)``: where the link will be once the arm tracks the
 setpoint) and gets the condition of the tool's barrier (``control.barrier``)
-on ``h = d(p) - radius - margin``, written in the command:
+on ``h = d(p) - radius - margin``, written in the command. An arm that lags
+its setpoint (late setpoints, a batch of physics steps, a push) is not where
+``p`` puts it: ``p_a = p_w + M (y - s_w)`` carries the link as measured with
+the setpoint's motion since, and ``h`` is the smaller of the two (the lag's
+own direction decides which: behind the setpoint on the way to an obstacle
+``p`` is nearer, past it or pushed towards the obstacle ``p_a``):
 ``h'' ~= n . M a`` (the change of ``M`` over a tick neglected), so
 ``(M^T n) . a >= -k1 n . (M yd - v_o) - k0 h``: linear in the command, one more
 row of the same projection.
@@ -35,7 +41,7 @@ import numpy as np
 from numba import njit
 
 from dmp_obstacle_avoidance.common.barrier_constants import (JOINT_ACTIVATION, LR_CAPSULE, LR_EE, LR_JOINT_LIMIT,
-                                                              LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS)
+                                                              LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS, LR_SETPOINT)
 from dmp_obstacle_avoidance.compiled.barrier import bound_step, distance_and_normal
 from dmp_obstacle_avoidance.compiled.geometry import OB_BOUND, OB_CENTER, OB_VELOCITY, signed_distance
 
@@ -231,13 +237,15 @@ def link_conditions(link_rows, n_links, kinds, rows, y, yd, margin, joint_margin
                     normals, bounds, capsules, points, obstacles, stiff, first):
     """Write the links' conditions ``normals[r] . a >= bounds[r]`` from row ``first`` on, with the
     row's capsule index in ``capsules``, its obstacle's in ``obstacles`` and its point ``points[r]`` (the witness carried with the
-    setpoint: where the barrier's slide starts from); returns the index after the last row written.
+    setpoint, or with the arm's lag where that is nearer: where the barrier's slide starts from); returns the index after the last row written.
     A joint-limit row (``LR_JOINT_LIMIT``) gets ``joint_limit_condition``'s, with obstacle -1 (no slide)
     and the setpoint as its point. ``stiff[r]``: row ``r``'s stiff bound (``common.barrier_bound``) is in
     force (never for a joint limit)."""
     m = first
     p = np.empty(3)
     n = np.empty(3)
+    p_lag = np.empty(3)
+    n_lag = np.empty(3)
     for r in range(n_links):
         i = int(link_rows[r, LR_OBSTACLE])
         if i == LR_JOINT_LIMIT:
@@ -251,17 +259,31 @@ def link_conditions(link_rows, n_links, kinds, rows, y, yd, margin, joint_margin
                     points[m, a] = y[a]
                 m += 1
             continue
+        lagging = False
         for a in range(3):
             shift = 0.0
+            lag = 0.0
             for b in range(3):
                 shift += link_rows[r, LR_MAP + 3 * a + b] * (y[b] - link_rows[r, LR_EE + b])
+                lag += link_rows[r, LR_MAP + 3 * a + b] * (link_rows[r, LR_EE + b] - link_rows[r, LR_SETPOINT + b])
             p[a] = link_rows[r, LR_POINT + a] + shift
+            p_lag[a] = p[a] + lag
+            lagging = lagging or lag != 0.0
         radius = link_rows[r, LR_RADIUS]
         gap = math.sqrt((p[0] - rows[i, OB_CENTER]) ** 2 + (p[1] - rows[i, OB_CENTER + 1]) ** 2
                         + (p[2] - rows[i, OB_CENTER + 2]) ** 2) - rows[i, OB_BOUND] - radius
+        if lagging:
+            gap = min(gap, math.sqrt((p_lag[0] - rows[i, OB_CENTER]) ** 2 + (p_lag[1] - rows[i, OB_CENTER + 1]) ** 2
+                                     + (p_lag[2] - rows[i, OB_CENTER + 2]) ** 2) - rows[i, OB_BOUND] - radius)
         if gap - margin > activation:
             continue
         h = distance_and_normal(kinds[i], rows[i], p, n) - radius - margin
+        if lagging:
+            h_lag = distance_and_normal(kinds[i], rows[i], p_lag, n_lag) - radius - margin
+            if h_lag < h:
+                h = h_lag
+                for a in range(3):
+                    p[a], n[a] = p_lag[a], n_lag[a]
         if h > activation:
             continue
         hdot = 0.0

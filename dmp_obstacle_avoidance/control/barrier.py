@@ -53,7 +53,7 @@ import numpy as np
 from dmp_obstacle_avoidance.common.barrier_constants import (ACTIVATION, CURVATURE_STEP, ESCAPE_MIN, FALLBACK_AXES,
                                                               GRADIENT_STEP, JOINT_ACTIVATION, LR_CAPSULE, LR_EE,
                                                               LR_JOINT_LIMIT, LR_MAP, LR_OBSTACLE, LR_POINT, LR_RADIUS,
-                                                              LR_WIDTH, NORMAL_MIN, SWEEPS, UP)
+                                                              LR_SETPOINT, LR_WIDTH, NORMAL_MIN, SWEEPS, UP)
 from dmp_obstacle_avoidance.common.barrier_bound import condition_bound
 from dmp_obstacle_avoidance.common.barrier_margin import link_margin
 from dmp_obstacle_avoidance.common.limits import LimitFlag
@@ -218,8 +218,8 @@ def link_conditions(link_rows, obstacles: Sequence[Obstacle], y, yd, config: Bar
     """``(normals (m, 3), bounds (m,), capsules (m,), points (m, 3), centers (m, 3), stiff (m,))``: the links'
     conditions ``(M^T n) . a >= b`` (``compiled.links``) for the rows ``link_rows`` (``LR_*``) on
     ``obstacles`` (their ``LR_OBSTACLE`` indices), with each row's witness point carried with the
-    setpoint ``y`` (``points``) and its obstacle's centre (where the row's slide goes round). The
-    margin is ``common.barrier_margin.link_margin``'s for the setpoint's distance to ``goal``.
+    setpoint ``y``, or with the arm's lag behind its setpoint where that is nearer (``points``), and
+    its obstacle's centre (where the row's slide goes round). The margin is ``common.barrier_margin.link_margin``'s for the setpoint's distance to ``goal``.
     A joint-limit row (``LR_JOINT_LIMIT``: ``compiled.links.joint_limit_condition``) has the
     setpoint as its point and no centre (NaN: it does not slide). ``stiff``: the row's stiff bound
     (``common.barrier_bound``) is in force (never for a joint limit)."""
@@ -242,10 +242,13 @@ def link_conditions(link_rows, obstacles: Sequence[Obstacle], y, yd, config: Bar
         ob = obstacles[int(row[LR_OBSTACLE])]
         M = row[LR_MAP:LR_MAP + 9].reshape(3, 3)
         p = row[LR_POINT:LR_POINT + 3] + M @ (y - row[LR_EE:LR_EE + 3])
+        lag = M @ (row[LR_EE:LR_EE + 3] - row[LR_SETPOINT:LR_SETPOINT + 3])
+        placed = (p, p + lag) if np.any(lag != 0.0) else (p,)
         radius = float(row[LR_RADIUS])
-        if float(np.sqrt((p - ob.center) @ (p - ob.center))) - ob.bounding_radius - radius - margin > ACTIVATION:
+        if min(float(np.sqrt((x - ob.center) @ (x - ob.center))) for x in placed) \
+                - ob.bounding_radius - radius - margin > ACTIVATION:
             continue
-        d, n = distance_and_normal(ob, p)
+        (d, n), p = min(((distance_and_normal(ob, x), x) for x in placed), key=lambda found: found[0][0])
         h = d - radius - margin
         if h > ACTIVATION:
             continue

@@ -178,7 +178,7 @@ class ReactiveController:
         if reason:
             return reason
         if arm is not None:
-            arm.update(q)
+            arm.update(q, setpoint=self.position)
         if body is not None:
             body.record(q, stamp if measured is None else measured)
         self.joint_time = float(stamp)
