@@ -129,8 +129,9 @@ def test_a_way_round_past_the_elbows_reach_is_held_where_the_arm_can_follow():
     joint-limit rows the setpoint goes there, the IK stops the elbow at its bound, the arm falls
     behind (3.8 mm; 1 cm, and link 6 grazing the ellipsoid, with 0.05 rad; with the shipped 0.01 the
     way round is within the elbow's reach), is pushed past the IK's bound and comes nearer the
-    ellipsoid; with them the setpoint stays where the arm follows (the elbow within its margin) and
-    every link stays over 1 mm clear, short of the goal (no posture holds it)."""
+    ellipsoid (by 0.9 mm: the links' rows place the lagging arm where it is; 1.3 mm when they placed
+    it at its setpoint); with them the setpoint stays where the arm follows (the elbow within its
+    margin) and every link stays over 1 mm clear, short of the goal (no posture holds it)."""
     from dmp_obstacle_avoidance.arm.ik import IKGains
     from dmp_obstacle_avoidance.geometry.shapes import Ellipsoid
     ellipsoid = Ellipsoid([0.5287, 0.0513, 0.3643], [0.0573, 0.0557, 0.0811])
@@ -148,7 +149,7 @@ def test_a_way_round_past_the_elbows_reach_is_held_where_the_arm_can_follow():
     assert lag(held) < 0.002 and held.q[:, 3].min() > elbow_bound - 0.002, (lag(held), held.q[:, 3].min())
     assert held.goal_error > 0.02
     assert lag(free) > max(0.003, 4 * lag(held)) and free.q[:, 3].min() < elbow_bound, (lag(free), free.q[:, 3].min())
-    assert free.min_clearance < held.min_clearance - 0.001
+    assert free.min_clearance < held.min_clearance - 0.0005, (free.min_clearance, held.min_clearance)
 
 
 def test_a_forearm_held_beside_a_box_at_the_goal_swivels_the_elbow_round_to_clear_it(loop):
