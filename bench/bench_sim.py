@@ -1,5 +1,6 @@
 """Simulator real-time factor: physics + IK + computed torque at 1 kHz, the
-core without ROS; the iiwa_sim node's achieved ee_state rate and its CPU per
+core without ROS; ``dmp-oa simulate``'s loop (controller + simulator) and where
+its time goes; the iiwa_sim node's achieved ee_state rate and its CPU per
 simulated second with the shipped YAML (JSON lines)."""
 import os
 import subprocess
@@ -57,6 +58,70 @@ def closed_loop(scenarios=("sphere_mid_motion", "box", "cylinder_around", "movin
         emit("closed_loop_realtime_factor", configuration=label, scenes=len(scenes),
              realtime_factor_median=round(float(np.median(list(factors.values()))), 2),
              realtime_factor_min=min(factors.values()), per_scene=factors, target=10.0)
+
+
+#: Where ``closed_loop``'s time goes (``breakdown``): label -> (module, class, method). The simulator's
+#: step includes the IK's and the physics'; the rest of a step is the loop's own Python (obstacles,
+#: recording, the judge's stream).
+PARTS = {
+    "controller_tick": ("dmp_obstacle_avoidance.control.controller", "ReactiveController", "tick"),
+    "controller_joint_state_update": ("dmp_obstacle_avoidance.control.controller", "ReactiveController",
+                                      "update_joint_state"),
+    "controller_ee_state_update": ("dmp_obstacle_avoidance.control.controller", "ReactiveController",
+                                   "update_measurement"),
+    "simulator_step": ("dmp_obstacle_avoidance.sim.simulator", "ArmSimulator", "step"),
+    "of_which_ik_step": ("dmp_obstacle_avoidance.arm.ik", "DifferentialIK", "step"),
+    "of_which_physics_step": ("dmp_obstacle_avoidance.sim.physics", "PyBulletArm", "step"),
+    "simulator_state": ("dmp_obstacle_avoidance.sim.simulator", "ArmSimulator", "state"),
+    "recorded_ee_position": ("dmp_obstacle_avoidance.arm.kinematics", "ArmModel", "ee_position"),
+    "judge_stream": ("dmp_obstacle_avoidance.closed_loop.judge", "ClearanceJudge", "add"),
+}
+
+
+def breakdown(scenario="cylinder_around"):
+    """``closed_loop``'s step taken apart on one shipped scenario, whole-arm avoidance on: the
+    microseconds per simulated millisecond of each part (``PARTS``; timed by wrapping each method,
+    so the total reads a little above an unwrapped run's)."""
+    import importlib
+    from dmp_obstacle_avoidance.closed_loop.simulation import ClosedLoop
+    from dmp_obstacle_avoidance.control.config import ControllerConfig
+    from dmp_obstacle_avoidance.control.coupling_factory import build_coupling
+    from dmp_obstacle_avoidance.geometry.scenes import load_scene, scenario_path
+    spent = dict.fromkeys(PARTS, 0.0)
+    originals = []
+    for label, (module, cls, method) in PARTS.items():
+        owner = getattr(importlib.import_module(module), cls)
+        original = getattr(owner, method)
+        originals.append((owner, method, original))
+
+        def timed(*args, _original=original, _label=label, **kwargs):
+            begin = time.perf_counter()
+            try:
+                return _original(*args, **kwargs)
+            finally:
+                spent[_label] += time.perf_counter() - begin
+        setattr(owner, method, timed)
+    try:
+        choice = build_coupling()
+        scene = load_scene(scenario_path(scenario))
+        with ClosedLoop() as loop:
+            loop.run(scene, choice.coupling, choice.dmp, ControllerConfig())  # kernels loaded, caches warm
+            for label in spent:
+                spent[label] = 0.0
+            begin = time.perf_counter()
+            run = loop.run(scene, choice.coupling, choice.dmp, ControllerConfig())
+            wall = time.perf_counter() - begin
+    finally:
+        for owner, method, original in originals:
+            setattr(owner, method, original)
+    steps = len(run.t)
+    parts = {label: round(1e6 * seconds / steps, 1) for label, seconds in spent.items()}
+    outer = ("controller_tick", "controller_joint_state_update", "controller_ee_state_update", "simulator_step",
+             "simulator_state", "recorded_ee_position", "judge_stream")
+    emit("closed_loop_breakdown", scenario=scenario, us_per_simulated_ms=round(1e6 * wall / steps, 1),
+         realtime_factor=round(run.t[-1] / wall, 2), **{f"{k}_us": v for k, v in parts.items()},
+         loop_itself_us=round(1e6 * wall / steps - sum(parts[k] for k in outer), 1),
+         budget_at_target_us=100.0)
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -137,4 +202,5 @@ def node(seconds=10.0):
 if __name__ == "__main__":
     core()
     closed_loop()
+    breakdown()
     node()
