@@ -8,21 +8,22 @@ commanded end-effector velocity to that point's velocity:
 ``J_ee^#`` the damped pseudo-inverse of the end-effector Jacobian with the
 orientation held, as the IK tracks it; DESIGN.md 5c). A row packs, from
 ``LR_*`` on: the obstacle's index, the capsule's, the witness point, ``M``
-(row-major), the end effector's measured position, the capsule's radius and the setpoint ``s_w``
-last commanded when the joint states came in.
+(row-major), the end effector's measured position ``y_w``, the capsule's
+radius and the setpoint ``s_w`` last commanded when the joint states came in.
 
 Each tick (``link_conditions``) the point is carried with the setpoint
 (``p = p_w + M (y - y_w)``: where the link will be once the arm tracks the
 setpoint) and gets the condition of the tool's barrier (``control.barrier``)
-on ``h = d(p) - radius - margin``, written in the command. An arm that lags
-its setpoint (late setpoints, a batch of physics steps, a push) is not where
-``p`` puts it: ``p_a = p_w + M (y - s_w)`` carries the link as measured with
-the setpoint's motion since, and ``h`` is the smaller of the two (the lag's
-own direction decides which: behind the setpoint on the way to an obstacle
-``p`` is nearer, past it or pushed towards the obstacle ``p_a``):
+on ``h = d(p) - radius - margin``, written in the command:
 ``h'' ~= n . M a`` (the change of ``M`` over a tick neglected), so
 ``(M^T n) . a >= -k1 n . (M yd - v_o) - k0 h``: linear in the command, one more
 row of the same projection.
+
+An arm that lags its setpoint (late setpoints, a batch of physics steps, a
+push) is not where ``p`` puts it: ``p_a = p_w + M (y - s_w)`` carries the link
+as measured with the setpoint's motion since, and the condition is that of the
+nearer of ``p`` and ``p_a`` (behind its setpoint on the way to an obstacle the
+arm is farther from it than ``p``; carried past it, or pushed, it is nearer).
 
 The same table carries the *joint-limit rows* (``LR_JOINT_LIMIT``,
 ``joint_limit_condition``): with ``P`` the joints' velocities per commanded
@@ -236,8 +237,9 @@ def joint_limit_condition(row, y, yd, joint_margin, k0, k1, normal):
 def link_conditions(link_rows, n_links, kinds, rows, y, yd, margin, joint_margin, k0, k1, emergency_gain, activation,
                     normals, bounds, capsules, points, obstacles, stiff, first):
     """Write the links' conditions ``normals[r] . a >= bounds[r]`` from row ``first`` on, with the
-    row's capsule index in ``capsules``, its obstacle's in ``obstacles`` and its point ``points[r]`` (the witness carried with the
-    setpoint, or with the arm's lag where that is nearer: where the barrier's slide starts from); returns the index after the last row written.
+    row's capsule index in ``capsules``, its obstacle's in ``obstacles`` and its point ``points[r]``
+    (the witness carried with the setpoint, or with the arm's lag where that is nearer: where the
+    barrier's slide starts from); returns the index after the last row written.
     A joint-limit row (``LR_JOINT_LIMIT``) gets ``joint_limit_condition``'s, with obstacle -1 (no slide)
     and the setpoint as its point. ``stiff[r]``: row ``r``'s stiff bound (``common.barrier_bound``) is in
     force (never for a joint limit)."""
